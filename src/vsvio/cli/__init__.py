@@ -1,0 +1,45 @@
+"""The ``vsvio`` command line: a thin typer app.
+
+Each command group lives in its own module under :mod:`vsvio.cli` and registers itself on
+the shared app; the commands only parse arguments and call library functions. Heavy
+imports (torch, matplotlib) happen inside the commands so that ``--help`` stays instant.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from vsvio.cli._app import app, err_console
+from vsvio.errors import VSVIOError
+
+# One module per command group; importing it registers its commands on `app`.
+COMMAND_MODULES = ("metrics", "simulate", "data", "model", "train", "evaluate", "demo")
+
+
+def _load_commands() -> None:
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"vsvio.cli.{name}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; return the exit code. A :class:`VSVIOError` becomes one line and code 2."""
+    _load_commands()
+    try:
+        # Standalone mode: typer handles --help, usage errors and exit codes itself and
+        # always ends in SystemExit; anything else that escapes is ours to report.
+        app(args=argv, prog_name="vsvio")
+    except SystemExit as exc:
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    except VSVIOError as exc:
+        message = " ".join(str(exc).split())
+        err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+        return 2
+    return 0
+
+
+__all__ = ["app", "main"]
+
+if __name__ == "__main__":
+    sys.exit(main())

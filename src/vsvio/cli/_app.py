@@ -1,0 +1,41 @@
+"""The shared typer app and consoles (stdout for results, stderr for messages)."""
+
+from __future__ import annotations
+
+import typer
+from rich.console import Console
+
+from vsvio import __version__
+
+app = typer.Typer(
+    name="vsvio",
+    help="Efficient deep visual-inertial odometry with adaptive visual modality selection.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="rich",
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        console.print(f"vsvio {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print the version."
+    ),
+) -> None:
+    """Efficient deep visual-inertial odometry with adaptive visual modality selection."""
+
+
+def parse_list(text: str | None) -> list[str] | None:
+    """``"00,01, 02"`` → ``["00", "01", "02"]``; ``None`` stays ``None``."""
+    if text is None:
+        return None
+    return [item.strip() for item in text.split(",") if item.strip()]

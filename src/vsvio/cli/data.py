@@ -1,0 +1,1 @@
+"""vsvio data commands (being written)."""

@@ -1,0 +1,1 @@
+"""vsvio demo commands (being written)."""

@@ -1,0 +1,1 @@
+"""vsvio evaluate commands (being written)."""

@@ -1,0 +1,1 @@
+"""vsvio model commands (being written)."""

@@ -1,0 +1,1 @@
+"""vsvio simulate commands (being written)."""

@@ -1,0 +1,1 @@
+"""vsvio train commands (being written)."""

@@ -1,0 +1,1 @@
+"""Datasets: KITTI odometry (real or simulated), EuRoC, training windows and the simulator."""
