@@ -8,6 +8,7 @@ plain mean over all segments, pooled across sequences.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -16,6 +17,8 @@ import numpy as np
 
 from vsvio.errors import MetricError
 from vsvio.geometry import path_length, relative_poses, rotation_angle
+
+logger = logging.getLogger(__name__)
 
 KITTI_LENGTHS: tuple[int, ...] = (100, 200, 300, 400, 500, 600, 700, 800)
 KITTI_STEP = 10  # first frames 0, 10, 20, … as in the devkit
@@ -161,6 +164,7 @@ def ate_rmse(gt: np.ndarray, est: np.ndarray, alignment: str = "se3") -> float:
         alignment: ``"se3"`` (Umeyama rigid), ``"sim3"`` (with scale) or ``"none"``.
     """
     from evo.core import metrics as evo_metrics
+    from evo.core.geometry import GeometryException
     from evo.core.trajectory import PosePath3D
 
     gt = np.asarray(gt, dtype=np.float64)
@@ -170,8 +174,14 @@ def ate_rmse(gt: np.ndarray, est: np.ndarray, alignment: str = "se3") -> float:
         raise MetricError(f"unknown ATE alignment {alignment!r}: use se3, sim3 or none")
     ref = PosePath3D(poses_se3=list(gt))
     traj = PosePath3D(poses_se3=list(est))
-    if alignment != "none" and len(gt) >= 3:
-        traj.align(ref, correct_scale=alignment == "sim3")
+    if alignment != "none":
+        try:
+            traj.align(ref, correct_scale=alignment == "sim3")
+        except GeometryException:
+            # Collinear or too few positions: rotation about the line is undetermined, so
+            # only the first poses are made to coincide.
+            logger.warning("ATE: Umeyama alignment is degenerate; aligning the first poses")
+            traj.align_origin(ref)
     ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
     ape.process_data((ref, traj))
     return float(ape.get_statistic(evo_metrics.StatisticsType.rmse))

@@ -1,0 +1,90 @@
+"""`vsvio metrics`, `--help`, `--version`, and the one-line error contract of the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vsvio import __version__, geometry
+from vsvio.cli import main
+from vsvio.trajectory_io import write_kitti
+
+
+def test_version_and_help(capsys):
+    assert main(["--version"]) == 0
+    assert __version__ in capsys.readouterr().out
+    assert main(["--help"]) == 0
+    assert "metrics" in capsys.readouterr().out
+
+
+def test_metrics_json_on_reference(shared_data, capsys):
+    code = main(
+        [
+            "metrics",
+            str(shared_data / "kitti" / "poses" / "09.txt"),
+            str(shared_data / "reference" / "example_09_estimate.txt"),
+            "--json",
+        ]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["t_rel"] == pytest.approx(2.6068, abs=5e-4)
+    assert result["r_rel"] == pytest.approx(0.2877, abs=5e-4)
+    assert result["segments"] == 958
+    assert {"t_rmse", "r_rmse", "ate_rmse", "per_length"} <= result.keys()
+    assert result["per_length"]["800"]["segments"] == 86
+
+
+def test_metrics_table(shared_data, capsys):
+    gt = shared_data / "kitti" / "poses" / "09.txt"
+    assert main(["metrics", str(gt), str(gt)]) == 0
+    out = capsys.readouterr().out
+    assert "t_rel" in out and "958" in out
+
+
+def _pose_file(tmp_path, name, n):
+    poses = geometry.accumulate(np.tile([0, 0.01, 0, 0, 0, 1.0], (n - 1, 1)))
+    write_kitti(tmp_path / name, poses)
+    return tmp_path / name
+
+
+BAD_FILES = {
+    "nan": "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 nan 0 1 0 0 0 0 1 0\n",
+    "columns": "1 0 0 0 0 1 0 0 0 0 1 0 5 6\n",
+    "empty": "",
+    "rotation": "1 0 0 0 0 1 0 0 0 0 1 0\n1 1 0 0 0 1 0 0 0 0 1 0\n",
+}
+
+
+@pytest.mark.parametrize("kind", [*BAD_FILES, "length"])
+def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys, kind):
+    gt = _pose_file(tmp_path, "gt.txt", 30)
+    if kind == "length":
+        est = _pose_file(tmp_path, "est.txt", 29)
+    else:
+        est = tmp_path / "est.txt"
+        est.write_text(BAD_FILES[kind])
+    assert main(["metrics", str(gt), str(est)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "est.txt" in err and "Traceback" not in err
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    gt = _pose_file(tmp_path, "gt.txt", 30)
+    est = tmp_path / "est.txt"
+    est.write_text(BAD_FILES["nan"])
+    proc = subprocess.run(
+        [sys.executable, "-m", "vsvio", "metrics", str(gt), str(est)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0
+    assert "est.txt:2: non-finite" in proc.stderr
