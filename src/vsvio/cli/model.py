@@ -1,1 +1,122 @@
-"""vsvio model commands (being written)."""
+"""``vsvio info``, ``vsvio import-original``, ``vsvio import-flownet``: model commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from vsvio.cli._app import app, console, err_console
+
+_USAGES = (1.0, 0.5, 0.2)
+
+
+def model_summary(model) -> dict:
+    """Parameters and FLOPs of a :class:`~vsvio.model.VIO` as a plain dict."""
+    from vsvio.model.flops import PARTS, flops_per_step, gflops_per_frame
+
+    cfg = model.config
+    params = model.parameter_counts()
+    flops = flops_per_step(cfg, used_visual=True, policy=True)
+    return {
+        "preset": model.preset,
+        "model_config": cfg.to_dict(),
+        "parameters": params,
+        "flops_convention": "FLOPs = 2 x MAC (torch.utils.flop_counter); LSTM counted by hand",
+        "gflops_per_step": {part: flops[part] / 1e9 for part in (*PARTS, "total")},
+        "gflops_per_frame": {
+            f"usage={u:g}": gflops_per_frame(cfg, u, policy=True) for u in _USAGES
+        },
+    }
+
+
+def _meta_model(preset: str):
+    import torch
+
+    from vsvio.model import build_model
+
+    # The meta device allocates nothing: `info --preset paper` is instant.
+    return build_model(preset, device=torch.device("meta"))
+
+
+@app.command()
+def info(
+    preset: str = typer.Option(None, "--preset", help="Model preset: paper or tiny."),
+    checkpoint: Path = typer.Option(None, "--checkpoint", help="A vsvio checkpoint (.pt)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+) -> None:
+    """Parameter count and per-part FLOPs of a model preset or checkpoint."""
+    from vsvio.errors import ModelError
+
+    if (preset is None) == (checkpoint is None):
+        raise ModelError("give exactly one of --preset (paper, tiny) or --checkpoint CKPT")
+    if checkpoint is not None:
+        from vsvio.model import load_checkpoint
+
+        model, ckpt = load_checkpoint(checkpoint)
+        summary = model_summary(model)
+        summary["checkpoint"] = str(checkpoint)
+        summary["meta"] = ckpt.get("meta", {})
+    else:
+        summary = model_summary(_meta_model(preset))
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2, default=str))
+        return
+    table = Table(title=f"vsvio model '{summary['preset']}'", caption=summary["flops_convention"])
+    table.add_column("part")
+    table.add_column("parameters", justify="right")
+    table.add_column("GFLOPs / step", justify="right")
+    for part, gflops in summary["gflops_per_step"].items():
+        if part == "total":
+            table.add_section()
+        table.add_row(part, f"{summary['parameters'][part]:,}", f"{gflops:.4f}")
+    console.print(table)
+    per_frame = ", ".join(f"{k}: {v:.3f}" for k, v in summary["gflops_per_frame"].items())
+    console.print(f"GFLOPs per frame (usage·encoder + rest): {per_frame}", highlight=False)
+    cfg = summary["model_config"]
+    console.print(
+        f"input {cfg['image_size'][0]}x{cfg['image_size'][1]}, width {cfg['visual_width']:g}, "
+        f"v_dim {cfg['v_dim']}, i_dim {cfg['i_dim']}, fusion {cfg['fusion']}, "
+        f"LSTM {cfg['lstm_layers']}x{cfg['lstm_hidden']}",
+        highlight=False,
+    )
+
+
+@app.command("import-original")
+def import_original_cmd(
+    path: Path = typer.Argument(..., help="Original Visual-Selective-VIO .model file."),
+    out: Path = typer.Option(..., "--out", help="vsvio checkpoint to write (.pt)."),
+) -> None:
+    """Convert a published Visual-Selective-VIO checkpoint into a vsvio one (paper preset)."""
+    from vsvio.model import import_original
+
+    model, target = import_original(path, out)
+    total = model.parameter_counts()["total"]
+    console.print(f"wrote {target} (paper preset, {total:,} parameters)", highlight=False)
+
+
+@app.command("import-flownet")
+def import_flownet_cmd(
+    path: Path = typer.Argument(..., help="flownets_bn_EPE2.459.pth.tar (FlowNet-S, BN)."),
+    out: Path = typer.Option(..., "--out", help="vsvio checkpoint to write (.pt)."),
+    preset: str = typer.Option("paper", "--preset", help="Model preset (width 1 needed)."),
+    seed: int = typer.Option(0, "--seed", help="Seed for the layers FlowNet does not cover."),
+) -> None:
+    """A fresh model whose visual encoder starts from FlowNet-S weights (as the paper did)."""
+    import torch
+
+    from vsvio.model import build_model, load_flownet, save_checkpoint
+
+    torch.manual_seed(seed)
+    model = build_model(preset)
+    report = load_flownet(path, model)
+    save_checkpoint(out, model, meta={"flownet": str(path), "seed": seed})
+    err_console.print(
+        f"FlowNet-S: {len(report.matched)} keys matched, {len(report.missing)} missing "
+        f"({', '.join(report.missing[:4])}{', …' if len(report.missing) > 4 else ''}), "
+        f"{len(report.ignored)} ignored",
+        highlight=False,
+    )
+    console.print(f"wrote {out} ({preset} preset)", highlight=False)

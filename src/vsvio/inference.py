@@ -1,0 +1,150 @@
+"""Streaming inference: one frame in, one pose out, the visual encoder run only when chosen.
+
+The decision for a frame gap is taken before any visual work (from the IMU window and the
+previous LSTM state), so a skipped frame costs only the inertial encoder, the policy (for
+``learned``) and one LSTM step. Images go through :mod:`vsvio.data.preprocess` exactly as
+training windows do.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from vsvio.data.preprocess import normalize, resize_uint8
+from vsvio.errors import ModelError
+from vsvio.geometry import pose_from_vector
+from vsvio.model.config import IMU_WINDOW
+from vsvio.model.selection import Selection, parse_selection
+from vsvio.model.vio import VIO, VIOState
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class StepResult:
+    """One streaming step (frame gap ``k-1 → k``).
+
+    Attributes:
+        pose: ``(4, 4)`` float64 camera pose of frame ``k`` in the world frame.
+        rel_pose: ``(6,)`` float64 ``[rx, ry, rz (rad), tx, ty, tz (m)]`` of the gap.
+        used_visual: whether the visual encoder ran for this gap.
+        p_visual: the policy's probability of using vision (learned strategies after the
+            forced first step), else ``None``.
+    """
+
+    pose: np.ndarray
+    rel_pose: np.ndarray
+    used_visual: bool
+    p_visual: float | None
+
+
+class StreamingVIO:
+    """Push frames and IMU windows one at a time; get poses back.
+
+    Args:
+        model: a :class:`~vsvio.model.vio.VIO` (put in eval mode and moved to ``device``).
+        selection: a selection string (``learned``, ``learned:0.5``, ``regular:5`` …).
+        device: where the model runs.
+        seed: seed of the generator used by sampling strategies (``learned``, ``random:P``).
+        temperature: Gumbel temperature (only used if the model is in training mode).
+    """
+
+    def __init__(
+        self,
+        model: VIO,
+        selection: str | Selection = "learned",
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+        temperature: float = 1.0,
+    ) -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.selection = parse_selection(selection)
+        self.seed = seed
+        self.temperature = temperature
+        self.image_size = tuple(model.config.image_size)
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | os.PathLike,
+        selection: str | Selection = "learned",
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ) -> StreamingVIO:
+        """Load a vsvio checkpoint (see :func:`vsvio.model.load_checkpoint`)."""
+        from vsvio.model.checkpoint import load_checkpoint
+
+        model, _ = load_checkpoint(path, device=device)
+        return cls(model, selection=selection, device=device, seed=seed)
+
+    def reset(self, initial_pose: np.ndarray | None = None) -> None:
+        """Start a new sequence at ``initial_pose`` (4x4, identity by default); reseeds."""
+        pose = np.eye(4) if initial_pose is None else np.asarray(initial_pose, dtype=np.float64)
+        if pose.shape != (4, 4):
+            raise ModelError(f"initial_pose must be 4x4, got shape {pose.shape}")
+        self.pose = pose.copy()
+        self._prev: torch.Tensor | None = None
+        self._state: VIOState | None = None
+        self.generator = torch.Generator(self.device).manual_seed(self.seed)
+        self.steps = 0
+        self.visual_steps = 0
+
+    @property
+    def usage(self) -> float:
+        """Fraction of the gaps so far on which the visual encoder ran."""
+        return self.visual_steps / self.steps if self.steps else 0.0
+
+    def push(self, image: np.ndarray, imu: np.ndarray | None) -> StepResult | None:
+        """Add one camera frame and the IMU window that ends at it.
+
+        Args:
+            image: ``(H, W, 3)`` or ``(H, W)`` uint8, any size (resized as in training).
+            imu: ``(11, 6)`` samples from the previous frame to this one; ignored (may be
+                ``None``) on the first push.
+
+        Returns:
+            ``None`` for the first frame (it is only stored), else a :class:`StepResult`.
+        """
+        return self.push_resized(resize_uint8(image, self.image_size), imu)
+
+    @torch.inference_mode()
+    def push_resized(
+        self, frame: torch.Tensor | np.ndarray, imu: np.ndarray | torch.Tensor | None
+    ) -> StepResult | None:
+        """:meth:`push` for a frame already at the model size: ``(3, h, w)`` uint8.
+
+        This is what the frame cache stores (``resize_uint8`` output), so evaluation can
+        skip decoding and resizing.
+        """
+        frame = torch.as_tensor(frame)
+        if frame.dtype != torch.uint8 or tuple(frame.shape) != (3, *self.image_size):
+            raise ModelError(f"frame must be (3, {self.image_size[0]}, {self.image_size[1]}) "
+                             f"uint8, got {tuple(frame.shape)} {frame.dtype}")  # fmt: skip
+        current = normalize(frame.to(self.device))[None]
+        if self._prev is None:
+            self._prev = current
+            return None
+        window = torch.as_tensor(imu, dtype=torch.float32, device=self.device)
+        if tuple(window.shape) != (IMU_WINDOW, 6):
+            raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
+        rel, decision, prob, self._state = self.model.step(
+            self._prev, current, window[None], self.selection, self._state,
+            temperature=self.temperature, generator=self.generator,
+        )  # fmt: skip
+        self._prev = current
+        rel_pose = rel[0].to("cpu", torch.float64).numpy()
+        used = bool(decision[0] > 0.5)
+        self.pose = self.pose @ pose_from_vector(rel_pose)
+        self.steps += 1
+        self.visual_steps += int(used)
+        p_visual = None
+        if self.selection.uses_policy and self._state.step > 1:
+            p_visual = float(prob[0])
+        return StepResult(self.pose.copy(), rel_pose, used, p_visual)

@@ -1,0 +1,149 @@
+"""Checkpoints: one plain dict, written atomically, read with ``weights_only=True``.
+
+Layout::
+
+    {"format": "vsvio-checkpoint", "version": 1, "preset": str, "model_config": dict,
+     "state_dict": dict[str, Tensor], "meta": dict, ...}
+
+Training adds ``"optimizer"``, ``"trainer"`` and ``"run_config"``; :func:`load_checkpoint`
+keeps and returns every extra key. Only tensors, dicts, lists, str, int, float and bool go
+in, so loading never unpickles code: a file that needs it is refused.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from vsvio import __version__
+from vsvio.atomic import atomic_path
+from vsvio.errors import CheckpointError, ModelError
+from vsvio.model.config import ModelConfig
+
+logger = logging.getLogger(__name__)
+
+FORMAT = "vsvio-checkpoint"
+VERSION = 1
+_RESERVED = ("format", "version", "preset", "model_config", "state_dict")
+
+
+def checkpoint_dict(model: Any, extra: dict[str, Any] | None = None,
+                    meta: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The checkpoint dict of ``model`` (a :class:`~vsvio.model.vio.VIO`), tensors on CPU."""
+    extra = dict(extra or {})
+    clash = sorted(set(extra) & set(_RESERVED))
+    if clash:
+        raise CheckpointError(f"extra checkpoint keys {clash} would overwrite the model's own")
+    state = {k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()}
+    merged_meta = {"vsvio_version": __version__, **extra.pop("meta", {}), **(meta or {})}
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "preset": str(getattr(model, "preset", "custom")),
+        "model_config": model.config.to_dict(),
+        "state_dict": state,
+        "meta": merged_meta,
+        **extra,
+    }
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    model: Any,
+    extra: dict[str, Any] | None = None,
+    meta: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``model`` (and ``extra`` top-level keys) to ``path`` atomically.
+
+    Args:
+        path: destination file (``.pt``).
+        model: a :class:`~vsvio.model.vio.VIO`.
+        extra: more top-level keys (``optimizer``, ``trainer``, ``run_config`` …); plain
+            data only.
+        meta: merged into ``ckpt["meta"]`` (e.g. source file, metrics).
+
+    Returns:
+        ``path`` as a :class:`Path`.
+    """
+    target = Path(path)
+    ckpt = checkpoint_dict(model, extra=extra, meta=meta)
+    with atomic_path(target) as tmp:
+        torch.save(ckpt, tmp)
+    logger.info("saved checkpoint %s", target)
+    return target
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read and validate a checkpoint dict (no model built), tensors on CPU.
+
+    Raises:
+        CheckpointError: missing, not a torch file, carrying pickled code, or not a vsvio
+            checkpoint; the message names the file.
+    """
+    source = Path(path)
+    if not source.is_file():
+        raise CheckpointError(f"{source}: checkpoint file not found")
+    ckpt = safe_torch_load(source)
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        hint = ""
+        if isinstance(ckpt, dict) and "Feature_net.conv1.0.weight" in ckpt:
+            hint = "; it looks like an original Visual-Selective-VIO model (vsvio import-original)"
+        raise CheckpointError(f"{source}: not a vsvio checkpoint (format {found!r}){hint}")
+    if ckpt.get("version") != VERSION:
+        raise CheckpointError(
+            f"{source}: checkpoint version {ckpt.get('version')!r}, this vsvio reads {VERSION}"
+        )
+    for key in ("model_config", "state_dict"):
+        if not isinstance(ckpt.get(key), dict):
+            raise CheckpointError(f"{source}: checkpoint has no {key!r} dict")
+    return ckpt
+
+
+def safe_torch_load(source: Path) -> Any:
+    """``torch.load(weights_only=True)`` with clear errors for unsafe or foreign files."""
+    try:
+        return torch.load(source, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        # weights_only refuses globals (classes, functions): the file carries code.
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            f"{source}: refused to load: the file carries pickled Python objects or code, "
+            f"which weights_only=True does not execute ({first})"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{source}: not a readable torch checkpoint ({exc})") from None
+
+
+def load_checkpoint(
+    path: str | os.PathLike, device: torch.device | str = "cpu"
+) -> tuple[Any, dict[str, Any]]:
+    """Build the model stored in ``path``.
+
+    Returns:
+        ``(model, ckpt)``: the :class:`~vsvio.model.vio.VIO` in eval mode on ``device``,
+        and the whole checkpoint dict (extra keys such as ``optimizer`` included).
+
+    Raises:
+        CheckpointError: see :func:`read_checkpoint`, or weights that do not fit the config.
+    """
+    from vsvio.model.vio import VIO
+
+    source = Path(path)
+    ckpt = read_checkpoint(source)
+    try:
+        config = ModelConfig.from_dict(ckpt["model_config"])
+    except (ModelError, TypeError) as exc:
+        raise CheckpointError(f"{source}: bad model_config: {exc}") from None
+    model = VIO(config, preset=str(ckpt.get("preset", "custom")))
+    try:
+        model.load_state_dict(ckpt["state_dict"], strict=True)
+    except RuntimeError as exc:
+        message = " ".join(str(exc).split())
+        raise CheckpointError(f"{source}: weights do not fit the model config: {message}") from None
+    return model.to(device).eval(), ckpt

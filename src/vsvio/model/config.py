@@ -1,0 +1,138 @@
+"""The model's one config dataclass and its presets.
+
+Sizes follow the paper (Yang et al., "Efficient Deep Visual and Inertial Odometry with
+Adaptive Visual Modality Selection", ECCV 2022) for ``paper``; ``tiny`` is small enough to
+train on two CPU cores in minutes. A config round-trips through a plain dict
+(:meth:`ModelConfig.to_dict` / :meth:`ModelConfig.from_dict`) so that checkpoints stay
+loadable with ``torch.load(weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from vsvio.errors import ModelError
+
+FusionKind = Literal["cat", "soft", "hard"]
+FUSIONS: tuple[str, ...] = ("cat", "soft", "hard")
+
+#: Samples per inertial window: 10 IMU samples per frame gap, both ends included.
+IMU_WINDOW = 11
+
+
+@dataclass
+class ModelConfig:
+    """Every size of the VIO network.
+
+    Attributes:
+        image_size: ``(h, w)`` model input in pixels (both frames of a pair).
+        visual_width: channel multiplier of the FlowNet-S encoder (1.0 = 64 … 1024).
+        visual_dropout: dropout after each conv block of the encoder.
+        v_dim: visual feature length.
+        imu_channels: output channels of the three inertial conv1d layers.
+        imu_dropout: dropout after each inertial conv block.
+        i_dim: inertial feature length.
+        fusion: ``cat`` (paper default), ``soft`` or ``hard`` attention fusion.
+        lstm_hidden: hidden size of every LSTM layer.
+        lstm_layers: number of stacked LSTM layers.
+        lstm_dropout: dropout between LSTM layers and on the LSTM output.
+        regressor_hidden: hidden width of the pose MLP (→ 6).
+        policy_hidden: the two hidden widths of the policy MLP (→ 2 logits).
+    """
+
+    image_size: tuple[int, int] = (256, 512)
+    visual_width: float = 1.0
+    visual_dropout: float = 0.2
+    v_dim: int = 512
+    imu_channels: tuple[int, int, int] = (64, 128, 256)
+    imu_dropout: float = 0.0
+    i_dim: int = 256
+    fusion: FusionKind = "cat"
+    lstm_hidden: int = 1024
+    lstm_layers: int = 2
+    lstm_dropout: float = 0.2
+    regressor_hidden: int = 128
+    policy_hidden: tuple[int, int] = field(default=(256, 32))
+
+    def __post_init__(self) -> None:
+        # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.
+        self.image_size = tuple(int(v) for v in self.image_size)  # type: ignore[assignment]
+        self.imu_channels = tuple(int(v) for v in self.imu_channels)  # type: ignore[assignment]
+        self.policy_hidden = tuple(int(v) for v in self.policy_hidden)  # type: ignore[assignment]
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`ModelError` for any size that cannot build a model."""
+        h_w = self.image_size
+        if len(h_w) != 2 or min(h_w) < 16:
+            raise ModelError(f"model.image_size must be (h, w) with both >= 16, got {h_w}")
+        if not 0.0 < self.visual_width <= 4.0:
+            raise ModelError(f"model.visual_width must be in (0, 4], got {self.visual_width}")
+        for name in ("v_dim", "i_dim", "lstm_hidden", "lstm_layers", "regressor_hidden"):
+            if int(getattr(self, name)) < 1:
+                raise ModelError(f"model.{name} must be a positive integer")
+        if len(self.imu_channels) != 3 or min(self.imu_channels) < 1:
+            raise ModelError(f"model.imu_channels must be 3 positive ints, got {self.imu_channels}")
+        if len(self.policy_hidden) != 2 or min(self.policy_hidden) < 1:
+            raise ModelError(
+                f"model.policy_hidden must be 2 positive ints, got {self.policy_hidden}"
+            )
+        for name in ("visual_dropout", "imu_dropout", "lstm_dropout"):
+            if not 0.0 <= float(getattr(self, name)) < 1.0:
+                raise ModelError(f"model.{name} must be in [0, 1)")
+        if self.fusion not in FUSIONS:
+            raise ModelError(
+                f"model.fusion must be one of {', '.join(FUSIONS)}, got {self.fusion!r}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists, not tuples) for checkpoints and YAML."""
+        out = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ModelConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise :class:`ModelError`."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ModelError(
+                f"unknown model config key(s) {', '.join(unknown)}; "
+                f"known: {', '.join(sorted(names))}"
+            )
+        return cls(**data)
+
+    def replace(self, **overrides: Any) -> ModelConfig:
+        """A copy with some fields changed (unknown names raise :class:`ModelError`)."""
+        return ModelConfig.from_dict({**self.to_dict(), **overrides})
+
+
+#: Named configs. ``tiny`` was sized so that one training step of 16 windows of 11 frames
+#: takes well under 0.5 s on two CPU cores (see bench/bench_model.py for the figure).
+MODEL_PRESETS: dict[str, ModelConfig] = {
+    "paper": ModelConfig(),
+    "tiny": ModelConfig(
+        image_size=(64, 208),
+        visual_width=0.125,
+        visual_dropout=0.0,
+        v_dim=64,
+        imu_channels=(16, 32, 64),
+        i_dim=32,
+        lstm_hidden=96,
+        lstm_layers=2,
+        lstm_dropout=0.0,
+        regressor_hidden=64,
+        policy_hidden=(64, 16),
+    ),
+}
+
+
+def preset_config(name: str) -> ModelConfig:
+    """A fresh copy of a preset; unknown names raise :class:`ModelError` listing the choices."""
+    if name not in MODEL_PRESETS:
+        raise ModelError(
+            f"unknown model preset {name!r}; choose one of {', '.join(sorted(MODEL_PRESETS))}"
+        )
+    return dataclasses.replace(MODEL_PRESETS[name])

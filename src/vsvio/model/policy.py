@@ -1,0 +1,93 @@
+"""The visual-modality selection policy and its Gumbel-Softmax straight-through sampler.
+
+Index convention (kept from the original code so that its checkpoints import unchanged):
+**logit index 0 = use the visual encoder**, index 1 = skip it. Everything outside this
+module sees decisions as ``1`` = vision used, ``0`` = skipped
+(``decision = onehot[..., VISION]``).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+#: Logit index meaning "run the visual encoder" (the original's convention).
+VISION = 0
+
+
+class Policy(nn.Module):
+    """3-layer MLP over ``[x_imu, h_prev]`` → 2 logits.
+
+    Layout ``net = Sequential(Linear, LeakyReLU, BN, Linear, LeakyReLU, BN, Linear)``,
+    indices 0/2/3/5/6 as in the original ``Policy_net.net``.
+
+    Args:
+        i_dim: inertial feature length.
+        hidden: LSTM hidden size (``h_prev`` is the last layer's hidden state).
+        widths: the two hidden widths (paper: 256, 32).
+    """
+
+    def __init__(self, i_dim: int, hidden: int, widths: tuple[int, int] = (256, 32)) -> None:
+        super().__init__()
+        w1, w2 = widths
+        self.net = nn.Sequential(
+            nn.Linear(i_dim + hidden, w1),
+            nn.LeakyReLU(0.1, inplace=True),
+            nn.BatchNorm1d(w1),
+            nn.Linear(w1, w2),
+            nn.LeakyReLU(0.1, inplace=True),
+            nn.BatchNorm1d(w2),
+            nn.Linear(w2, 2),
+        )
+
+    def forward(self, fi: torch.Tensor, h_prev: torch.Tensor) -> torch.Tensor:
+        """Logits for one step.
+
+        Args:
+            fi: ``(B, i_dim)`` inertial feature of the current gap.
+            h_prev: ``(B, hidden)`` previous last-layer LSTM hidden state; detached here so
+                the policy cannot steer the pose network's memory.
+
+        Returns:
+            ``(B, 2)`` logits, index :data:`VISION` = use vision.
+        """
+        x = torch.cat([fi, h_prev.detach()], dim=-1)
+        for layer in self.net:
+            if isinstance(layer, nn.BatchNorm1d) and self.training and x.shape[0] == 1:
+                # Batch statistics of one row are undefined; a single sequence in
+                # training mode (streaming fine-tuning) uses the running statistics.
+                x = F.batch_norm(
+                    x, layer.running_mean, layer.running_var, layer.weight, layer.bias,
+                    training=False, eps=layer.eps,
+                )  # fmt: skip
+            else:
+                x = layer(x)
+        return x
+
+
+def vision_probability(logits: torch.Tensor) -> torch.Tensor:
+    """``(B, 2)`` logits → ``(B,)`` probability of using vision."""
+    return torch.softmax(logits, dim=-1)[..., VISION]
+
+
+def gumbel_softmax_st(
+    logits: torch.Tensor, temperature: float, generator: torch.Generator | None = None
+) -> torch.Tensor:
+    """Straight-through Gumbel-Softmax: one-hot forward, soft gradient backward.
+
+    Written out rather than ``F.gumbel_softmax`` because that one cannot take a
+    ``torch.Generator``, and seeded runs must be reproducible.
+
+    Args:
+        logits: ``(B, 2)``.
+        temperature: Gumbel-Softmax temperature (> 0).
+        generator: random source (``None``: the global one).
+
+    Returns:
+        ``(B, 2)`` one-hot values carrying the gradient of the tempered softmax.
+    """
+    noise = torch.empty_like(logits).exponential_(generator=generator).log_().neg_()
+    soft = torch.softmax((logits + noise) / temperature, dim=-1)
+    hard = F.one_hot(soft.argmax(dim=-1), soft.shape[-1]).to(soft.dtype)
+    return hard - soft.detach() + soft

@@ -1,0 +1,250 @@
+"""Visual-modality selection strategies, parsed from strings such as ``regular:5``.
+
+=================  ======================================================================
+string             decision for step ``s`` (``s`` counts frame gaps from the sequence start)
+=================  ======================================================================
+``learned``        the policy: Gumbel-Softmax straight-through in training mode, a
+                   Bernoulli sample of its probability ``p`` otherwise
+``learned:THRESH`` the policy, deterministic: vision iff ``p >= THRESH``
+``full``           always vision
+``imu-only``       vision only at the first step
+``random:P``       vision with probability ``P``
+``regular:N``      vision at steps 0, N, 2N, …
+=================  ======================================================================
+
+Every strategy uses vision at step 0 (the LSTM has no memory yet). Decisions are float
+``{0, 1}`` tensors, ``1`` = the visual encoder runs. Random strategies draw from an explicit
+``torch.Generator`` so evaluation over seeds is reproducible; one draw of ``(B,)`` per step,
+so a batched forward and a streaming run with the same seed take the same decisions.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+
+from vsvio.errors import ModelError
+from vsvio.model.policy import VISION, gumbel_softmax_st, vision_probability
+
+
+@dataclass(frozen=True)
+class Selection(ABC):
+    """Base class: a rule mapping a step (and the policy's logits) to decisions."""
+
+    uses_policy: ClassVar[bool] = False
+
+    @property
+    @abstractmethod
+    def spec(self) -> str:
+        """The string this strategy parses from."""
+
+    def decide(
+        self,
+        step: int,
+        batch: int,
+        *,
+        logits: torch.Tensor | None = None,
+        training: bool = False,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Decisions for one step of ``batch`` sequences.
+
+        Args:
+            step: index of the frame gap since the start of the sequence.
+            batch: number of sequences ``B``.
+            logits: ``(B, 2)`` policy logits (learned strategies, ``step > 0`` only).
+            training: whether the model is in training mode.
+            temperature: Gumbel-Softmax temperature (learned, training mode).
+            generator: random source for sampling strategies.
+            device: where to put the outputs.
+
+        Returns:
+            ``decisions (B,)`` float in {0, 1} (differentiable under Gumbel) and
+            ``probs (B,)`` the probability of using vision.
+        """
+        if step == 0:
+            ones = torch.ones(batch, device=device)
+            return ones, ones
+        return self._decide(step, batch, logits, training, temperature, generator, device)
+
+    @abstractmethod
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        """:meth:`decide` for ``step > 0``."""
+
+    def schedule(
+        self,
+        start: int,
+        steps: int,
+        batch: int,
+        generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Decisions and probabilities ``(B, steps)`` for steps ``start … start+steps-1``.
+
+        Only for strategies that do not use the policy (they can decide ahead).
+        """
+        if self.uses_policy:
+            raise ModelError(f"selection {self.spec!r} depends on the LSTM state; no schedule")
+        pairs = [self.decide(start + t, batch, generator=generator, device=device) for t in
+                 range(steps)]  # fmt: skip
+        if not pairs:
+            empty = torch.zeros(batch, 0, device=device)
+            return empty, empty.clone()
+        return torch.stack([d for d, _ in pairs], 1), torch.stack([p for _, p in pairs], 1)
+
+
+@dataclass(frozen=True)
+class Full(Selection):
+    """Vision on every step."""
+
+    @property
+    def spec(self) -> str:
+        return "full"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        ones = torch.ones(batch, device=device)
+        return ones, ones
+
+
+@dataclass(frozen=True)
+class ImuOnly(Selection):
+    """Vision only at step 0."""
+
+    @property
+    def spec(self) -> str:
+        return "imu-only"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        zeros = torch.zeros(batch, device=device)
+        return zeros, zeros
+
+
+@dataclass(frozen=True)
+class Regular(Selection):
+    """Vision at steps 0, N, 2N, …"""
+
+    every: int
+
+    @property
+    def spec(self) -> str:
+        return f"regular:{self.every}"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        value = 1.0 if step % self.every == 0 else 0.0
+        full = torch.full((batch,), value, device=device)
+        return full, full.clone()
+
+
+@dataclass(frozen=True)
+class Random(Selection):
+    """Vision with probability P, independently per sequence and step."""
+
+    p: float
+
+    @property
+    def spec(self) -> str:
+        return f"random:{self.p:g}"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        draw = torch.rand(batch, generator=generator, device=device)
+        return (draw < self.p).float(), torch.full((batch,), self.p, device=device)
+
+
+@dataclass(frozen=True)
+class Learned(Selection):
+    """The policy network; ``threshold`` makes it deterministic (``p >= threshold``)."""
+
+    threshold: float | None = None
+    uses_policy: ClassVar[bool] = True
+
+    @property
+    def spec(self) -> str:
+        return "learned" if self.threshold is None else f"learned:{self.threshold:g}"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        if logits is None:
+            raise ModelError(f"selection {self.spec!r} needs the policy's logits after step 0")
+        probs = vision_probability(logits)
+        if self.threshold is not None:
+            return (probs >= self.threshold).to(probs.dtype), probs
+        if training:
+            return gumbel_softmax_st(logits, temperature, generator)[:, VISION], probs
+        return torch.bernoulli(probs, generator=generator), probs
+
+
+def _number(text: str, kind: type, spec: str) -> float | int:
+    try:
+        return kind(text)
+    except ValueError:
+        raise ModelError(f"selection {spec!r}: {text!r} is not a valid {kind.__name__}") from None
+
+
+def _learned(arg: str | None, spec: str) -> Selection:
+    if arg is None:
+        return Learned()
+    threshold = _number(arg, float, spec)
+    if not 0.0 <= threshold <= 1.0:
+        raise ModelError(f"selection {spec!r}: THRESH must be in [0, 1]")
+    return Learned(float(threshold))
+
+
+def _random(arg: str | None, spec: str) -> Selection:
+    if arg is None:
+        raise ModelError(f"selection {spec!r}: write random:P with P in [0, 1]")
+    p = _number(arg, float, spec)
+    if not 0.0 <= p <= 1.0:
+        raise ModelError(f"selection {spec!r}: P must be in [0, 1]")
+    return Random(float(p))
+
+
+def _regular(arg: str | None, spec: str) -> Selection:
+    if arg is None:
+        raise ModelError(f"selection {spec!r}: write regular:N with N >= 1")
+    n = _number(arg, int, spec)
+    if n < 1:
+        raise ModelError(f"selection {spec!r}: N must be >= 1")
+    return Regular(int(n))
+
+
+def _no_arg(factory: Callable[[], Selection]) -> Callable[[str | None, str], Selection]:
+    def parse(arg: str | None, spec: str) -> Selection:
+        if arg is not None:
+            raise ModelError(f"selection {spec!r} takes no ':' argument")
+        return factory()
+
+    return parse
+
+
+#: Registry: the name before ``:`` → (parser, usage shown in errors and ``--help``).
+SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
+    "learned": (_learned, "learned | learned:THRESH"),
+    "full": (_no_arg(Full), "full"),
+    "imu-only": (_no_arg(ImuOnly), "imu-only"),
+    "random": (_random, "random:P"),
+    "regular": (_regular, "regular:N"),
+}
+
+SELECTION_CHOICES = ", ".join(usage for _, usage in SELECTIONS.values())
+
+
+def parse_selection(spec: str | Selection) -> Selection:
+    """``"regular:5"`` → :class:`Regular` (a :class:`Selection` passes through).
+
+    Raises:
+        ModelError: unknown name or bad argument, with the list of choices.
+    """
+    if isinstance(spec, Selection):
+        return spec
+    if not isinstance(spec, str):
+        raise ModelError(f"selection must be a string, got {type(spec).__name__}")
+    name, sep, arg = spec.strip().partition(":")
+    if name not in SELECTIONS:
+        raise ModelError(f"unknown selection {spec!r}; choose one of {SELECTION_CHOICES}")
+    parser, _ = SELECTIONS[name]
+    return parser(arg if sep else None, spec)

@@ -1,0 +1,330 @@
+"""The adaptive VIO network: encoders, fusion, pose LSTM and policy, with real skipping.
+
+``forward`` reads like the paper's diagram: inertial features for every gap, a decision per
+gap (fixed schedule, or the policy over ``[x_imu, h_prev]``), visual features only where the
+decision is 1, fusion, a 2-layer LSTM and a pose MLP.
+
+When the encoder runs (the point of this module):
+
+* ``learned`` while training with gradients: on every gap, then multiplied by the
+  straight-through decision, because the policy's gradient flows through that product.
+* everything else (fixed strategies; ``learned`` under ``torch.no_grad()`` or in eval
+  mode): only on the (batch, step) pairs whose decision is 1, gathered into one batched
+  call (one per step for ``learned``, whose decision at ``t`` needs ``h_{t-1}``) and
+  scattered back; skipped gaps get a zero feature, identical to the masked computation.
+
+State-dict names map onto the original code by prefix only (see
+:mod:`vsvio.model.import_original`): ``Feature_net.conv*`` → ``visual_encoder.conv*``,
+``Feature_net.inertial_encoder`` → ``inertial_encoder``, ``Pose_net`` → ``pose_net``,
+``Policy_net`` → ``policy``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+from vsvio.errors import ModelError
+from vsvio.model.config import IMU_WINDOW, ModelConfig, preset_config
+from vsvio.model.fusion import build_fusion
+from vsvio.model.inertial import InertialEncoder
+from vsvio.model.policy import Policy
+from vsvio.model.selection import Selection, parse_selection
+from vsvio.model.visual import VisualEncoder
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class VIOState:
+    """What carries over between windows of one sequence.
+
+    Attributes:
+        h: ``(layers, B, hidden)`` LSTM hidden states.
+        c: ``(layers, B, hidden)`` LSTM cell states.
+        step: frame gaps already processed (selection schedules continue from it).
+    """
+
+    h: torch.Tensor
+    c: torch.Tensor
+    step: int
+
+    def detach(self) -> VIOState:
+        """The same state cut from the autograd graph (truncated BPTT)."""
+        return VIOState(self.h.detach(), self.c.detach(), self.step)
+
+
+@dataclass
+class VIOOutput:
+    """Result of :meth:`VIO.forward`.
+
+    Attributes:
+        poses: ``(B, T, 6)`` relative poses ``[rx, ry, rz (rad), tx, ty, tz (m)]``.
+        decisions: ``(B, T)`` float {0, 1}, 1 = vision used (straight-through under
+            ``learned`` in training).
+        probs: ``(B, T)`` probability of using vision (1/0 for fixed schedules, the
+            strategy's P for ``random:P``, 1 at the forced first step).
+        state: state to pass to the next window of the same sequences.
+    """
+
+    poses: torch.Tensor
+    decisions: torch.Tensor
+    probs: torch.Tensor
+    state: VIOState
+
+
+class PoseLSTM(nn.Module):
+    """Fused features → LSTM → MLP → relative pose (names as the original ``Pose_net``)."""
+
+    def __init__(
+        self, in_dim: int, hidden: int, layers: int, dropout: float, regressor_hidden: int
+    ) -> None:
+        super().__init__()
+        self.rnn = nn.LSTM(
+            in_dim, hidden, num_layers=layers, batch_first=True,
+            dropout=dropout if layers > 1 else 0.0,
+        )  # fmt: skip
+        self.dropout = nn.Dropout(dropout)
+        self.regressor = nn.Sequential(
+            nn.Linear(hidden, regressor_hidden), nn.LeakyReLU(0.1, inplace=True),
+            nn.Linear(regressor_hidden, 6),
+        )  # fmt: skip
+
+    def run(
+        self, fused: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor] | None
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """``(B, T, in_dim)`` → LSTM outputs ``(B, T, hidden)`` and the new ``(h, c)``."""
+        out, hc_new = self.rnn(fused, hc)
+        return out, hc_new
+
+    def regress(self, out: torch.Tensor) -> torch.Tensor:
+        """LSTM outputs ``(B, T, hidden)`` → poses ``(B, T, 6)``."""
+        return self.regressor(self.dropout(out))
+
+
+class VIO(nn.Module):
+    """The whole network. Build it with :func:`build_model`.
+
+    Attributes:
+        visual_encoder: the FlowNet-S encoder; hook it to count calls.
+        inertial_encoder, fusion, pose_net, policy: the other parts.
+        config: the :class:`ModelConfig` it was built from.
+        preset: the preset name it started from (overrides are in ``config``), or
+            ``"custom"``.
+    """
+
+    def __init__(self, config: ModelConfig, preset: str = "custom") -> None:
+        super().__init__()
+        self.config = config
+        self.preset = preset
+        self.visual_encoder = VisualEncoder(
+            config.image_size, config.visual_width, config.v_dim, config.visual_dropout
+        )
+        self.inertial_encoder = InertialEncoder(
+            config.imu_channels, config.i_dim, config.imu_dropout
+        )
+        self.fusion = build_fusion(config.fusion, config.v_dim, config.i_dim)
+        self.pose_net = PoseLSTM(
+            config.v_dim + config.i_dim, config.lstm_hidden, config.lstm_layers,
+            config.lstm_dropout, config.regressor_hidden,
+        )  # fmt: skip
+        self.policy = Policy(config.i_dim, config.lstm_hidden, config.policy_hidden)
+
+    # ----------------------------------------------------------------- building blocks
+
+    @staticmethod
+    def imu_windows(imu: torch.Tensor) -> torch.Tensor:
+        """``(B, 10T+1, 6)`` → ``(B, T, 11, 6)``; gap ``t`` owns ``imu[10t : 10t+11]``."""
+        return imu.unfold(1, IMU_WINDOW, IMU_WINDOW - 1).transpose(2, 3)
+
+    def encode_pairs(
+        self, first: torch.Tensor, second: torch.Tensor, decisions: torch.Tensor
+    ) -> torch.Tensor:
+        """Visual features where ``decisions`` is 1, zeros elsewhere.
+
+        Args:
+            first, second: ``(..., 3, h, w)`` the two frames of each gap.
+            decisions: ``(...)`` float {0, 1}.
+
+        Returns:
+            ``(..., v_dim)``; the encoder runs once, on the selected pairs only.
+        """
+        index = decisions.detach().nonzero(as_tuple=True)
+        out = first.new_zeros((*decisions.shape, self.config.v_dim))
+        if index[0].numel():
+            pairs = torch.cat([first[index], second[index]], dim=1)
+            out = out.index_put(index, self.visual_encoder(pairs).to(out.dtype))
+        return out
+
+    def decide(
+        self,
+        selection: Selection,
+        step: int,
+        fi: torch.Tensor,
+        hc: tuple[torch.Tensor, torch.Tensor] | None,
+        temperature: float,
+        generator: torch.Generator | None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Decisions ``(B,)`` and probabilities ``(B,)`` for one step, before any vision.
+
+        Args:
+            fi: ``(B, i_dim)`` inertial feature of this gap.
+            hc: LSTM state after the previous gap (``None`` before the first).
+        """
+        logits = None
+        if selection.uses_policy and step > 0:
+            if hc is None:
+                h_prev = fi.new_zeros(fi.shape[0], self.config.lstm_hidden)
+            else:
+                h_prev = hc[0][-1]  # last layer, as in the original
+            logits = self.policy(fi, h_prev)
+        return selection.decide(
+            step, fi.shape[0], logits=logits, training=self.training, temperature=temperature,
+            generator=generator, device=fi.device,
+        )  # fmt: skip
+
+    # ----------------------------------------------------------------------- forward
+
+    def forward(
+        self,
+        images: torch.Tensor,
+        imu: torch.Tensor,
+        selection: str | Selection = "full",
+        temperature: float = 1.0,
+        state: VIOState | None = None,
+        generator: torch.Generator | None = None,
+    ) -> VIOOutput:
+        """Relative poses for windows of ``T`` frame gaps.
+
+        Args:
+            images: ``(B, T+1, 3, h, w)`` float, normalised ``x/255 - 0.5``.
+            imu: ``(B, 10T+1, 6)`` float, ``ax ay az`` (m/s²), ``wx wy wz`` (rad/s).
+            selection: a selection string (see :mod:`vsvio.model.selection`) or object.
+            temperature: Gumbel-Softmax temperature (``learned`` in training mode).
+            state: the previous window's :attr:`VIOOutput.state` (``None``: a new sequence).
+            generator: random source for sampling strategies.
+
+        Returns:
+            :class:`VIOOutput`.
+        """
+        sel = parse_selection(selection)
+        batch, steps = self._check_inputs(images, imu)
+        start = 0 if state is None else state.step
+        hc = None if state is None else (state.h, state.c)
+        fi = self.inertial_encoder(self.imu_windows(imu))
+        first, second = images[:, :-1], images[:, 1:]
+
+        if not sel.uses_policy:
+            decisions, probs = sel.schedule(start, steps, batch, generator, images.device)
+            fused = self.fusion(self.encode_pairs(first, second, decisions), fi)
+            out, hc = self.pose_net.run(fused, hc)
+        else:
+            dense = self.training and torch.is_grad_enabled()
+            if dense:  # the straight-through gradient needs every feature
+                pairs = torch.cat([first, second], dim=2).flatten(0, 1)
+                fv_all = self.visual_encoder(pairs).view(batch, steps, -1)
+            outs, dec_list, prob_list = [], [], []
+            for t in range(steps):
+                d, p = self.decide(sel, start + t, fi[:, t], hc, temperature, generator)
+                if dense:
+                    fv = fv_all[:, t] * d[:, None]
+                else:
+                    fv = self.encode_pairs(first[:, t], second[:, t], d)
+                o, hc = self.pose_net.run(self.fusion(fv[:, None], fi[:, t : t + 1]), hc)
+                outs.append(o)
+                dec_list.append(d)
+                prob_list.append(p)
+            out = torch.cat(outs, dim=1)
+            decisions, probs = torch.stack(dec_list, 1), torch.stack(prob_list, 1)
+
+        poses = self.pose_net.regress(out)
+        return VIOOutput(poses, decisions, probs, VIOState(hc[0], hc[1], start + steps))
+
+    def step(
+        self,
+        first: torch.Tensor,
+        second: torch.Tensor,
+        imu_window: torch.Tensor,
+        selection: Selection,
+        state: VIOState | None = None,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, VIOState]:
+        """One frame gap: decide first, then run the encoder only if chosen.
+
+        Args:
+            first, second: ``(B, 3, h, w)`` normalised frames.
+            imu_window: ``(B, 11, 6)``.
+
+        Returns:
+            ``pose (B, 6)``, ``decision (B,)``, ``prob (B,)`` and the new state.
+        """
+        start = 0 if state is None else state.step
+        hc = None if state is None else (state.h, state.c)
+        fi = self.inertial_encoder(imu_window[:, None])[:, 0]
+        d, p = self.decide(selection, start, fi, hc, temperature, generator)
+        fv = self.encode_pairs(first, second, d)
+        out, hc = self.pose_net.run(self.fusion(fv[:, None], fi[:, None]), hc)
+        pose = self.pose_net.regress(out)[:, 0]
+        return pose, d, p, VIOState(hc[0], hc[1], start + 1)
+
+    def _check_inputs(self, images: torch.Tensor, imu: torch.Tensor) -> tuple[int, int]:
+        h, w = self.config.image_size
+        if images.ndim != 5 or tuple(images.shape[2:]) != (3, h, w) or images.shape[1] < 2:
+            raise ModelError(f"images must be (B, T+1, 3, {h}, {w}) with T >= 1, got "
+                             f"{tuple(images.shape)}")  # fmt: skip
+        batch, steps = images.shape[0], images.shape[1] - 1
+        if tuple(imu.shape) != (batch, 10 * steps + 1, 6):
+            raise ModelError(f"imu must be (B, 10T+1, 6) = ({batch}, {10 * steps + 1}, 6) for "
+                             f"{steps + 1} frames, got {tuple(imu.shape)}")  # fmt: skip
+        return batch, steps
+
+    # ------------------------------------------------------------------- accounting
+
+    def flops_per_step(self, used_visual: bool, policy: bool = True) -> dict[str, float]:
+        """FLOPs of one frame gap per part, and ``"total"`` (see :mod:`vsvio.model.flops`)."""
+        from vsvio.model.flops import flops_per_step
+
+        return flops_per_step(self.config, used_visual=used_visual, policy=policy)
+
+    def parameter_counts(self) -> dict[str, int]:
+        """Parameter count per part (the parts of :data:`vsvio.model.flops.PARTS`), and
+        ``"total"``."""
+        modules = {
+            "inertial_encoder": self.inertial_encoder,
+            "policy": self.policy,
+            "visual_encoder": self.visual_encoder,
+            "fusion": self.fusion,
+            "pose_lstm": self.pose_net.rnn,
+            "regressor": self.pose_net.regressor,
+        }
+        parts = {name: sum(p.numel() for p in m.parameters()) for name, m in modules.items()}
+        parts["total"] = sum(p.numel() for p in self.parameters())
+        return parts
+
+
+def build_model(
+    config: str | ModelConfig = "tiny", device: torch.device | str = "cpu", **overrides: Any
+) -> VIO:
+    """Build a :class:`VIO` from a preset name or a config, with keyword overrides.
+
+    Example: ``build_model("tiny", fusion="soft", v_dim=128)``.
+
+    Raises:
+        ModelError: unknown preset or override, or an invalid size.
+    """
+    if isinstance(config, str):
+        preset, base = config, preset_config(config)
+    else:
+        from vsvio.model.config import MODEL_PRESETS
+
+        base = config
+        preset = next((name for name, cfg in MODEL_PRESETS.items() if cfg == config), "custom")
+    cfg = base.replace(**overrides) if overrides else base
+    logger.debug("building VIO from %s: %s", preset, cfg)
+    with torch.device(device):
+        return VIO(cfg, preset=preset)
