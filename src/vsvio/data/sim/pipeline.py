@@ -1,0 +1,325 @@
+"""The simulator recipe: drive → world → IMU → frames → KITTI layout on disk."""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from contextlib import nullcontext
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
+from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
+from vsvio.data.sim.imu import ImuNoise, add_noise, imu_times, synthesize_imu
+from vsvio.data.sim.render import Renderer, RenderOptions
+from vsvio.data.sim.world import World, build_world
+from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
+from vsvio.errors import SimulationError, TrajectoryFormatError
+from vsvio.geometry import invert, path_length
+from vsvio.trajectory_io import read_kitti
+
+logger = logging.getLogger(__name__)
+
+SENSOR_NOISE = 2.0  # 8-bit digital numbers, Gaussian
+EXPOSURE_SPREAD = 0.12  # standard deviation of log exposure
+EXPOSURE_CORRELATION = 0.95  # per frame: exposure drifts over a few seconds
+CONFIG_VERSION = 1
+
+
+def simulate(
+    root: str | os.PathLike,
+    names: Sequence[str] = ("00",),
+    frames: int | None = 100,
+    resolution: tuple[int, int] = (64, 208),
+    seed: int = 0,
+    noise: bool = True,
+    depth: bool = False,
+    force: bool = False,
+    trajectory: str | os.PathLike | None = None,
+    imu: str | os.PathLike | None = None,
+    progress: bool = False,
+    imu_noise: ImuNoise | None = None,
+) -> list[Path]:
+    """Simulate sequences and write them under ``root`` in the KITTI odometry layout.
+
+    Args:
+        root: dataset root (``ROOT/sequences/NN``, ``ROOT/poses``, ``ROOT/imus``, ``sim.yaml``).
+        names: sequence names; sequence ``i`` draws its drive and world from ``(seed, i)``.
+        frames: frames per sequence (10 Hz). With ``trajectory``: the first ``frames`` poses,
+            or all of them when ``None``.
+        resolution: ``(H, W)`` pixels.
+        seed: the master seed; the same arguments give byte-identical files.
+        noise: IMU noise (white + bias walk), sensor noise and exposure drift; ``False``
+            gives exact images and IMU.
+        depth: also write ``depth_2`` (KITTI uint16 depth PNGs).
+        force: overwrite existing sequences of these names.
+        trajectory: a KITTI camera pose file to drive along instead of a random drive.
+        imu: a ``.mat`` file (``imu_data_interp``) used as is for every sequence; needs
+            ``trajectory``. Without it the IMU is synthesised from the trajectory.
+        progress: show a rich progress bar.
+        imu_noise: IMU noise parameters; OXTS-like defaults when ``None``.
+
+    Returns:
+        The sequence folders written, in the order of ``names``.
+
+    Raises:
+        SimulationError: bad arguments or files, or an existing sequence without ``force``.
+    """
+    root = Path(root)
+    names = _check_names(names)
+    height, width = _check_resolution(resolution)
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
+    if imu is not None and trajectory is None:
+        raise SimulationError(f"{imu}: an IMU file needs --trajectory (the poses it belongs to)")
+    given_poses = _load_trajectory(trajectory, frames) if trajectory is not None else None
+    if given_poses is None and (frames is None or int(frames) < 2):
+        raise SimulationError(f"frames must be at least 2, got {frames}")
+    n_frames = len(given_poses) if given_poses is not None else int(frames)
+    given_imu = _load_imu(imu, n_frames) if imu is not None else None
+    for name in names:
+        check_overwrite(root, name, force)
+    imu_noise = imu_noise or ImuNoise()
+    camera_matrix = intrinsics((height, width))
+    calib = calib_matrices(camera_matrix)
+    options = RenderOptions()
+
+    written: list[Path] = []
+    records: dict[str, dict] = {}
+    with _progress_bar(progress) as bar:
+        for index, name in enumerate(names):
+            rng = np.random.default_rng([int(seed), index])
+            if given_poses is None:
+                traj, _, ground = random_drive(n_frames, rng)
+                world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
+                poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
+            else:
+                traj, to_world, ground = trajectory_from_camera_poses(given_poses)
+                world_poses = to_world @ given_poses
+                poses = given_poses
+            world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)))
+            imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
+            renderer = Renderer(world, camera_matrix, (height, width), options)
+            images, depths = _render(
+                renderer, world_poses, noise, rng, bar, f"sequence {name}", with_depth=depth
+            )
+            times = np.arange(n_frames) / FRAME_RATE
+            written.append(
+                write_sequence(root, name, images, poses, imu_data, times, calib, depths, force)
+            )
+            records[name] = _record(name, index, n_frames, world, ground, poses, trajectory, imu)
+    _write_sim_yaml(
+        root,
+        records,
+        {
+            "seed": int(seed),
+            "resolution": [height, width],
+            "frame_rate_hz": FRAME_RATE,
+            "noise": bool(noise),
+            "depth": bool(depth),
+            "trajectory": None if trajectory is None else str(trajectory),
+            "imu": None if imu is None else str(imu),
+            "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
+            "sensor_noise_dn": SENSOR_NOISE if noise else 0.0,
+            "exposure_spread": EXPOSURE_SPREAD if noise else 0.0,
+            "render": {
+                "max_depth_m": options.max_depth,
+                "cull_radius_m": options.cull_radius,
+                "haze_distance_m": options.haze_distance,
+            },
+            "camera_matrix": camera_matrix.round(9).tolist(),
+            "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
+            "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
+        },
+    )
+    return written
+
+
+def _check_names(names: Sequence[str]) -> list[str]:
+    if isinstance(names, str):
+        names = [names]
+    names = [str(n) for n in names]
+    if not names:
+        raise SimulationError("no sequence names given")
+    if len(set(names)) != len(names):
+        raise SimulationError(f"duplicate sequence names in {names}")
+    for name in names:
+        if not name or "/" in name or "\\" in name or name.startswith(".") or name != name.strip():
+            raise SimulationError(f"bad sequence name {name!r}")
+    return names
+
+
+def _check_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
+    try:
+        height, width = (int(v) for v in resolution)
+    except (TypeError, ValueError):
+        raise SimulationError(f"resolution must be (height, width), got {resolution!r}") from None
+    if not (8 <= height <= 4096 and 8 <= width <= 4096):
+        raise SimulationError(f"resolution {height}x{width} is outside 8..4096 pixels per side")
+    return height, width
+
+
+def _load_trajectory(path: str | os.PathLike, frames: int | None) -> np.ndarray:
+    try:
+        poses = read_kitti(path)
+    except TrajectoryFormatError as exc:
+        raise SimulationError(str(exc)) from None
+    if frames is not None:
+        if int(frames) < 2:
+            raise SimulationError(f"frames must be at least 2, got {frames}")
+        if int(frames) > len(poses):
+            raise SimulationError(f"{path}: --frames {frames}, but the file has {len(poses)} poses")
+        poses = poses[: int(frames)]
+    if len(poses) < 2:
+        raise SimulationError(f"{path}: needs at least 2 poses, found {len(poses)}")
+    return poses
+
+
+def _load_imu(path: str | os.PathLike, frames: int) -> np.ndarray:
+    import scipy.io
+
+    path = Path(path)
+    try:
+        mat = scipy.io.loadmat(path)
+    except FileNotFoundError:
+        raise SimulationError(f"{path}: no such IMU file") from None
+    except Exception as exc:  # scipy raises several unrelated types for a bad file
+        raise SimulationError(f"{path}: not a readable MATLAB file ({exc})") from None
+    if "imu_data_interp" not in mat:
+        keys = sorted(k for k in mat if not k.startswith("__"))
+        raise SimulationError(f"{path}: no variable 'imu_data_interp' (found {keys})")
+    data = np.asarray(mat["imu_data_interp"], dtype=np.float64)
+    need = 10 * (frames - 1) + 1
+    if data.ndim != 2 or data.shape[1] != 6:
+        raise SimulationError(f"{path}: imu_data_interp must be (M, 6), got {data.shape}")
+    if len(data) < need:
+        raise SimulationError(
+            f"{path}: {len(data)} IMU samples, {frames} frames need {need} (10 per frame gap + 1)"
+        )
+    if not np.all(np.isfinite(data[:need])):
+        raise SimulationError(f"{path}: non-finite IMU samples")
+    return data[:need]
+
+
+def _route(traj: Trajectory) -> np.ndarray:
+    """``(n, 2)`` the car's path on the ground, every 0.1 s."""
+    t = np.arange(0.0, traj.duration + 1e-9, 0.1)
+    return traj.position(t)[:, :2]
+
+
+def _make_imu(
+    traj: Trajectory,
+    frames: int,
+    given: np.ndarray | None,
+    noise: bool,
+    params: ImuNoise,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    if given is not None:
+        return given
+    data = synthesize_imu(traj, imu_times(frames))
+    return add_noise(data, params, rng) if noise else data
+
+
+def _render(
+    renderer: Renderer,
+    poses: np.ndarray,
+    noise: bool,
+    rng: np.random.Generator,
+    bar: object | None,
+    label: str,
+    with_depth: bool,
+) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    images: list[np.ndarray] = []
+    depths: list[np.ndarray] = []
+    task = bar.add_task(label, total=len(poses)) if bar is not None else None
+    log_exposure = 0.0
+    for pose in poses:
+        if noise:
+            # AR(1) in log exposure: an auto-exposure that drifts but never jumps.
+            innovation = np.sqrt(1 - EXPOSURE_CORRELATION**2) * rng.standard_normal()
+            log_exposure = EXPOSURE_CORRELATION * log_exposure + EXPOSURE_SPREAD * innovation
+        rgb, z = renderer.render(
+            pose,
+            exposure=float(np.exp(log_exposure)),
+            noise_sigma=SENSOR_NOISE if noise else 0.0,
+            rng=rng,
+        )
+        images.append(rgb)
+        if with_depth:
+            depths.append(z)
+        if bar is not None:
+            bar.advance(task)
+    return images, (depths if with_depth else None)
+
+
+def _progress_bar(enabled: bool) -> object:
+    if not enabled:
+        return nullcontext(None)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=False,
+    )
+
+
+def _record(
+    name: str,
+    index: int,
+    frames: int,
+    world: World,
+    ground: object,
+    poses: np.ndarray,
+    trajectory: str | os.PathLike | None,
+    imu: str | os.PathLike | None,
+) -> dict:
+    return {
+        "index": index,
+        "frames": frames,
+        "distance_m": round(float(path_length(poses)[-1]), 3),
+        "world_seed": world.seed,
+        "world": world.describe(),
+        "ground": ground.describe(),
+        "source": "trajectory" if trajectory is not None else "random drive",
+        "imu_source": "file" if imu is not None else "synthesised",
+    }
+
+
+class _PlainDumper(yaml.SafeDumper):
+    """Writes repeated values out in full: ``sim.yaml`` is for people, not anchors."""
+
+    def ignore_aliases(self, data: object) -> bool:
+        return True
+
+
+def _write_sim_yaml(root: Path, records: dict[str, dict], params: dict) -> None:
+    """Write ``sim.yaml``; sequences written by earlier runs into the same root are kept."""
+    path = root / "sim.yaml"
+    sequences: dict[str, dict] = {}
+    if path.exists():
+        try:
+            old = yaml.safe_load(path.read_text()) or {}
+            sequences = dict(old.get("sequences", {}) or {})
+        except (yaml.YAMLError, AttributeError):
+            logger.warning("%s: unreadable, rewriting it", path)
+    for name, record in records.items():
+        sequences[name] = {**record, **params}
+    text = yaml.dump(
+        {"simulator": "vsvio", "version": CONFIG_VERSION, **params, "sequences": sequences},
+        Dumper=_PlainDumper,
+        sort_keys=False,
+    )
+    write_config(root, text)

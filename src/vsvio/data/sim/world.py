@@ -1,0 +1,334 @@
+"""A static procedural world built around a route: road, ground, buildings, poles, trees, cars.
+
+Everything is placed once from a seed, in world coordinates (z up). Structures keep clear of
+the road along the whole route (not only where they were placed), so a sharp turn never
+runs the road through a house. Objects are vertical boxes (yaw about z) and spheres (tree
+canopies), stored as flat arrays for vectorised ray casting.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from vsvio.data.sim.ground import Ground
+
+logger = logging.getLogger(__name__)
+
+ROAD_CENTRE_OFFSET = 1.75  # m to the left of the car's path: the car keeps to the right lane
+ROAD_HALF_WIDTH = 3.6  # m, two lanes; edge lines at ±3.5 m
+KERB = 5.8  # m from the centre line: asphalt (parking strip) ends, the pavement begins
+PAVEMENT_END = 8.5  # m from the centre line
+ROUTE_STEP = 0.5  # m between route samples
+
+
+class Kind(IntEnum):
+    """Material of an object; selects its texture in the renderer."""
+
+    BUILDING = 0
+    POLE = 1
+    TRUNK = 2
+    CAR = 3
+    CANOPY = 4
+
+
+@dataclass(frozen=True)
+class Road:
+    """The road centre line, sampled every :data:`ROUTE_STEP` metres.
+
+    Attributes:
+        points: ``(M, 2)`` centre-line points (m).
+        tangents: ``(M, 2)`` unit tangents.
+        arclength: ``(M,)`` distance along the centre line (m).
+        heights: ``(M,)`` ground height at each point (m).
+    """
+
+    points: np.ndarray
+    tangents: np.ndarray
+    arclength: np.ndarray
+    heights: np.ndarray
+
+    tree: cKDTree = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # Built once: every frame's ground pixels query it.
+        object.__setattr__(self, "tree", cKDTree(self.points))
+
+    def locate(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arc length, signed lateral offset (left positive) and distance to the centre line.
+
+        Args:
+            xy: ``(n, 2)`` world points (m).
+
+        Returns:
+            ``(s, lateral, distance)``, each ``(n,)`` in metres.
+        """
+        distance, index = self.tree.query(xy)
+        delta = xy - self.points[index]
+        tangent = self.tangents[index]
+        along = np.sum(delta * tangent, axis=1)
+        lateral = tangent[:, 0] * delta[:, 1] - tangent[:, 1] * delta[:, 0]
+        return self.arclength[index] + along, lateral, distance
+
+
+@dataclass(frozen=True)
+class World:
+    """The static scene.
+
+    Attributes:
+        ground: height field ``h(x, y)``.
+        road: the road centre line.
+        box_centre: ``(B, 2)`` footprint centres (m).
+        box_yaw: ``(B,)`` rotation of the box's local x axis about world z (rad).
+        box_half: ``(B, 2)`` footprint half sizes along local x, y (m).
+        box_z: ``(B, 2)`` bottom and top heights (m).
+        box_kind: ``(B,)`` :class:`Kind`.
+        box_colour: ``(B, 3)`` albedo in [0, 1].
+        sphere_centre: ``(S, 3)`` (m).
+        sphere_radius: ``(S,)`` (m).
+        sphere_colour: ``(S, 3)``.
+        sun: ``(3,)`` unit vector towards the sun.
+        seed: texture seed.
+    """
+
+    ground: Ground
+    road: Road
+    box_centre: np.ndarray
+    box_yaw: np.ndarray
+    box_half: np.ndarray
+    box_z: np.ndarray
+    box_kind: np.ndarray
+    box_colour: np.ndarray
+    sphere_centre: np.ndarray
+    sphere_radius: np.ndarray
+    sphere_colour: np.ndarray
+    sun: np.ndarray
+    seed: int
+
+    @property
+    def box_radius(self) -> np.ndarray:
+        """``(B,)`` radius of each box's bounding sphere (m)."""
+        height = self.box_z[:, 1] - self.box_z[:, 0]
+        return np.sqrt(np.sum(self.box_half**2, axis=1) + (0.5 * height) ** 2)
+
+    @property
+    def box_middle(self) -> np.ndarray:
+        """``(B, 3)`` centre of each box (m)."""
+        return np.column_stack([self.box_centre, self.box_z.mean(axis=1)])
+
+    def describe(self) -> dict:
+        """Counts for logging and ``sim.yaml``."""
+        kinds = {k.name.lower(): int(np.sum(self.box_kind == k)) for k in Kind if k != Kind.CANOPY}
+        return {"boxes": kinds, "canopies": int(len(self.sphere_radius))}
+
+
+def road_from_path(path_xy: np.ndarray, ground: Ground) -> Road:
+    """The road centre line beside a car path (``(n, 2)`` m), resampled every 0.5 m."""
+    path_xy = np.asarray(path_xy, dtype=np.float64)
+    steps = np.linalg.norm(np.diff(path_xy, axis=0), axis=1)
+    keep = np.concatenate([[True], steps > 1e-6])  # drop the standing still samples
+    path_xy = path_xy[keep]
+    if len(path_xy) < 2:
+        # A car that never moves still gets a road: a short stretch along its heading is
+        # unknown here, so lay it along world x.
+        path_xy = np.array([path_xy[0], path_xy[0] + [1.0, 0.0]])
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
+    # Extend the route 150 m at both ends so that the scene does not end in view.
+    head = (path_xy[1] - path_xy[0]) / max(length[1], 1e-9)
+    tail = (path_xy[-1] - path_xy[-2]) / max(length[-1] - length[-2], 1e-9)
+    s = np.arange(-150.0, length[-1] + 150.0 + ROUTE_STEP, ROUTE_STEP)
+    inside = np.stack([np.interp(s, length, path_xy[:, 0]), np.interp(s, length, path_xy[:, 1])], 1)
+    before = path_xy[0] + np.minimum(s, 0.0)[:, None] * head
+    after = path_xy[-1] + np.maximum(s - length[-1], 0.0)[:, None] * tail
+    points = np.where((s < 0)[:, None], before, np.where((s > length[-1])[:, None], after, inside))
+    tangents = np.gradient(points, axis=0)
+    tangents /= np.maximum(np.linalg.norm(tangents, axis=1, keepdims=True), 1e-12)
+    left = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    centre = points + ROAD_CENTRE_OFFSET * left
+    arclength = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centre, axis=0), axis=1))])
+    return Road(centre, tangents, arclength, ground.height(centre))
+
+
+def build_world(path_xy: np.ndarray, ground: Ground, seed: int) -> World:
+    """Place structures along both sides of the road around a car path.
+
+    Args:
+        path_xy: ``(n, 2)`` the car's path on the ground (m).
+        ground: the height field.
+        seed: placement and texture seed.
+    """
+    rng = np.random.default_rng([seed, 7])
+    road = road_from_path(path_xy, ground)
+    placer = _Placer(road, ground, rng)
+    for side in (-1.0, 1.0):
+        placer.buildings(side, near=PAVEMENT_END + 0.5, far_row=False)
+        placer.buildings(side, near=30.0, far_row=True)
+        placer.street_furniture(side)
+    placer.parked_cars()
+    world = placer.finish(seed)
+    logger.debug("built a world: %s", world.describe())
+    return world
+
+
+class _Placer:
+    """Collects objects while keeping each clear of the road everywhere."""
+
+    def __init__(self, road: Road, ground: Ground, rng: np.random.Generator) -> None:
+        self.road = road
+        self.ground = ground
+        self.rng = rng
+        self.boxes: list[tuple] = []
+        self.spheres: list[tuple] = []
+
+    def _frame(self, s: float) -> tuple[np.ndarray, np.ndarray, float]:
+        i = int(np.clip(np.searchsorted(self.road.arclength, s), 0, len(self.road.points) - 1))
+        tangent = self.road.tangents[i]
+        return self.road.points[i], tangent, float(np.arctan2(tangent[1], tangent[0]))
+
+    def _clear(self, centre: np.ndarray, yaw: float, half: np.ndarray, clearance: float) -> bool:
+        c, s = np.cos(yaw), np.sin(yaw)
+        axes = np.array([[c, s], [-s, c]])
+        grid = np.array([[i, j] for i in (-1.0, 0.0, 1.0) for j in (-1.0, 0.0, 1.0)])
+        corners = centre + (grid * half) @ axes
+        distance, _ = self.road.tree.query(corners)
+        return bool(np.all(distance >= clearance))
+
+    def add_box(
+        self,
+        centre: np.ndarray,
+        yaw: float,
+        half: np.ndarray,
+        height: float,
+        kind: Kind,
+        colour: np.ndarray,
+        clearance: float,
+        bottom: float = -1.0,
+    ) -> bool:
+        if not self._clear(centre, yaw, half, clearance):
+            return False
+        c, s = np.cos(yaw), np.sin(yaw)
+        corners = centre + np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * half @ np.array(
+            [[c, s], [-s, c]]
+        )
+        base = float(np.min(self.ground.height(corners)))
+        top = float(self.ground.height(centre[None])[0]) + height
+        self.boxes.append((centre, yaw, half, (base + bottom, top), int(kind), colour))
+        return True
+
+    def buildings(self, side: float, near: float, far_row: bool) -> None:
+        rng = self.rng
+        s = float(self.road.arclength[0])
+        end = float(self.road.arclength[-1])
+        while s < end:
+            length = rng.uniform(15.0, 45.0) if far_row else rng.uniform(8.0, 30.0)
+            gap = rng.uniform(5.0, 40.0) if far_row else rng.uniform(1.0, 10.0)
+            if not far_row and rng.random() < 0.15:
+                gap += rng.uniform(15.0, 40.0)  # an open lot
+            if rng.random() < (0.35 if far_row else 0.12):
+                s += length + gap
+                continue
+            depth = rng.uniform(10.0, 30.0) if far_row else rng.uniform(8.0, 20.0)
+            height = rng.uniform(8.0, 30.0) if far_row else rng.uniform(4.0, 22.0)
+            setback = rng.uniform(0.0, 50.0) if far_row else rng.uniform(0.0, 8.0)
+            point, tangent, yaw = self._frame(s + 0.5 * length)
+            left = np.array([-tangent[1], tangent[0]])
+            centre = point + side * (near + setback + 0.5 * depth) * left
+            tone = rng.uniform(0.35, 0.85)
+            tint = rng.uniform(-0.12, 0.12, 3) * np.array([1.0, 0.6, 1.0])
+            colour = np.clip(tone + tint, 0.05, 0.95)
+            self.add_box(
+                centre,
+                yaw,
+                np.array([0.5 * length, 0.5 * depth]),
+                height,
+                Kind.BUILDING,
+                colour,
+                clearance=PAVEMENT_END,
+            )
+            s += length + gap
+
+    def street_furniture(self, side: float) -> None:
+        rng = self.rng
+        end = float(self.road.arclength[-1])
+        s = float(self.road.arclength[0]) + rng.uniform(0.0, 20.0)
+        while s < end:  # lamp posts
+            point, tangent, yaw = self._frame(s)
+            left = np.array([-tangent[1], tangent[0]])
+            centre = point + side * (KERB + 0.5) * left
+            grey = np.full(3, rng.uniform(0.3, 0.6))
+            self.add_box(
+                centre, yaw, np.array([0.1, 0.1]), rng.uniform(5.0, 8.0), Kind.POLE, grey, KERB
+            )
+            s += rng.uniform(18.0, 40.0)
+        s = float(self.road.arclength[0]) + rng.uniform(0.0, 10.0)
+        while s < end:  # trees: a trunk and a canopy
+            if rng.random() < 0.6:
+                point, tangent, yaw = self._frame(s)
+                left = np.array([-tangent[1], tangent[0]])
+                centre = point + side * (KERB + 1.6) * left
+                trunk = rng.uniform(2.0, 3.5)
+                brown = np.array([0.35, 0.25, 0.15]) * rng.uniform(0.7, 1.2)
+                placed = self.add_box(
+                    centre, yaw, np.array([0.15, 0.15]), trunk, Kind.TRUNK, brown, KERB
+                )
+                radius = rng.uniform(1.2, 2.6)
+                if placed and self._clear(centre, yaw, np.full(2, radius * 0.7), KERB - 1.0):
+                    z = float(self.ground.height(centre[None])[0]) + trunk + 0.7 * radius
+                    green = np.array([0.2, 0.45, 0.15]) * rng.uniform(0.6, 1.3)
+                    self.spheres.append((np.array([*centre, z]), radius, np.clip(green, 0, 1)))
+            s += rng.uniform(7.0, 25.0)
+
+    def parked_cars(self) -> None:
+        rng = self.rng
+        end = float(self.road.arclength[-1])
+        s = float(self.road.arclength[0]) + rng.uniform(0.0, 15.0)
+        while s < end:
+            side = 1.0 if rng.random() < 0.5 else -1.0
+            point, tangent, yaw = self._frame(s)
+            left = np.array([-tangent[1], tangent[0]])
+            centre = point + side * (ROAD_HALF_WIDTH + 1.2) * left
+            colour = np.clip(rng.uniform(0.05, 0.9, 3), 0.0, 1.0)
+            self.add_box(
+                centre,
+                yaw,
+                np.array([rng.uniform(1.9, 2.4), 0.9]),
+                rng.uniform(1.4, 1.9),
+                Kind.CAR,
+                colour,
+                clearance=ROAD_HALF_WIDTH + 0.2,
+                bottom=-0.3,
+            )
+            s += rng.uniform(6.0, 30.0) if rng.random() < 0.7 else rng.uniform(30.0, 90.0)
+
+    def finish(self, seed: int) -> World:
+        rng = self.rng
+        azimuth = rng.uniform(0.0, 2.0 * np.pi)
+        elevation = rng.uniform(np.radians(30.0), np.radians(60.0))
+        sun = np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        )
+        boxes = self.boxes
+        spheres = self.spheres
+        return World(
+            ground=self.ground,
+            road=self.road,
+            box_centre=np.array([b[0] for b in boxes]).reshape(-1, 2),
+            box_yaw=np.array([b[1] for b in boxes], dtype=np.float64),
+            box_half=np.array([b[2] for b in boxes]).reshape(-1, 2),
+            box_z=np.array([b[3] for b in boxes], dtype=np.float64).reshape(-1, 2),
+            box_kind=np.array([b[4] for b in boxes], dtype=np.int64),
+            box_colour=np.array([b[5] for b in boxes]).reshape(-1, 3),
+            sphere_centre=np.array([p[0] for p in spheres]).reshape(-1, 3),
+            sphere_radius=np.array([p[1] for p in spheres], dtype=np.float64),
+            sphere_colour=np.array([p[2] for p in spheres]).reshape(-1, 3),
+            sun=sun,
+            seed=int(seed),
+        )
