@@ -16,6 +16,20 @@ from vsvio.errors import DataError
 logger = logging.getLogger(__name__)
 
 
+def window_slices(
+    seq: Sequence, rel_poses: np.ndarray, start: int, gaps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The IMU and relative GT of the window of ``gaps`` frame gaps starting at frame ``start``.
+
+    This is the one place that pairs IMU samples with frames: sample ``10k`` is frame ``k``.
+
+    Returns:
+        ``(imu (10·gaps+1, 6), rel_poses (gaps, 6))`` views.
+    """
+    imu = seq.imu[IMU_PER_FRAME * start : IMU_PER_FRAME * (start + gaps) + 1]
+    return imu, rel_poses[start : start + gaps]
+
+
 def rotation_magnitudes(rel_poses: np.ndarray, starts: np.ndarray, gaps: int) -> np.ndarray:
     """Mean rotation angle (degrees) per frame gap of each window.
 
@@ -157,8 +171,7 @@ class WindowDataset(torch.utils.data.Dataset):
         gaps = self.window - 1
         seq = self.sequences[s]
         images = self._images(s, start)
-        imu = seq.imu[IMU_PER_FRAME * start : IMU_PER_FRAME * (start + gaps) + 1]
-        poses = self._rel[s][start : start + gaps]
+        imu, poses = window_slices(seq, self._rel[s], start, gaps)
         if self.augment is not None:
             rng = np.random.default_rng([self.seed, self.epoch, i])
             images, imu, poses = self.augment(images, imu, poses, rng)
