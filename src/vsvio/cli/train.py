@@ -1,1 +1,133 @@
-"""vsvio train commands (being written)."""
+"""``vsvio train`` and ``vsvio config show``: run a training recipe, print a resolved config."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import app, console, err_console, parse_list
+
+config_app = typer.Typer(help="Run configs: presets and --set overrides.", no_args_is_help=True)
+app.add_typer(config_app, name="config")
+
+
+def _cli_overrides(
+    data: Path | None,
+    train_seqs: str | None,
+    val_seqs: str | None,
+    baseline: str | None,
+    device: str | None,
+) -> list[str]:
+    """The dedicated options as ``--set`` items (JSON values are valid YAML, quoted safely)."""
+    items = []
+    if data is not None:
+        items.append(f"data.root={json.dumps(str(data))}")
+    if train_seqs is not None:
+        items.append(f"data.train_sequences={json.dumps(parse_list(train_seqs))}")
+    if val_seqs is not None:
+        items.append(f"data.val_sequences={json.dumps(parse_list(val_seqs))}")
+    if baseline is not None:
+        items.append(f"train.selection_override={json.dumps(baseline)}")
+    if device is not None:
+        items.append(f"train.device={json.dumps(device)}")
+    return items
+
+
+def _setup_logging(verbose: bool) -> None:
+    from rich.logging import RichHandler
+
+    # Under torchrun every rank would print the same lines; only rank 0 talks.
+    rank = int(os.environ.get("RANK", "0"))
+    level = logging.DEBUG if verbose else (logging.INFO if rank == 0 else logging.WARNING)
+    package_logger = logging.getLogger("vsvio")
+    package_logger.setLevel(level)
+    if not any(isinstance(h, RichHandler) for h in package_logger.handlers):
+        handler = RichHandler(console=err_console, show_path=False, markup=False)
+        handler.setLevel(level)
+        package_logger.addHandler(handler)
+
+
+@app.command()
+def train(
+    preset: str = typer.Option("tiny", "--preset", help="Run preset (paper, tiny) or a YAML file."),
+    data: Path | None = typer.Option(None, "--data", help="Dataset root (sets data.root)."),
+    train_seqs: str | None = typer.Option(None, "--train-seqs", help="Training sequences, 00,01"),
+    val_seqs: str | None = typer.Option(None, "--val-seqs", help="Validation sequences, 02"),
+    out: Path | None = typer.Option(None, "--out", help="New run folder (must be empty)."),
+    sets: list[str] = typer.Option([], "--set", help="Override a config key: a.b=c (repeat)."),
+    baseline: str | None = typer.Option(
+        None,
+        "--baseline",
+        help="Train a fixed-selection baseline (full, random:P, regular:N) in every stage; "
+        "sets train.selection_override.",
+    ),
+    device: str | None = typer.Option(None, "--device", help="cpu, cuda (sets train.device)."),
+    resume: Path | None = typer.Option(
+        None, "--resume", help="Continue the run in this folder exactly, from its last.pt."
+    ),
+    init_from: Path | None = typer.Option(
+        None,
+        "--init-from",
+        help="Start from another run's end-of-epoch checkpoint, e.g. RUN/warmup.pt.",
+    ),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Debug logging."),
+) -> None:
+    """Train a model: the paper's three-stage recipe (or a baseline) as a declared config.
+
+    Multi-GPU / multi-node: [bold]torchrun --nproc_per_node=N -m vsvio train …[/]
+    """
+    from vsvio.config import load_config, load_run_config
+    from vsvio.errors import ConfigError
+    from vsvio.train import train as run_training
+    from vsvio.train.trainer import CONFIG_FILE
+
+    _setup_logging(verbose)
+    overrides = _cli_overrides(data, train_seqs, val_seqs, baseline, device)
+    if resume is not None:
+        if out is not None and out.resolve() != resume.resolve():
+            raise ConfigError(f"--resume {resume} and --out {out} name different run folders")
+        if overrides or sets or init_from is not None or preset != "tiny":
+            raise ConfigError(
+                f"--resume {resume} continues the run as saved in {resume / CONFIG_FILE}; "
+                "drop --preset/--set/--data/--train-seqs/--val-seqs/--baseline/--init-from"
+            )
+        cfg = load_run_config(resume / CONFIG_FILE)
+        run_dir = resume
+    else:
+        if out is None:
+            raise ConfigError("give --out RUN_DIR for a new run (or --resume RUN_DIR)")
+        cfg = load_config(preset, [*overrides, *sets])
+        run_dir = out
+    result = run_training(
+        cfg, run_dir, resume=resume is not None, init_from=init_from, progress=progress
+    )
+    if int(os.environ.get("RANK", "0")) != 0:
+        return
+    state = result.state
+    if result.interrupted:
+        err_console.print(
+            f"interrupted at epoch {state.epoch + 1}; continue with: "
+            f"vsvio train --resume {run_dir}",
+            highlight=False,
+        )
+        raise typer.Exit(130)
+    best = ""
+    if state.best_value is not None:
+        best = f"; best val {state.best_metric} {state.best_value:.4g} (epoch {state.best_epoch})"
+    console.print(f"trained {state.epoch} epochs → {run_dir / 'last.pt'}{best}", highlight=False)
+
+
+@config_app.command("show")
+def config_show(
+    preset: str = typer.Argument(..., help="Run preset (paper, tiny) or a YAML file."),
+    sets: list[str] = typer.Option([], "--set", help="Override a config key: a.b=c (repeat)."),
+) -> None:
+    """Print the resolved run config as YAML."""
+    from vsvio.config import load_config, to_yaml
+
+    typer.echo(to_yaml(load_config(preset, sets)), nl=False)

@@ -1,0 +1,376 @@
+"""The run config: model + data + training, as structured OmegaConf dataclasses.
+
+Defaults live in code (the dataclasses below). A preset YAML in ``vsvio/presets/`` overrides
+them, and ``--set a.b=c`` overrides the preset. Everything is validated in one place,
+:func:`validate`, and the resolved config is written as ``config.yaml`` into every run folder.
+
+The ``model`` section is the model helper's :class:`vsvio.model.config.ModelConfig`: its
+defaults come from the model preset named by ``model_preset`` and the preset YAML's ``model``
+keys override single fields.
+
+Baselines are configs, not code: ``train.selection_override`` (``full``, ``random:P``,
+``regular:N``) replaces every stage's selection and freezes the policy, while the optimiser,
+epochs and learning-rate schedule stay those of the adaptive run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from vsvio.errors import ConfigError
+
+
+class AmpMode(str, enum.Enum):
+    """Mixed precision. ``auto``: bf16 on CPU where supported, fp16 on CUDA."""
+
+    off = "off"
+    auto = "auto"
+    bf16 = "bf16"
+    fp16 = "fp16"
+
+
+@dataclass
+class StageConfig:
+    """One training stage: ``epochs`` at a constant ``lr`` with one selection strategy."""
+
+    name: str = "stage"
+    epochs: int = 1
+    lr: float = 1e-4
+    selection: str = "learned"
+    policy_trainable: bool = True
+
+
+@dataclass
+class DataConfig:
+    """Where the training windows come from."""
+
+    dataset: str = "kitti"
+    root: str | None = None
+    train_sequences: list[str] = field(default_factory=list)
+    val_sequences: list[str] = field(default_factory=list)
+    window: int = 11  # frames per training window (window - 1 relative poses)
+    stride: int = 10  # frames between window starts
+    cache_dir: str | None = None  # pre-resized uint8 frame cache; None = decode PNGs
+    augment: bool = False
+    sample_weights: bool = False  # WindowDataset.sample_weights(): rotation-balanced draws
+    workers: int = 0
+
+
+@dataclass
+class OptimizerConfig:
+    """Adam."""
+
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+    weight_decay: float = 0.0
+
+
+@dataclass
+class LossConfig:
+    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``."""
+
+    angle_weight: float = 100.0
+    usage_weight: float = 3e-5  # the paper's λ
+
+
+@dataclass
+class TemperatureConfig:
+    """Gumbel temperature ``initial·exp(-decay·(epoch - warmup_epochs))``.
+
+    ``warmup_epochs`` is the number of epochs before the first stage whose selection is
+    ``learned``; before it the temperature stays at ``initial``.
+    """
+
+    initial: float = 5.0
+    decay: float = 0.05
+
+
+@dataclass
+class TrainConfig:
+    """The loop, its stages and everything the trainer needs to reproduce a run."""
+
+    stages: list[StageConfig] = field(default_factory=lambda: [StageConfig()])
+    batch_size: int = 16
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
+    selection_override: str | None = None  # baseline: this selection in every stage
+    grad_clip: float | None = None  # max global L2 norm of the gradients
+    amp: AmpMode = AmpMode.off
+    compile: bool = False
+    seed: int = 0
+    deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
+    device: str = "cpu"
+    flownet: str | None = None  # FlowNet-S checkpoint for the visual encoder
+    max_steps_per_epoch: int | None = None  # cap (smoke runs, benchmarks)
+    val_every: int = 1  # validate every k epochs (and after the last one)
+    val_selection: str | None = None  # None: the stage's own selection
+    val_seed: int = 0
+    log_every: int = 10  # TensorBoard scalars every k steps
+
+
+@dataclass
+class RunConfig:
+    """Everything one training run needs; saved as ``config.yaml`` in the run folder."""
+
+    preset: str = "tiny"
+    model_preset: str = "tiny"
+    model: Any = None  # a ModelConfig structured config, filled by :func:`load_config`
+    data: DataConfig = field(default_factory=DataConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+# ---------------------------------------------------------------------------------------
+# presets and overrides
+
+
+def preset_names() -> list[str]:
+    """Names of the run presets shipped in ``vsvio/presets/``."""
+    folder = resources.files("vsvio") / "presets"
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _preset_text(name: str) -> tuple[str, str]:
+    """(source name, YAML text) of a shipped preset or of a YAML file path."""
+    path = Path(name)
+    if name.endswith((".yaml", ".yml")) and path.exists():
+        return str(path), path.read_text(encoding="utf-8")
+    if name not in preset_names():
+        raise ConfigError(
+            f"unknown preset {name!r}; choose one of {', '.join(preset_names())} "
+            "or give a path to a YAML file"
+        )
+    source = resources.files("vsvio") / "presets" / f"{name}.yaml"
+    return f"presets/{name}.yaml", source.read_text(encoding="utf-8")
+
+
+def _model_config(model_preset: str, source: str) -> DictConfig:
+    """The structured ModelConfig of a model preset (defaults of the ``model`` section)."""
+    from vsvio.errors import ModelError
+    from vsvio.model.config import preset_config
+
+    try:
+        base = preset_config(model_preset)
+    except ModelError as exc:
+        raise ConfigError(f"{source}: model_preset: {exc}") from exc
+    return OmegaConf.structured(base)
+
+
+def _omegaconf_message(exc: OmegaConfBaseException) -> str:
+    """The first line of an OmegaConf error, which names the key and the problem."""
+    return str(exc).strip().splitlines()[0]
+
+
+def _merge_section(target: DictConfig, data: Any, source: str, prefix: str = "") -> None:
+    try:
+        target.merge_with(data)
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"{source}: {prefix}{_omegaconf_message(exc)}") from exc
+
+
+def _resolve_stage_key(cfg: DictConfig, key: str) -> str:
+    """``train.stages.joint.epochs`` → ``train.stages.1.epochs`` (stages addressed by name)."""
+    parts = key.split(".")
+    if len(parts) >= 3 and parts[0] == "train" and parts[1] == "stages" and not parts[2].isdigit():
+        names = [stage.name for stage in cfg.train.stages]
+        if parts[2] not in names:
+            raise ConfigError(f"--set {key}: no stage named {parts[2]!r} (stages: {names})")
+        parts[2] = str(names.index(parts[2]))
+    return ".".join(parts)
+
+
+def apply_overrides(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+    """Apply ``a.b=c`` overrides (values parsed as YAML) in place and return ``cfg``.
+
+    Raises:
+        ConfigError: a malformed item, an unknown key or a value of the wrong type.
+    """
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. train.batch_size=8")
+        try:
+            value = yaml.safe_load(text) if text.strip() else None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--set {item!r}: value is not valid YAML ({exc})") from exc
+        key = _resolve_stage_key(cfg, key)
+        if OmegaConf.select(cfg, key, default="__missing__") == "__missing__":
+            raise ConfigError(f"--set {item!r}: unknown config key {key!r}")
+        if key.split(".")[0] in ("preset", "model_preset"):
+            raise ConfigError(f"--set {item!r}: {key} names the preset; choose it with --preset")
+        try:
+            OmegaConf.update(cfg, key, value, merge=False)
+        except OmegaConfBaseException as exc:
+            raise ConfigError(f"--set {item!r}: {_omegaconf_message(exc)}") from exc
+    return cfg
+
+
+def load_config(preset: str = "tiny", overrides: list[str] | None = None) -> DictConfig:
+    """Resolve a preset (name or YAML path) plus ``--set`` overrides into a validated config.
+
+    Returns:
+        A structured (type-checked, closed) :class:`RunConfig` ``DictConfig``.
+
+    Raises:
+        ConfigError: unknown preset or key, wrong type, invalid value.
+    """
+    source, text = _preset_text(preset)
+    try:
+        raw = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: a preset must be a YAML mapping")
+    return config_from_dict(raw, source, overrides or [], default_preset=Path(preset).stem)
+
+
+def config_from_dict(
+    raw: dict, source: str, overrides: list[str] | None = None, default_preset: str = "custom"
+) -> DictConfig:
+    """Build a validated config from a plain dict (a preset or a saved ``config.yaml``)."""
+    raw = dict(raw)
+    cfg = OmegaConf.structured(RunConfig)
+    cfg.preset = str(raw.pop("preset", default_preset))
+    cfg.model_preset = str(raw.pop("model_preset", cfg.preset))
+    cfg.model = _model_config(cfg.model_preset, source)
+    model_keys = raw.pop("model", None) or {}
+    if not isinstance(model_keys, dict):
+        raise ConfigError(f"{source}: 'model' must be a mapping of ModelConfig fields")
+    _merge_section(cfg.model, model_keys, source, "model: ")
+    _merge_section(cfg, raw, source)
+    apply_overrides(cfg, overrides or [])
+    validate(cfg, f"{source} with --set" if overrides else source)
+    return cfg
+
+
+def load_run_config(path: Path) -> DictConfig:
+    """Read a run folder's ``config.yaml`` back (used by ``--resume``)."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the run config ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: a run config must be a YAML mapping")
+    return config_from_dict(raw, str(path))
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    """The resolved config as YAML (what ``config.yaml`` holds)."""
+    return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def to_dict(cfg: DictConfig) -> dict:
+    """The config as plain Python containers (enums as their values) for checkpoints."""
+    return _plain(OmegaConf.to_container(cfg, resolve=True, enum_to_str=True))
+
+
+def _plain(value: Any) -> Any:
+    # weights_only checkpoints accept lists but not tuples of arbitrary depth reliably
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, ListConfig)):
+        return [_plain(v) for v in value]
+    if isinstance(value, enum.Enum):
+        return value.value
+    return value
+
+
+def model_config(cfg: DictConfig, source: str = "config") -> Any:
+    """The ``model`` section as a :class:`vsvio.model.config.ModelConfig` instance."""
+    from vsvio.errors import ModelError
+
+    try:
+        obj = OmegaConf.to_object(cfg.model)
+    except (ModelError, OmegaConfBaseException) as exc:  # __post_init__ validates sizes
+        raise ConfigError(f"{source}: {exc}") from exc
+    if not dataclasses.is_dataclass(obj):
+        raise ConfigError(f"{source}: the model section did not resolve to a ModelConfig")
+    return obj
+
+
+# ---------------------------------------------------------------------------------------
+# validation: every rule in one place
+
+
+def _check_selection(text: str, where: str, source: str) -> None:
+    from vsvio.model import parse_selection
+
+    try:
+        parse_selection(text)
+    except Exception as exc:  # ModelError from the selection registry
+        raise ConfigError(f"{source}: {where}: {exc}") from exc
+
+
+def validate(cfg: DictConfig, source: str = "config") -> None:
+    """Check the values that types alone cannot (ranges, names, selection strings).
+
+    Raises:
+        ConfigError: naming ``source`` and the offending key.
+    """
+    train, data = cfg.train, cfg.data
+    model_config(cfg, source)
+
+    def bad(key: str, problem: str) -> ConfigError:
+        return ConfigError(f"{source}: {key}: {problem}")
+
+    if not train.stages:
+        raise bad("train.stages", "needs at least one stage")
+    names = [stage.name for stage in train.stages]
+    if len(set(names)) != len(names):
+        raise bad("train.stages", f"stage names must be unique, got {names}")
+    for i, stage in enumerate(train.stages):
+        key = f"train.stages.{i} ({stage.name})"
+        if not stage.name or not stage.name.replace("-", "").replace("_", "").isalnum():
+            raise bad(key, f"name {stage.name!r} must be letters, digits, '-' or '_'")
+        if stage.epochs < 0:
+            raise bad(key, f"epochs must be ≥ 0, got {stage.epochs}")
+        if not stage.lr > 0:
+            raise bad(key, f"lr must be > 0, got {stage.lr}")
+        _check_selection(stage.selection, f"{key}.selection", source)
+    if sum(stage.epochs for stage in train.stages) < 1:
+        raise bad("train.stages", "the stages must add up to at least one epoch")
+    if train.selection_override is not None:
+        _check_selection(train.selection_override, "train.selection_override", source)
+        if train.selection_override.startswith("learned"):
+            raise bad("train.selection_override", "a baseline override must be a fixed strategy")
+    if train.val_selection is not None:
+        _check_selection(train.val_selection, "train.val_selection", source)
+    if train.batch_size < 1:
+        raise bad("train.batch_size", f"must be ≥ 1, got {train.batch_size}")
+    beta1, beta2 = train.optimizer.betas
+    if not (0 <= beta1 < 1 and 0 <= beta2 < 1):
+        raise bad("train.optimizer.betas", f"must lie in [0, 1), got {list(train.optimizer.betas)}")
+    if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
+        raise bad("train.loss", "weights must be ≥ 0")
+    if not train.temperature.initial > 0 or train.temperature.decay < 0:
+        raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
+    if train.grad_clip is not None and not train.grad_clip > 0:
+        raise bad("train.grad_clip", f"must be > 0 or null, got {train.grad_clip}")
+    if train.max_steps_per_epoch is not None and train.max_steps_per_epoch < 1:
+        raise bad("train.max_steps_per_epoch", "must be ≥ 1 or null")
+    if train.val_every < 1:
+        raise bad("train.val_every", f"must be ≥ 1, got {train.val_every}")
+    if train.log_every < 1:
+        raise bad("train.log_every", f"must be ≥ 1, got {train.log_every}")
+    if not (train.device == "cpu" or train.device.startswith(("cuda", "mps"))):
+        raise bad("train.device", f"expected cpu, cuda or cuda:N, got {train.device!r}")
+    if data.window < 2:
+        raise bad("data.window", f"a window needs at least 2 frames, got {data.window}")
+    if data.stride < 1:
+        raise bad("data.stride", f"must be ≥ 1, got {data.stride}")
+    if data.workers < 0:
+        raise bad("data.workers", f"must be ≥ 0, got {data.workers}")
+    from vsvio.data.registry import DATASETS
+
+    if data.dataset not in DATASETS:
+        raise bad("data.dataset", f"unknown dataset {data.dataset!r}; choose {sorted(DATASETS)}")

@@ -1,0 +1,23 @@
+# The paper's three-stage structure at CPU size: a small model at a small input size and a
+# few epochs per stage, so that it trains on two CPU cores in minutes (simulated data).
+preset: tiny
+model_preset: tiny
+data:
+  dataset: kitti
+  train_sequences: ["00", "01"]
+  val_sequences: ["02"]
+  window: 11
+  stride: 5
+train:
+  stages:
+    - {name: warmup, epochs: 4, lr: 1.0e-3, selection: "random:0.5", policy_trainable: false}
+    - {name: joint, epochs: 3, lr: 3.0e-4, selection: learned, policy_trainable: true}
+    - {name: finetune, epochs: 1, lr: 1.0e-5, selection: learned, policy_trainable: true}
+  batch_size: 8
+  optimizer: {betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 0.0}
+  loss: {angle_weight: 100.0, usage_weight: 1.0e-3}
+  temperature: {initial: 5.0, decay: 0.05}
+  grad_clip: 5.0
+  amp: "off"
+  seed: 0
+  val_every: 1

@@ -1,0 +1,161 @@
+"""What a run reports: TensorBoard scalars, a text log, a rich progress bar.
+
+Only rank 0 builds a :class:`RunLog` that writes anything; the other ranks get a silent one,
+so the trainer calls the same methods on every rank.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+TEXT_LOG = "train.log"
+TENSORBOARD_DIR = "tensorboard"
+
+
+class RunLog:
+    """TensorBoard scalars and the run folder's text log (``train.log``).
+
+    The text log is appended line by line as the run goes (a log, unlike results, is meant
+    to be read while it grows, so it is the one file not written atomically).
+
+    Args:
+        run_dir: the run folder; ``None`` or ``enabled=False`` writes nothing.
+        enabled: rank 0.
+    """
+
+    def __init__(self, run_dir: Path | None, enabled: bool = True) -> None:
+        self.enabled = enabled and run_dir is not None
+        self._writer: Any = None
+        self._handler: logging.Handler | None = None
+        if not self.enabled:
+            return
+        assert run_dir is not None
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self._handler = logging.FileHandler(run_dir / TEXT_LOG, encoding="utf-8")
+        self._handler.setFormatter(
+            logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s")
+        )
+        self._handler.setLevel(logging.INFO)
+        package_logger = logging.getLogger("vsvio")
+        package_logger.addHandler(self._handler)
+        if package_logger.getEffectiveLevel() > logging.INFO:
+            package_logger.setLevel(logging.INFO)
+        from torch.utils.tensorboard import SummaryWriter
+
+        self._writer = SummaryWriter(log_dir=str(run_dir / TENSORBOARD_DIR))
+
+    def scalars(self, values: dict[str, float | None], step: int) -> None:
+        """Write ``{tag: value}`` at ``step``; ``None`` values are skipped."""
+        if self._writer is None:
+            return
+        for tag, value in values.items():
+            if value is not None:
+                self._writer.add_scalar(tag, float(value), step)
+
+    def flush(self) -> None:
+        """Push buffered scalars and log lines to disk (before a checkpoint)."""
+        if self._writer is not None:
+            self._writer.flush()
+        if self._handler is not None:
+            self._handler.flush()
+
+    def close(self) -> None:
+        """Close the TensorBoard writer and detach the text log."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._handler is not None:
+            logging.getLogger("vsvio").removeHandler(self._handler)
+            self._handler.close()
+            self._handler = None
+
+    def __enter__(self) -> RunLog:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class EpochProgress:
+    """A rich progress bar over one epoch's steps, with ETA and the running loss.
+
+    A no-op when ``enabled`` is false (other ranks, tests, non-interactive runs).
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._progress: Any = None
+        self._task: Any = None
+
+    def start(self, description: str, total: int, completed: int = 0) -> None:
+        """Show a bar for ``total`` steps, ``completed`` of them done already (resume)."""
+        if not self.enabled:
+            return
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self._progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            TextColumn("loss {task.fields[loss]}"),
+            console=Console(stderr=True),
+            transient=True,
+        )
+        self._progress.start()
+        self._task = self._progress.add_task(
+            description, total=total, completed=completed, loss="…"
+        )
+
+    def advance(self, running_loss: float) -> None:
+        """One step done; show the running mean loss."""
+        if self._progress is not None:
+            self._progress.update(self._task, advance=1, loss=f"{running_loss:.4g}")
+
+    def stop(self) -> None:
+        """Remove the bar."""
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+
+
+class Meter:
+    """Running sums of the per-step loss parts, weighted by the windows in each step."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.count = 0
+        self.steps = 0
+        self.started = time.perf_counter()
+
+    def add(self, values: dict[str, float], windows: int) -> None:
+        """Add one step's values (means over its ``windows``)."""
+        for key, value in values.items():
+            self.sums[key] = self.sums.get(key, 0.0) + value * windows
+        self.count += windows
+        self.steps += 1
+
+    def mean(self, key: str) -> float:
+        """The running mean of ``key`` (NaN before the first step)."""
+        return self.sums.get(key, float("nan")) / self.count if self.count else float("nan")
