@@ -323,8 +323,9 @@ def plot_decisions(
         ax.set_ylabel("use vision")
         caption = labels[i] if labels is not None and i < len(labels) else ""
         usage = 100.0 * d.mean() if d.size else float("nan")
+        caption = f" · {caption}" if caption else ""
         ax.set_title(
-            f"frames {start}–{stop}{' · ' + caption if caption else ''} · usage {usage:.0f} %",
+            f"frame gaps {start}–{stop - 1}{caption} · usage {usage:.0f} %",
             fontsize=9,
             loc="left",
         )

@@ -150,9 +150,11 @@ def _cell(method: Mapping, metric: str, sequence: str | None = None) -> str:
     return fmt(stats.get("mean"), stats.get("std"), metric)
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
+def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> str:
+    """A GitHub Markdown table; the first ``text_columns`` are left-aligned, numbers right."""
     lines = ["| " + " | ".join(header) + " |"]
-    lines.append("|" + "|".join(["---"] + ["--:"] * (len(header) - 1)) + "|")
+    align = [":--"] * text_columns + ["--:"] * (len(header) - text_columns)
+    lines.append("|" + "|".join(align) + "|")
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines)
 
@@ -176,7 +178,7 @@ def table1_markdown(results: Mapping) -> str:
             [name, f"`{m['selection']}`", str(len(m.get("seeds", [])))]
             + [_cell(m, k) for k in ("t_rmse", "r_rmse", "ate", "usage", "gflops", "ms_per_frame")]
         )
-    return _table(header, rows)
+    return _table(header, rows, text_columns=2)
 
 
 def table2_markdown(results: Mapping) -> str:
@@ -227,7 +229,7 @@ def table3_markdown(results: Mapping) -> str | None:
                 [target, strategy, f"`{m['selection']}`"]
                 + [_cell(m, k) for k in ("usage", "t_rel", "r_rel", "t_rmse", "r_rmse", "gflops")]
             )
-    return _table(header, rows)
+    return _table(header, rows, text_columns=3)
 
 
 def _plot_lines(plots: Mapping) -> list[str]:

@@ -1,1 +1,110 @@
-"""vsvio evaluate commands (being written)."""
+"""``vsvio run`` (one streaming run) and ``vsvio evaluate`` (methods × sequences × seeds)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import app, console, err_console, parse_list
+
+_SELECTION_HELP = "learned | learned:THRESH | full | imu-only | random:P | regular:N"
+
+
+@app.command()
+def run(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
+    data: Path = typer.Option(..., "--data", help="Dataset root."),
+    dataset: str = typer.Option("kitti", "--dataset", help="Dataset format: kitti or euroc."),
+    sequence: str = typer.Option(..., "--sequence", help="Sequence name, e.g. 05."),
+    selection: str = typer.Option("learned", "--selection", help=_SELECTION_HELP),
+    seed: int = typer.Option(0, "--seed", help="Seed of the selection's random source."),
+    out: Path = typer.Option(..., "--out", help="Output folder."),
+    device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
+) -> None:
+    """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv and,
+    with ground truth, NN_metrics.json."""
+    from vsvio.cli.metrics import metrics_table
+    from vsvio.errors import EvaluationError
+    from vsvio.evaluate import (
+        gflops_per_frame,
+        load_dataset,
+        normalize_methods,
+        run_sequence,
+        write_run_files,
+    )
+    from vsvio.model.checkpoint import load_checkpoint
+
+    normalize_methods({"run": (checkpoint, selection)})  # checks file and selection
+    data_set = load_dataset(dataset, data, [sequence])
+    seq = data_set.sequences[sequence]
+    if not seq.has_images:
+        raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
+    model, _ = load_checkpoint(checkpoint, device=device)
+    result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True)
+    paths = write_run_files(result, out)
+    gflops = gflops_per_frame(model, result.decisions, selection)
+    if result.metrics is not None:
+        console.print(metrics_table(result.metrics, title=f"sequence {sequence} · {selection}"))
+    console.print(
+        f"usage {result.usage:.1f} % · {gflops:.3f} GFLOPs/frame · "
+        f"{result.ms_per_frame:.2f} ms/frame",
+        highlight=False,
+    )
+    for path in paths.values():
+        err_console.print(f"wrote {path}", highlight=False)
+
+
+@app.command()
+def evaluate(
+    data: Path = typer.Option(..., "--data", help="Dataset root."),
+    dataset: str = typer.Option("kitti", "--dataset", help="Dataset format: kitti or euroc."),
+    sequences: str = typer.Option(..., "--sequences", help="Comma-separated, e.g. 05,07,10."),
+    method: list[str] = typer.Option(
+        ...,
+        "--method",
+        help="NAME=CKPT[:SELECTION], repeatable; selection defaults to learned.",
+    ),
+    seeds: int = typer.Option(10, "--seeds", help="Number of seeds (0 … N-1)."),
+    out: Path = typer.Option(..., "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
+    matched: bool = typer.Option(
+        True, "--matched/--no-matched", help="Add random/regular at each learned usage."
+    ),
+    plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures."),
+    device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
+) -> None:
+    """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
+    from vsvio.errors import EvaluationError
+    from vsvio.evaluate import evaluate_methods, load_dataset, normalize_methods
+    from vsvio.report import fmt, summary
+
+    if seeds < 1:
+        raise EvaluationError(f"--seeds {seeds}: need at least one seed")
+    names = parse_list(sequences) or []
+    if not names:
+        raise EvaluationError("--sequences: give at least one sequence name")
+    spec = normalize_methods(method)
+    data_set = load_dataset(dataset, data, names)
+    results = evaluate_methods(
+        spec, data_set, names, seeds, out, device=device, progress=not as_json,
+        matched=matched, plots=plots,
+    )  # fmt: skip
+    if as_json:
+        typer.echo(json.dumps(summary(results), indent=2))
+        return
+    from rich.table import Table
+
+    table = Table(title=f"{dataset} {', '.join(names)} · {seeds} seed(s)")
+    for column in ("method", "selection", "t_rel %", "r_rel °/100m", "t_rmse m", "r_rmse °",
+                   "usage %", "GFLOPs", "ms/frame"):  # fmt: skip
+        table.add_column(column, justify="left" if column in ("method", "selection") else "right")
+    for name, m in results["methods"].items():
+        cells = [
+            fmt(m["mean"][k], m["std"][k], k)
+            for k in ("t_rel", "r_rel", "t_rmse", "r_rmse", "usage", "gflops", "ms_per_frame")
+        ]
+        table.add_row(name, m["selection"], *cells)
+    console.print(table)
+    err_console.print(f"wrote {Path(out) / 'report.md'}", highlight=False)

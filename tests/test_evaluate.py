@@ -1,0 +1,356 @@
+"""Tests for vsvio.evaluate and the ``vsvio run`` / ``vsvio evaluate`` commands.
+
+The fixtures write a small KITTI-layout dataset (moving random texture, a curved drive with
+matching gyro) and train a tiny model for a few optimiser steps, so every number in the
+report comes from a real streaming run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from vsvio.cli import main
+from vsvio.errors import EvaluationError
+from vsvio.evaluate import (
+    choose_segments,
+    evaluate_methods,
+    gap_angular_velocity,
+    gap_speed,
+    gflops_per_frame,
+    is_deterministic,
+    load_dataset,
+    normalize_methods,
+    parse_method,
+    run_sequence,
+)
+from vsvio.geometry import accumulate
+
+FRAMES = {"00": 90, "01": 30}
+SIZE = (64, 208)  # the tiny preset's input size, so resizing is the identity
+
+
+def _drive(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Camera poses (x right, y down, z forward), IMU and times of a curving 10 Hz drive."""
+    dt = 0.1
+    speed = 13.0 + 2.0 * np.sin(np.arange(n) / 15.0)  # m/s, inside the paper's speed bins
+    yaw_rate = 0.35 * np.sin(np.arange(n) / 9.0)  # rad/s, spans the angular bins
+    yaw = np.concatenate([[0.0], np.cumsum(yaw_rate[:-1] * dt)])
+    poses = np.repeat(np.eye(4)[None], n, axis=0)
+    for k in range(n):
+        c, s = np.cos(yaw[k]), np.sin(yaw[k])
+        poses[k, :3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]  # about the camera's y axis
+    step = (speed[:-1] * dt)[:, None] * np.stack([np.sin(yaw[:-1]), 0 * yaw[:-1],
+                                                  np.cos(yaw[:-1])], 1)  # fmt: skip
+    poses[1:, :3, 3] = np.cumsum(step, axis=0)
+    samples = 10 * (n - 1) + 1
+    imu = np.zeros((samples, 6))
+    imu[:, 2] = 9.81
+    imu[:, 0] = rng.normal(0, 0.1, samples)
+    imu[:, 5] = np.interp(np.arange(samples) / 10.0, np.arange(n), yaw_rate)
+    return poses, imu, np.arange(n) * dt
+
+
+def _images(n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    texture = rng.integers(0, 256, (SIZE[0], SIZE[1] + 3 * n, 3), dtype=np.uint8)
+    return [texture[:, 3 * k : 3 * k + SIZE[1]].copy() for k in range(n)]
+
+
+@pytest.fixture(scope="module")
+def kitti_root(tmp_path_factory) -> Path:
+    from vsvio.data.sim.writer import write_sequence
+
+    root = tmp_path_factory.mktemp("kitti")
+    rng = np.random.default_rng(0)
+    calib = {f"P{i}": np.hstack([np.eye(3), np.zeros((3, 1))]) for i in range(4)}
+    calib["Tr"] = np.hstack([np.eye(3), np.zeros((3, 1))])
+    for name, n in FRAMES.items():
+        poses, imu, times = _drive(n, rng)
+        write_sequence(root, name, _images(n, rng), poses, imu, times, calib)
+    return root
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory, kitti_root) -> Path:
+    """A tiny model trained for a few steps on sequence 00 with a plain Adam loop."""
+    from vsvio.data.preprocess import normalize, resize_uint8
+    from vsvio.model import build_model, save_checkpoint
+
+    torch.manual_seed(0)
+    model = build_model("tiny")
+    sequence = load_dataset("kitti", kitti_root, ["00"]).sequences["00"]
+    frames = torch.stack([normalize(resize_uint8(sequence.load_image(i), SIZE)) for i in range(11)])
+    images = frames[None]
+    imu = torch.as_tensor(sequence.imu[:101], dtype=torch.float32)[None]
+    target = torch.as_tensor(sequence.relative_poses()[:10], dtype=torch.float32)[None]
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
+    model.train()
+    losses = []
+    for _ in range(4):
+        out = model(images, imu, selection="learned")
+        loss = 100 * torch.mean((out.poses[..., :3] - target[..., :3]) ** 2) + torch.mean(
+            (out.poses[..., 3:] - target[..., 3:]) ** 2
+        )
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        losses.append(loss.item())
+    assert losses[-1] < losses[0]
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_checkpoint(path, model.eval(), meta={"steps": 4})
+    return path
+
+
+@pytest.fixture(scope="module")
+def evaluation(tmp_path_factory, kitti_root, checkpoint):
+    """``vsvio evaluate --json`` with the four methods of the issue, two seeds."""
+    out = tmp_path_factory.mktemp("eval")
+    argv = ["evaluate", "--data", str(kitti_root), "--sequences", "00,01", "--seeds", "2",
+            "--out", str(out), "--json"]  # fmt: skip
+    for name, sel in (("learned", "learned"), ("full", "full"), ("random", "random:0.3"),
+                      ("imu", "imu-only")):  # fmt: skip
+        argv += ["--method", f"{name}={checkpoint}:{sel}"]
+    return out, argv
+
+
+def _run_cli(argv, capsys) -> tuple[int, str, str]:
+    code = main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture(scope="module")
+def evaluated(evaluation):
+    out, argv = evaluation
+    from contextlib import redirect_stdout
+    from io import StringIO
+
+    buf = StringIO()
+    with redirect_stdout(buf):
+        code = main(argv)
+    assert code == 0
+    return out, json.loads(buf.getvalue())
+
+
+# --- methods -------------------------------------------------------------------------
+
+
+def test_parse_method_splits_the_selection_off_where_it_parses():
+    assert parse_method("a=x.pt") == ("a", Path("x.pt"), "learned")
+    assert parse_method("a=x.pt:full") == ("a", Path("x.pt"), "full")
+    assert parse_method("a = x.pt:learned:0.5") == ("a", Path("x.pt"), "learned:0.5")
+    assert parse_method("b=C:/runs/x.pt:regular:5") == ("b", Path("C:/runs/x.pt"), "regular:5")
+    assert parse_method("c=weird:name.pt") == ("c", Path("weird:name.pt"), "learned")
+    for bad in ("no-equals", "=x.pt", "a=", "a=:full"):
+        with pytest.raises(EvaluationError):
+            parse_method(bad)
+
+
+def test_normalize_methods_checks_files_and_selections(tmp_path):
+    ckpt = tmp_path / "m.pt"
+    ckpt.write_bytes(b"x")
+    out = normalize_methods([f"a={ckpt}", ("b", ckpt, "random:0.5")])
+    assert out == {"a": (ckpt, "learned"), "b": (ckpt, "random:0.5")}
+    assert normalize_methods({"c": ckpt}) == {"c": (ckpt, "learned")}
+    with pytest.raises(EvaluationError, match="does not exist"):
+        normalize_methods([f"a={tmp_path / 'missing.pt'}"])
+    with pytest.raises(EvaluationError, match="unknown selection"):
+        normalize_methods({"a": (ckpt, "sometimes")})
+    with pytest.raises(EvaluationError, match="twice"):
+        normalize_methods([f"a={ckpt}", f"a={ckpt}:full"])
+    with pytest.raises(EvaluationError, match="no methods"):
+        normalize_methods([])
+
+
+def test_deterministic_selections():
+    assert all(map(is_deterministic, ["full", "imu-only", "regular:3", "learned:0.5"]))
+    assert not any(map(is_deterministic, ["learned", "random:0.3"]))
+
+
+def test_gap_quantities_and_segments():
+    imu = np.zeros((21, 6))
+    imu[:11, 5] = 0.3
+    imu[10:, 4] = -0.4
+    # Sample 10 belongs to both gaps; its norm is 0.5.
+    assert np.allclose(gap_angular_velocity(imu), [3.5 / 11, 4.5 / 11])
+    poses = np.repeat(np.eye(4)[None], 3, axis=0)
+    poses[:, 2, 3] = [0.0, 1.0, 3.0]
+    assert np.allclose(gap_speed(poses, np.array([0.0, 0.1, 0.2])), [10.0, 20.0])
+    omega = np.zeros(400)
+    omega[250:300] = 1.0
+    segments = choose_segments(omega, 100)
+    (turn, caption) = next(s for s in segments if s[1] == "sharpest turn")
+    assert turn[0] <= 250 and turn[1] >= 300
+    straight = next(s for s, c in segments if c == "straightest")
+    assert abs(straight[0] - turn[0]) >= 100
+    assert choose_segments(omega[:150], 100) == [((0, 150), "whole sequence")]
+
+
+# --- streaming runs ------------------------------------------------------------------
+
+
+def test_run_sequence_full_and_imu_only(kitti_root, checkpoint):
+    from vsvio.model import load_checkpoint
+
+    model, _ = load_checkpoint(checkpoint)
+    model.train()  # training validation hands over a model in training mode
+    sequence = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
+    n = len(sequence)
+    full = run_sequence(model, sequence, "full")
+    assert model.training  # restored for the trainer
+    assert full.rel_poses.shape == (n - 1, 6) and full.poses.shape == (n, 4, 4)
+    assert full.decisions.tolist() == [1] * (n - 1) and full.usage == 100.0
+    assert np.allclose(full.poses, accumulate(full.rel_poses, sequence.poses[0]), atol=1e-9)
+    assert full.metrics is not None and full.metrics["t_rmse"] > 0
+    assert full.ms_per_frame > 0
+    imu_only = run_sequence(model, sequence, "imu-only")
+    assert imu_only.decisions.tolist() == [1] + [0] * (n - 2)
+    assert np.all(np.isnan(imu_only.probs))
+    learned = run_sequence(model, sequence, "learned", seed=3)
+    assert np.all((learned.probs[1:] >= 0) & (learned.probs[1:] <= 1))
+    again = run_sequence(model, sequence, "learned", seed=3)
+    assert np.array_equal(learned.decisions, again.decisions)  # seeded
+    assert gflops_per_frame(model, full.decisions, "full") > gflops_per_frame(
+        model, imu_only.decisions, "imu-only"
+    )
+
+
+# --- end to end ----------------------------------------------------------------------
+
+METHOD_NAMES = ("learned", "full", "random", "imu")
+
+
+def test_evaluate_json_shape_and_files(evaluated):
+    out, printed = evaluated
+    assert set(printed["methods"]) == {*METHOD_NAMES, "learned@random", "learned@regular"}
+    for method in printed["methods"].values():
+        assert set(method["mean"]) == {"t_rel", "r_rel", "t_rmse", "r_rmse", "ate", "usage",
+                                       "gflops", "ms_per_frame"}  # fmt: skip
+        assert set(method["sequences"]) == {"00", "01"}
+        assert set(method["sequences"]["00"]["usage"]) >= {"mean", "std"}
+    for name in ("results.json", "results.csv", "runs.csv", "report.md"):
+        assert (out / name).stat().st_size > 0
+    report = (out / "report.md").read_text()
+    pngs = sorted((out / "plots").glob("*.png"))
+    kinds = {p.name.split("_")[0] for p in pngs}
+    assert kinds == {"trajectory", "speed", "usage", "decisions"}
+    for png in pngs:
+        assert png.stat().st_size > 5000
+        assert f"(plots/{png.name})" in report
+    assert "## Table 3" in report and "| learned | random |" in report
+
+
+def _decisions(path: Path) -> np.ndarray:
+    with open(path) as handle:
+        return np.array([int(row["used_visual"]) for row in csv.DictReader(handle)])
+
+
+def test_report_numbers_are_consistent(evaluated, checkpoint):
+    from vsvio.model import load_checkpoint
+    from vsvio.model.flops import gflops_per_frame as model_gflops
+
+    out, printed = evaluated
+    results = json.loads((out / "results.json").read_text())
+    model, _ = load_checkpoint(checkpoint)
+    for name, method in results["methods"].items():
+        deterministic = method["deterministic"]
+        assert len(method["seeds"]) == (1 if deterministic else 2)
+        for row in method["runs"]:
+            path = out / "runs" / name / f"seed{row['seed']}" / f"{row['sequence']}_decisions.csv"
+            decisions = _decisions(path)
+            assert row["usage"] == pytest.approx(100.0 * decisions.mean())
+            policy = method["selection"].startswith("learned")
+            expected = model_gflops(model.config, decisions.mean(), policy=policy)
+            assert row["gflops"] == pytest.approx(expected)
+        if deterministic:
+            assert method["std"]["usage"] == 0.0
+    full = printed["methods"]["full"]
+    assert full["mean"]["usage"] == 100.0
+    imu = printed["methods"]["imu"]
+    assert imu["sequences"]["01"]["usage"]["mean"] == pytest.approx(100.0 / (FRAMES["01"] - 1))
+    # GFLOPs are linear in usage: the encoder's cost times the usage difference.
+    encoder = model_gflops(model.config, 1.0, False) - model_gflops(model.config, 0.0, False)
+    gap = full["mean"]["gflops"] - imu["mean"]["gflops"]
+    assert gap == pytest.approx(encoder * (100.0 - imu["mean"]["usage"]) / 100.0)
+    matched = results["methods"]["learned@random"]
+    assert matched["matched_to"]["method"] == "learned"
+    p = float(matched["selection"].split(":")[1])
+    assert p == pytest.approx(results["methods"]["learned"]["mean"]["usage"] / 100.0, abs=1e-4)
+
+
+def test_metrics_recomputed_from_pred_files_match(evaluated, kitti_root, capsys):
+    out, printed = evaluated
+    results = json.loads((out / "results.json").read_text())
+    row = next(r for r in results["methods"]["random"]["runs"] if r["sequence"] == "00")
+    pred = out / "runs" / "random" / f"seed{row['seed']}" / "00_pred.txt"
+    code, stdout, _ = _run_cli(["metrics", str(kitti_root / "poses" / "00.txt"), str(pred),
+                                "--json"], capsys)  # fmt: skip
+    assert code == 0
+    again = json.loads(stdout)
+    assert again["segments"] > 0  # the 00 drive is longer than 100 m
+    for key, ours in (("t_rel", "t_rel"), ("r_rel", "r_rel"), ("t_rmse", "t_rmse"),
+                      ("r_rmse", "r_rmse"), ("ate_rmse", "ate")):  # fmt: skip
+        assert again[key] == pytest.approx(row[ours], rel=1e-5, abs=1e-7)
+    per_seq = printed["methods"]["full"]["sequences"]["00"]["t_rel"]
+    full_metrics = json.loads((out / "runs" / "full" / "seed0" / "00_metrics.json").read_text())
+    assert per_seq["mean"] == pytest.approx(full_metrics["t_rel"]) and per_seq["std"] == 0.0
+
+
+def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
+    argv = ["run", "--checkpoint", str(checkpoint), "--data", str(kitti_root), "--sequence",
+            "01", "--selection", "regular:3", "--out", str(tmp_path)]  # fmt: skip
+    code, stdout, _ = _run_cli(argv, capsys)
+    assert code == 0 and "usage" in stdout
+    decisions = _decisions(tmp_path / "01_decisions.csv")
+    assert decisions.tolist() == [1 if k % 3 == 0 else 0 for k in range(FRAMES["01"] - 1)]
+    for name in ("01_pred.txt", "01_pred.tum", "01_metrics.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    tum = np.loadtxt(tmp_path / "01_pred.tum")
+    assert tum.shape == (FRAMES["01"], 8)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"--method": "oops"}, "NAME=CHECKPOINT"),
+        ({"--method": "a=/nonexistent/x.pt"}, "does not exist"),
+        ({"--sequences": "00,42"}, "42"),
+        ({"--method": "a=CKPT:sometimes"}, "does not exist"),
+    ],
+)
+def test_cli_evaluate_errors_are_one_line_exit_2(
+    change, message, kitti_root, checkpoint, tmp_path, capsys
+):
+    options = {"--data": str(kitti_root), "--sequences": "00", "--method": f"a={checkpoint}",
+               "--out": str(tmp_path)}  # fmt: skip
+    options.update({k: v.replace("CKPT", str(checkpoint)) for k, v in change.items()})
+    argv = ["evaluate"] + [x for kv in options.items() for x in kv]
+    code, _, err = _run_cli(argv, capsys)
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tmp_path):
+    from vsvio.data.euroc import write_euroc
+
+    source = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
+    write_euroc(tmp_path / "euroc" / "SIM01", source, grey=False)
+    dataset = load_dataset("euroc", tmp_path / "euroc", ["SIM01"])
+    assert dataset.sequences["SIM01"].poses is not None
+    results = evaluate_methods(
+        {"full": (checkpoint, "full"), "every2": (checkpoint, "regular:2")},
+        dataset, ["SIM01"], 3, tmp_path / "out", matched=False,
+    )  # fmt: skip
+    full = results["methods"]["full"]
+    assert full["seeds"] == [0] and full["mean"]["usage"] == 100.0
+    assert results["methods"]["every2"]["mean"]["usage"] == pytest.approx(
+        100.0 * np.mean([k % 2 == 0 for k in range(len(source) - 1)])
+    )
+    assert full["mean"]["t_rmse"] is not None and full["mean"]["ate"] is not None
+    assert (tmp_path / "out" / "plots" / "trajectory_SIM01.png").stat().st_size > 5000
+    assert "usage_heatmap" not in results["plots"]  # no method with varying decisions
