@@ -207,9 +207,15 @@ def drive_dirs(raw_root: Path, drive: str) -> tuple[Path, Path]:
 
 
 def build_sequence_imu(
-    raw_root: str | os.PathLike, sequence: str, out_dir: str | os.PathLike
+    raw_root: str | os.PathLike,
+    sequence: str,
+    out_dir: str | os.PathLike,
+    drives: dict[str, tuple[str, int, int]] = ODOMETRY_DRIVES,
 ) -> ImuReport:
     """Build ``out_dir/NN.mat`` for one odometry sequence from KITTI raw.
+
+    ``drives`` maps sequence names to ``(raw drive, first raw frame, last raw frame)``; the
+    default is the devkit's table (pass another one for a custom split).
 
     Raises:
         DataError: unknown sequence, a drive missing from ``raw_root``, too few image
@@ -218,12 +224,11 @@ def build_sequence_imu(
     from vsvio.data.kitti import write_imu_mat
 
     raw_root = Path(raw_root)
-    if sequence not in ODOMETRY_DRIVES:
+    if sequence not in drives:
         raise DataError(
-            f"no KITTI raw drive for odometry sequence {sequence!r} "
-            f"(known: {', '.join(ODOMETRY_DRIVES)})"
+            f"no KITTI raw drive for odometry sequence {sequence!r} (known: {', '.join(drives)})"
         )
-    drive, first, last = ODOMETRY_DRIVES[sequence]
+    drive, first, last = drives[sequence]
     extract_dir, sync_dir = drive_dirs(raw_root, drive)
     if not extract_dir.is_dir():
         note = " (not in the public raw release)" if sequence == "03" else ""
@@ -272,6 +277,7 @@ def build_kitti_imu(
     raw_root: str | os.PathLike,
     out_dir: str | os.PathLike,
     sequences: list[str] | None = None,
+    drives: dict[str, tuple[str, int, int]] = ODOMETRY_DRIVES,
 ) -> list[ImuReport]:
     """Build ``imus/NN.mat`` for several sequences.
 
@@ -280,6 +286,7 @@ def build_kitti_imu(
         out_dir: output folder, usually ``ROOT/imus``.
         sequences: odometry sequences; when ``None``, every sequence whose raw drive is
             present under ``raw_root``.
+        drives: sequence → ``(drive, first frame, last frame)``; the devkit table by default.
 
     Returns:
         One :class:`ImuReport` per sequence.
@@ -289,10 +296,8 @@ def build_kitti_imu(
         raise DataError(f"{raw_root}: KITTI raw folder does not exist")
     if sequences is None:
         sequences = [
-            s
-            for s, (drive, _, _) in ODOMETRY_DRIVES.items()
-            if drive_dirs(raw_root, drive)[0].is_dir()
+            s for s, (drive, _, _) in drives.items() if drive_dirs(raw_root, drive)[0].is_dir()
         ]
         if not sequences:
             raise DataError(f"{raw_root}: none of the odometry drives' *_extract folders is there")
-    return [build_sequence_imu(raw_root, s, out_dir) for s in sequences]
+    return [build_sequence_imu(raw_root, s, out_dir, drives) for s in sequences]

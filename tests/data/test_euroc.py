@@ -1,0 +1,104 @@
+"""EuRoC ASL format: the real micro slice loads; write_euroc → EuRoC round-trips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from vsvio.data.euroc import EuRoC, frame_grid_ns, write_euroc
+from vsvio.data.kitti import KITTIOdometry
+from vsvio.errors import DataError
+from vsvio.geometry import make_pose
+
+T_BS = make_pose(
+    Rotation.from_euler("xyz", [0.3, -1.2, 1.5]).as_matrix(), np.array([0.1, -0.05, 0.02])
+)
+
+
+def test_real_micro_slice_loads(shared_data: Path) -> None:
+    root = shared_data / "euroc_micro"
+    seq = EuRoC(root)["euroc_micro"]
+    assert len(seq) == 95 and seq.poses is None and seq.imu.shape == (941, 6)
+    image = seq.load_image(0)
+    assert image.shape == (480, 752, 3)
+    np.testing.assert_array_equal(image[..., 0], image[..., 2])  # grey repeated
+    np.testing.assert_allclose(np.diff(seq.timestamps), 0.05, atol=1e-3)  # 20 Hz
+    # frame 0 and the first IMU row share a timestamp: sample 0 is that row, reordered a, w
+    first = np.array(
+        (root / "mav0/imu0/data.csv").read_text().splitlines()[1].split(","), dtype=float
+    )
+    np.testing.assert_allclose(seq.imu[0], np.r_[first[4:7], first[1:4]])
+    assert seq.calib["K"][0, 0] == pytest.approx(458.654)
+    assert seq.calib["T_BS_cam0"][0, 1] == pytest.approx(-0.999880929698)
+    assert 9.0 < seq.imu[:, 0].mean() < 9.9  # the IMU frame's x points up on this rig
+
+
+def test_imu_is_resampled_onto_the_frame_grid(tmp_path: Path) -> None:
+    """A 200 Hz stream that is linear in time resamples exactly at 10 samples per gap."""
+    root = tmp_path / "seq"
+    cam = root / "mav0/cam0"
+    (cam / "data").mkdir(parents=True)
+    frame_ns = 10**18 + np.array([0, 50, 100, 151, 200]) * 10**6  # one late frame
+    from PIL import Image
+
+    lines = ["#timestamp [ns],filename"]
+    for ns in frame_ns:
+        Image.fromarray(np.zeros((4, 6), np.uint8)).save(cam / "data" / f"{ns}.png")
+        lines.append(f"{ns},{ns}.png")
+    (cam / "data.csv").write_text("\n".join(lines) + "\n")
+    imu_ns = 10**18 - 10**7 + np.arange(60) * 5 * 10**6
+    t = (imu_ns - 10**18) * 1e-9
+    rows = ["#timestamp,wx,wy,wz,ax,ay,az"]
+    rows += [
+        f"{n},{x},{2 * x},{3 * x},{4 * x},{5 * x},{6 * x}" for n, x in zip(imu_ns, t, strict=True)
+    ]
+    (root / "mav0/imu0").mkdir()
+    (root / "mav0/imu0/data.csv").write_text("\n".join(rows) + "\n")
+    seq = EuRoC(root)["seq"]
+    grid = (frame_grid_ns(frame_ns) - frame_ns[0]) * 1e-9
+    assert len(grid) == 41 and grid[30] == pytest.approx(0.151)
+    np.testing.assert_allclose(seq.imu, grid[:, None] * [4, 5, 6, 1, 2, 3], atol=1e-12)
+
+
+def test_write_read_round_trip_with_ground_truth(kitti_root: Path, tmp_path: Path) -> None:
+    src = KITTIOdometry(kitti_root)["00"]
+    root = write_euroc(tmp_path / "MH_00", src, t_bs_cam=T_BS, grey=False)
+    seq = EuRoC(tmp_path)["MH_00"]
+    assert len(seq) == len(src)
+    np.testing.assert_allclose(seq.poses, src.poses, atol=1e-9)
+    np.testing.assert_allclose(seq.imu, src.imu, atol=1e-9)
+    np.testing.assert_allclose(seq.timestamps - seq.timestamps[0], src.timestamps, atol=1e-6)
+    np.testing.assert_array_equal(seq.load_image(5), src.load_image(5))
+    np.testing.assert_allclose(seq.calib["T_BS_cam0"], T_BS, atol=1e-11)
+    np.testing.assert_allclose(seq.relative_poses(), src.relative_poses(), atol=1e-9)
+    with pytest.raises(DataError, match="already exists"):
+        write_euroc(root, src)
+    # ground-truth is optional, and grey images come back as three equal channels
+    write_euroc(tmp_path / "V1_00", src, with_gt=False)
+    grey = EuRoC(tmp_path / "V1_00")["V1_00"]
+    assert grey.poses is None and grey.load_image(0).shape[2] == 3
+    with pytest.raises(DataError, match="ground truth"):
+        EuRoC(tmp_path / "V1_00", require_poses=True)
+
+
+def test_frames_outside_the_ground_truth_are_dropped(kitti_root: Path, tmp_path: Path) -> None:
+    src = KITTIOdometry(kitti_root)["00"]
+    root = write_euroc(tmp_path / "seq", src)
+    gt = root / "mav0/state_groundtruth_estimate0/data.csv"
+    lines = gt.read_text().splitlines()
+    gt.write_text("\n".join(lines[:1] + lines[3:]) + "\n")  # GT starts at frame 2
+    seq = EuRoC(root)["seq"]
+    assert len(seq) == len(src) - 2
+    np.testing.assert_allclose(seq.poses, src.poses[2:], atol=1e-9)
+    np.testing.assert_allclose(seq.imu, src.imu[20:], atol=1e-9)
+
+
+def test_bad_folders(tmp_path: Path) -> None:
+    with pytest.raises(DataError, match="no EuRoC sequence"):
+        EuRoC(tmp_path)
+    (tmp_path / "s/mav0/cam0").mkdir(parents=True)
+    with pytest.raises(DataError, match="data.csv"):
+        EuRoC(tmp_path)
