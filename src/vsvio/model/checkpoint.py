@@ -116,8 +116,10 @@ def safe_torch_load(source: Path) -> Any:
             f"{source}: refused to load: the file carries pickled Python objects or code, "
             f"which weights_only=True does not execute ({first})"
         ) from None
-    except (RuntimeError, EOFError, OSError, ValueError) as exc:
-        raise CheckpointError(f"{source}: not a readable torch checkpoint ({exc})") from None
+    except Exception as exc:  # torch raises assorted types (KeyError, EOFError, …) on junk
+        raise CheckpointError(
+            f"{source}: not a readable torch checkpoint ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def load_checkpoint(

@@ -1,0 +1,96 @@
+"""Selection strategies: parsing, schedules, forced first step, reproducible sampling."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from vsvio.errors import ModelError
+from vsvio.model import parse_selection
+from vsvio.model.policy import VISION, gumbel_softmax_st
+from vsvio.model.selection import Learned, Random, Regular
+
+
+@pytest.mark.parametrize(
+    "spec", ["learned", "learned:0.3", "full", "imu-only", "random:0.2", "regular:5"]
+)
+def test_parse_round_trip(spec):
+    assert parse_selection(spec).spec == spec
+    assert parse_selection(parse_selection(spec)) == parse_selection(spec)
+
+
+@pytest.mark.parametrize(
+    "spec", ["", "vision", "regular", "regular:0", "regular:x", "random:1.5", "full:2", "learned:2"]
+)
+def test_bad_strings_list_the_choices_or_the_problem(spec):
+    with pytest.raises(ModelError) as info:
+        parse_selection(spec)
+    assert repr(spec) in str(info.value)
+
+
+def test_unknown_name_lists_all_choices():
+    with pytest.raises(ModelError, match="learned:THRESH, full, imu-only, random:P, regular:N"):
+        parse_selection("sometimes")
+
+
+def test_schedules_and_first_step():
+    def sched(spec, start=0, steps=7):
+        return parse_selection(spec).schedule(start, steps, 2)[0][0].tolist()
+
+    assert sched("full") == [1.0] * 7
+    assert sched("imu-only") == [1, 0, 0, 0, 0, 0, 0]
+    assert sched("regular:3") == [1, 0, 0, 1, 0, 0, 1]
+    # a carried state continues the count: steps 5..11 of regular:3
+    assert sched("regular:3", start=5) == [0, 1, 0, 0, 1, 0, 0]
+    assert sched("imu-only", start=4) == [0] * 7
+    assert sched("random:0.0") == [1, 0, 0, 0, 0, 0, 0]
+    assert sched("random:1.0", start=3) == [1.0] * 7
+
+
+def test_random_is_reproducible_and_has_the_right_rate():
+    sel = Random(0.2)
+    a, p = sel.schedule(1, 2000, 4, torch.Generator().manual_seed(7))
+    b, _ = sel.schedule(1, 2000, 4, torch.Generator().manual_seed(7))
+    c, _ = sel.schedule(1, 2000, 4, torch.Generator().manual_seed(8))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+    assert abs(a.mean().item() - 0.2) < 0.02
+    assert torch.all(p == 0.2)
+
+
+def test_learned_threshold_and_bernoulli():
+    logits = torch.tensor([[2.0, 0.0], [0.0, 2.0], [0.0, 0.0]])  # index 0 = vision
+    p = torch.softmax(logits, -1)[:, VISION]
+    d, probs = Learned(0.5).decide(3, 3, logits=logits)
+    assert d.tolist() == [1.0, 0.0, 1.0]  # p >= THRESH, ties use vision
+    assert torch.allclose(probs, p)
+    draws = torch.stack(
+        [Learned().decide(1, 3, logits=logits, generator=torch.Generator().manual_seed(s))[0]
+         for s in range(400)]
+    )  # fmt: skip
+    assert torch.allclose(draws.mean(0), p, atol=0.08)
+    with pytest.raises(ModelError, match="logits"):
+        Learned().decide(1, 3)
+    assert Learned().decide(0, 3)[0].tolist() == [1.0, 1.0, 1.0]  # forced first step
+
+
+def test_gumbel_straight_through_is_hard_forward_soft_backward():
+    logits = torch.tensor([[0.3, -0.2], [1.0, 1.5]], requires_grad=True)
+    y = gumbel_softmax_st(logits, temperature=0.5, generator=torch.Generator().manual_seed(0))
+    assert set(y.detach().flatten().tolist()) <= {0.0, 1.0}
+    assert torch.all(y.detach().sum(-1) == 1)
+    y[:, VISION].sum().backward()
+    assert logits.grad is not None and logits.grad.abs().sum() > 0
+
+
+def test_gumbel_training_decisions_follow_the_probability():
+    logits = torch.tensor([[1.0, 0.0]]).expand(4000, 2)
+    d, p = Learned().decide(
+        2, 4000, logits=logits, training=True, generator=torch.Generator().manual_seed(1)
+    )
+    assert abs(d.mean().item() - p[0].item()) < 0.03
+
+
+def test_regular_spec_rejects_policy_schedule():
+    assert Regular(2).schedule(0, 3, 1)[0].shape == (1, 3)
+    with pytest.raises(ModelError, match="LSTM state"):
+        Learned().schedule(0, 3, 1)

@@ -1,0 +1,168 @@
+"""VIO forward: shapes, real skipping (call counts), skipped == masked, state, gradients."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from vsvio.errors import ModelError
+from vsvio.model import MODEL_PRESETS, ModelConfig, build_model, parse_selection
+from vsvio.model.policy import VISION
+
+
+def masked_reference(model, images, imu, decisions):
+    """The original code's computation: encoder on every pair, then zeroed where skipped."""
+    b, t = decisions.shape
+    pairs = torch.cat([images[:, :-1], images[:, 1:]], dim=2).flatten(0, 1)
+    fv = model.visual_encoder(pairs).view(b, t, -1) * decisions[..., None]
+    fi = model.inertial_encoder(model.imu_windows(imu))
+    out, _ = model.pose_net.run(model.fusion(fv, fi), None)
+    return model.pose_net.regress(out)
+
+
+def test_output_shapes_and_ranges(model, make_window):
+    images, imu = make_window(3, 6)
+    with torch.no_grad():
+        out = model(images, imu, "random:0.5", generator=torch.Generator().manual_seed(0))
+    assert out.poses.shape == (3, 6, 6)
+    assert out.decisions.shape == out.probs.shape == (3, 6)
+    assert torch.all(out.decisions[:, 0] == 1)
+    assert set(out.decisions.flatten().tolist()) <= {0.0, 1.0}
+    assert out.state.h.shape == (2, 3, 96) and out.state.step == 6
+
+
+@pytest.mark.parametrize(
+    ("spec", "fusion"),
+    [("regular:3", "cat"), ("regular:3", "soft"), ("regular:3", "hard"), ("imu-only", "cat"),
+     ("random:0.4", "cat"), ("learned", "cat"), ("learned", "soft")],
+)  # fmt: skip
+def test_skipped_equals_masked(make_model, make_window, spec, fusion):
+    model = make_model(fusion=fusion)
+    images, imu = make_window(2, 7, seed=1)
+    with torch.no_grad():
+        out = model(images, imu, spec, generator=torch.Generator().manual_seed(2))
+        ref = masked_reference(model, images, imu, out.decisions)
+    assert 0 < out.decisions.sum() < out.decisions.numel() or spec == "imu-only"
+    torch.testing.assert_close(out.poses, ref, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("spec", ["learned", "random:0.2", "regular:5", "imu-only", "full"])
+def test_encoder_runs_only_on_chosen_pairs(model, make_window, counter, spec):
+    images, imu = make_window(4, 12, seed=3)
+    hook = counter(model)
+    with torch.no_grad():
+        out = model(images, imu, spec, generator=torch.Generator().manual_seed(4))
+    used = int(out.decisions.sum())
+    assert hook.pairs == used
+    if not parse_selection(spec).uses_policy:
+        assert hook.calls == 1  # one gathered batch for the whole window
+    assert used < out.decisions.numel() or spec == "full"
+
+
+def test_learned_under_training_runs_encoder_on_every_pair(model, make_window, counter):
+    images, imu = make_window(4, 5)
+    model.train()
+    hook = counter(model)
+    out = model(images, imu, "learned", temperature=1.0)
+    assert hook.pairs == 20 and hook.calls == 1
+    assert out.decisions.requires_grad
+    assert 0 < out.decisions.sum() < 20  # Gumbel samples, not all ones
+
+
+def test_state_carries_lstm_and_step_count(model, make_window):
+    images, imu = make_window(2, 8, seed=5)
+    with torch.no_grad():
+        whole = model(images, imu, "regular:3")
+        first = model(images[:, :5], imu[:, :41], "regular:3")
+        second = model(images[:, 4:], imu[:, 40:], "regular:3", state=first.state)
+    torch.testing.assert_close(torch.cat([first.poses, second.poses], 1), whole.poses,
+                               atol=1e-5, rtol=0)  # fmt: skip
+    assert torch.equal(torch.cat([first.decisions, second.decisions], 1), whole.decisions)
+    assert second.state.step == 8
+
+
+def test_policy_index_convention(model, make_window):
+    images, imu = make_window(2, 6)
+    last = model.policy.net[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([4.0, -4.0]) if VISION == 0 else torch.tensor([-4.0, 4.0]))
+        use = model(images, imu, "learned:0.5")
+        last.bias.neg_()
+        skip = model(images, imu, "learned:0.5")
+    assert torch.all(use.decisions == 1)
+    assert skip.decisions[:, 1:].sum() == 0 and torch.all(skip.decisions[:, 0] == 1)
+    assert torch.all(use.probs[:, 1:] > 0.99) and torch.all(skip.probs[:, 1:] < 0.01)
+
+
+def test_straight_through_gradient_reaches_policy(model, make_window):
+    images, imu = make_window(4, 5)
+    model.train()
+    out = model(images, imu, "learned", temperature=1.0, generator=torch.Generator().manual_seed(0))
+    (out.poses.pow(2).mean() + out.decisions[:, 1:].mean()).backward()
+    for name, param in model.policy.named_parameters():
+        assert param.grad is not None and torch.isfinite(param.grad).all(), name
+    assert model.policy.net[0].weight.grad.abs().sum() > 0
+    assert model.visual_encoder.conv1[0].weight.grad.abs().sum() > 0
+
+
+def test_larger_penalty_lowers_usage(make_model, make_window):
+    def train(lam: float) -> float:
+        model = make_model(seed=0).train()
+        policy = list(model.policy.parameters())
+        rest = [p for n, p in model.named_parameters() if not n.startswith("policy.")]
+        opt = torch.optim.Adam([{"params": rest}, {"params": policy, "lr": 2e-2}], lr=3e-3)
+        gen = torch.Generator().manual_seed(0)
+        usage = []
+        for step in range(30):
+            images, imu = make_window(8, 4, seed=step)
+            out = model(images, imu, "learned", temperature=1.0, generator=gen)
+            loss = out.poses.pow(2).mean() + lam * out.decisions[:, 1:].mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            usage.append(out.probs[:, 1:].mean().item())
+        return sum(usage[-5:]) / 5
+
+    low, high = train(0.0), train(2.0)
+    assert high < low - 0.2, (low, high)
+
+
+def test_policy_trains_with_one_sequence(model, make_window):
+    images, imu = make_window(1, 4)
+    model.train()
+    out = model(images, imu, "learned")  # BatchNorm1d over a single row must not fail
+    assert out.poses.shape == (1, 4, 6)
+
+
+def test_bad_inputs_raise_model_error(model, make_window):
+    images, imu = make_window(2, 4)
+    with pytest.raises(ModelError, match=r"imu must be \(B, 10T\+1, 6\)"):
+        model(images, imu[:, :-1])
+    with pytest.raises(ModelError, match="images must be"):
+        model(images[:, :, :, :16], imu)
+    with pytest.raises(ModelError, match="unknown selection"):
+        model(images, imu, "sometimes")
+
+
+def test_build_model_presets_and_overrides():
+    assert build_model("tiny").config == MODEL_PRESETS["tiny"]
+    custom = build_model("tiny", v_dim=48, fusion="soft")
+    assert custom.config.v_dim == 48 and custom.preset == "tiny"
+    with pytest.raises(ModelError, match="unknown model preset 'huge'; choose one of paper, tiny"):
+        build_model("huge")
+    with pytest.raises(ModelError, match="unknown model config key"):
+        build_model("tiny", hidden=3)
+    with pytest.raises(ModelError, match="fusion"):
+        ModelConfig(fusion="sum")
+    cfg = MODEL_PRESETS["paper"]
+    assert ModelConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_paper_preset_sizes_match_the_original():
+    with torch.device("meta"):
+        model = build_model("paper", device="meta")
+    assert model.visual_encoder.flat_dim == 1024 * 4 * 8
+    assert model.visual_encoder.visual_head.weight.shape == (512, 32768)
+    assert model.pose_net.rnn.weight_ih_l0.shape == (4096, 768)
+    assert model.policy.net[0].weight.shape == (256, 1280)
