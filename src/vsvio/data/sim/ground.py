@@ -63,6 +63,12 @@ class WaveGround:
         arg = xy @ self.wavevectors.T + self.phases
         return (np.cos(arg) * self.amplitudes) @ self.wavevectors
 
+    def height_and_gradient(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both at once (the renderer's Newton steps need both): ``(...,)``, ``(..., 2)``."""
+        xy = np.asarray(xy, dtype=np.float64)
+        arg = xy @ self.wavevectors.T + self.phases
+        return np.sin(arg) @ self.amplitudes, (np.cos(arg) * self.amplitudes) @ self.wavevectors
+
     def describe(self) -> dict:
         """Plain-data description for ``sim.yaml``."""
         return {
@@ -128,6 +134,10 @@ class GridGround:
         gx = (self.height(xy + dx) - self.height(xy - dx)) / (2 * step)
         gy = (self.height(xy + dy) - self.height(xy - dy)) / (2 * step)
         return np.stack([gx, gy], axis=-1)
+
+    def height_and_gradient(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both at once: ``(...,)``, ``(..., 2)``."""
+        return self.height(xy), self.gradient(xy)
 
     def describe(self) -> dict:
         """Plain-data description for ``sim.yaml``."""

@@ -22,6 +22,7 @@ NEAR = 0.1  # m, nearest z-depth drawn
 CLOUD_HEIGHT = 600.0  # m above the camera's world origin
 SKY = -1
 GROUND = -2
+DEPTH_BANDS = (0.0, 8.0, 20.0, 45.0, np.inf)  # m, object passes from near to far
 _HORIZON = np.array([0.78, 0.82, 0.86])
 _ZENITH = np.array([0.33, 0.5, 0.82])
 
@@ -127,10 +128,11 @@ class Renderer:
         dc = d[candidates]
         t = (origin[2] - h0) / denom[candidates]
         t = np.clip(t, NEAR, self.options.max_depth * 2.0)
-        for _ in range(4):  # Newton on f(t) = z_ray(t) - h(xy_ray(t)); the ground is gentle
+        for _ in range(3):  # Newton on f(t) = z_ray(t) - h(xy_ray(t)); the ground is gentle
             xy = origin[:2] + t[:, None] * dc[:, :2]
-            f = origin[2] + t * dc[:, 2] - ground.height(xy)
-            slope = dc[:, 2] - np.sum(ground.gradient(xy) * dc[:, :2], axis=1)
+            h, g = ground.height_and_gradient(xy)
+            f = origin[2] + t * dc[:, 2] - h
+            slope = dc[:, 2] - g[:, 0] * dc[:, 0] - g[:, 1] * dc[:, 1]
             t = t - f / np.where(np.abs(slope) > 1e-9, slope, -1e-9)
             t = np.clip(t, NEAR, self.options.max_depth * 2.0)
         xy = origin[:2] + t[:, None] * dc[:, :2]
@@ -182,10 +184,18 @@ class Renderer:
         label: np.ndarray,
         face: np.ndarray,
     ) -> None:
+        """Intersect the rays with every nearby object and keep the nearest hits.
+
+        Each object is tested only on the pixels of its projected rectangle; all
+        (pixel, object) pairs of a frame are tested in one vectorised pass, which is much
+        faster in numpy than a loop over objects, and a scatter-min resolves the z-buffer.
+        """
         world = self.world
         n_boxes = len(world.box_kind)
-        jobs: list[tuple[float, int, np.ndarray]] = []
+        flat_depth = depth.reshape(-1)
+        flat_rays = rays.reshape(-1, 3)
 
+        rects, zmins, indices = [], [], []
         boxes = self._visible(self.box_tree, origin)
         if boxes.size:
             c, s = np.cos(world.box_yaw[boxes]), np.sin(world.box_yaw[boxes])
@@ -202,7 +212,9 @@ class Renderer:
                 axis=-1,
             )
             rect, zmin, ok = self._rectangles(corners, rot, origin)
-            jobs += [(zmin[i], int(boxes[i]), rect[i]) for i in np.flatnonzero(ok)]
+            rects.append(rect[ok])
+            zmins.append(zmin[ok])
+            indices.append(boxes[ok])
         spheres = self._visible(self.sphere_tree, origin)
         if spheres.size:
             centre = world.sphere_centre[spheres]
@@ -210,71 +222,133 @@ class Renderer:
             cube = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
             corners = centre[:, None, :] + cube[None] * radius[:, None, None]
             rect, zmin, ok = self._rectangles(corners, rot, origin)
-            jobs += [(zmin[i], n_boxes + int(spheres[i]), rect[i]) for i in np.flatnonzero(ok)]
-
-        jobs.sort(key=lambda job: (job[0], job[1]))  # front to back: more objects get skipped
-        for zmin, index, (r0, r1, c0, c1) in jobs:
-            zbuf = depth[r0:r1, c0:c1]
-            if zmin >= zbuf.max():
-                continue  # entirely behind what is already drawn there
-            sub = rays[r0:r1, c0:c1]
-            if index < n_boxes:
-                t, axis = self._hit_box(index, origin, sub)
-            else:
-                t = self._hit_sphere(index - n_boxes, origin, sub)
-                axis = None
-            closer = t < zbuf
-            if not closer.any():
+            rects.append(rect[ok])
+            zmins.append(zmin[ok])
+            indices.append(n_boxes + spheres[ok])
+        if not rects:
+            return
+        rect = np.concatenate(rects)
+        zmin = np.concatenate(zmins)
+        index = np.concatenate(indices)
+        # Near objects first: what they cover is then skipped by the farther ones with a
+        # cheap depth comparison before the full intersection test.
+        for lo, hi in zip(DEPTH_BANDS[:-1], DEPTH_BANDS[1:], strict=True):
+            band = np.flatnonzero((zmin >= lo) & (zmin < hi))
+            if band.size == 0:
                 continue
-            zbuf[closer] = t[closer]
-            label[r0:r1, c0:c1][closer] = index
-            if axis is not None:
-                face[r0:r1, c0:c1][closer] = axis[closer]
+            obj, pix = self._pairs(rect[band])
+            keep = zmin[band][obj] < flat_depth[pix]
+            obj, pix = band[obj[keep]], pix[keep]
+            is_box = index[obj] < n_boxes
+            for selected, boxes_here in (
+                (np.flatnonzero(is_box), True),
+                (np.flatnonzero(~is_box), False),
+            ):
+                if selected.size == 0:
+                    continue
+                which = index[obj[selected]]
+                where = pix[selected]
+                if boxes_here:
+                    t, code = self._hit_boxes(which, origin, flat_rays[where])
+                else:
+                    t = self._hit_spheres(which - n_boxes, origin, flat_rays[where])
+                    code = None
+                self._scatter(
+                    t, where, which, code, flat_depth, label.reshape(-1), face.reshape(-1)
+                )
 
-    def _hit_box(
-        self, index: int, origin: np.ndarray, rays: np.ndarray
+    def _pairs(self, rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All (object, flat pixel) pairs covered by ``(n, 4)`` rectangles [r0, r1, c0, c1)."""
+        heights = rect[:, 1] - rect[:, 0]
+        widths = rect[:, 3] - rect[:, 2]
+        areas = heights * widths
+        obj = np.repeat(np.arange(len(rect)), areas)
+        start = np.cumsum(areas) - areas
+        offset = np.arange(int(areas.sum())) - start[obj]
+        row = rect[obj, 0] + offset // widths[obj]
+        col = rect[obj, 2] + offset % widths[obj]
+        return obj, row * self.width + col
+
+    @staticmethod
+    def _scatter(
+        t: np.ndarray,
+        pix: np.ndarray,
+        index: np.ndarray,
+        code: np.ndarray | None,
+        depth: np.ndarray,
+        label: np.ndarray,
+        face: np.ndarray,
+    ) -> None:
+        """z-buffer update: for each pixel keep the nearest of its hits and the current depth."""
+        closer = t < depth[pix]
+        if not closer.any():
+            return
+        t, pix, index = t[closer], pix[closer], index[closer]
+        np.minimum.at(depth, pix, t)
+        won = t == depth[pix]  # exact ties (shared faces) keep whichever is written last
+        label[pix[won]] = index[won]
+        if code is not None:
+            face[pix[won]] = code[closer][won]
+
+    def _hit_boxes(
+        self, index: np.ndarray, origin: np.ndarray, rays: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Slab test in the box's frame. Returns z-depths (inf = miss) and the entry face.
+        """Slab tests of rays ``(n, 3)`` against boxes ``index (n,)`` in each box's frame.
 
-        The face code is ``2·axis + (direction along that axis > 0)``: the face whose outward
-        normal is ``−sign(d_axis)`` along local ``axis`` (0 = x, 1 = y, 2 = z).
+        Returns:
+            z-depths ``(n,)`` (inf = miss) and the entry face code ``2·axis + (d_axis > 0)``:
+            the face whose outward normal is ``−sign(d_axis)`` along local ``axis``
+            (0 = x, 1 = y, 2 = z).
         """
         world = self.world
-        c, s = np.cos(world.box_yaw[index]), np.sin(world.box_yaw[index])
-        ox, oy = origin[:2] - world.box_centre[index]
-        o = np.array([c * ox + s * oy, -s * ox + c * oy, origin[2]])
-        d = np.stack(
+        # Per-object terms once, then cheap gathers per pair (index repeats a lot).
+        objects, inverse = np.unique(index, return_inverse=True)
+        yaw = world.box_yaw[objects]
+        c, s = np.cos(yaw), np.sin(yaw)
+        rel = origin[:2] - world.box_centre[objects]
+        half = world.box_half[objects]
+        # Slab planes relative to the ray origin, in the box frame: (lo - o, hi - o) per axis.
+        ox = c * rel[:, 0] + s * rel[:, 1]
+        oy = -s * rel[:, 0] + c * rel[:, 1]
+        planes = np.stack(
             [
-                c * rays[..., 0] + s * rays[..., 1],
-                -s * rays[..., 0] + c * rays[..., 1],
-                rays[..., 2],
+                -half[:, 0] - ox,
+                half[:, 0] - ox,
+                -half[:, 1] - oy,
+                half[:, 1] - oy,
+                world.box_z[objects, 0] - origin[2],
+                world.box_z[objects, 1] - origin[2],
             ],
-            axis=-1,
-        )
-        hx, hy = world.box_half[index]
-        lo = np.array([-hx, -hy, world.box_z[index, 0]])
-        hi = np.array([hx, hy, world.box_z[index, 1]])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / np.where(d == 0.0, 1e-30, d)
-            t1 = (lo - o) * inv
-            t2 = (hi - o) * inv
-        t_enter = np.minimum(t1, t2)
-        t_exit = np.maximum(t1, t2).min(axis=-1)
-        axis = t_enter.argmax(axis=-1)
-        t_near = np.take_along_axis(t_enter, axis[..., None], axis=-1)[..., 0]
-        hit = (t_near <= t_exit) & (t_near > NEAR)
-        positive = np.take_along_axis(d, axis[..., None], axis=-1)[..., 0] > 0
-        return np.where(hit, t_near, np.inf), 2 * axis + positive
+            axis=1,
+        ).astype(np.float32)[inverse]
+        cp = c.astype(np.float32)[inverse]
+        sp = s.astype(np.float32)[inverse]
+        r = rays.astype(np.float32)
+        d = (cp * r[:, 0] + sp * r[:, 1], cp * r[:, 1] - sp * r[:, 0], r[:, 2])
+        n = len(index)
+        t_near = np.full(n, -np.inf, dtype=np.float32)
+        t_far = np.full(n, np.inf, dtype=np.float32)
+        code = np.zeros(n, dtype=np.int64)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for axis in range(3):
+                inv = np.float32(1.0) / d[axis]
+                t1 = planes[:, 2 * axis] * inv
+                t2 = planes[:, 2 * axis + 1] * inv
+                enter = np.minimum(t1, t2)
+                better = enter > t_near
+                t_near = np.where(better, enter, t_near)
+                code[better] = 2 * axis + (d[axis][better] > 0)
+                t_far = np.minimum(t_far, np.maximum(t1, t2))
+        hit = (t_near <= t_far) & (t_near > NEAR)
+        return np.where(hit, t_near.astype(np.float64), np.inf), code
 
-    def _hit_sphere(self, index: int, origin: np.ndarray, rays: np.ndarray) -> np.ndarray:
-        centre = self.world.sphere_centre[index]
+    def _hit_spheres(self, index: np.ndarray, origin: np.ndarray, rays: np.ndarray) -> np.ndarray:
+        oc = origin - self.world.sphere_centre[index]
         radius = self.world.sphere_radius[index]
-        oc = origin - centre
-        a = np.sum(rays * rays, axis=-1)
-        b = rays @ oc
-        disc = b * b - a * (oc @ oc - radius * radius)
-        root = np.sqrt(np.maximum(disc, 0.0))
-        t = (-b - root) / a
+        a = np.einsum("ij,ij->i", rays, rays)
+        b = np.einsum("ij,ij->i", rays, oc)
+        disc = b * b - a * (np.einsum("ij,ij->i", oc, oc) - radius * radius)
+        t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
         return np.where((disc > 0) & (t > NEAR), t, np.inf)
 
     # -- shading ----------------------------------------------------------------------------
@@ -363,7 +437,7 @@ class Renderer:
 
     def _ground_albedo(self, p: np.ndarray, fp: np.ndarray) -> np.ndarray:
         seed = self.world.seed
-        s, lat, _ = self.world.road.locate(p[:, :2])
+        s, lat = self.world.road.locate(p[:, :2])
         alat = np.abs(lat)
         x, y = p[:, 0], p[:, 1]
         soft = np.maximum(fp, 0.05)

@@ -8,42 +8,55 @@ aliasing (a real lens and sensor also average over the footprint).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-_MASK = np.uint32(0xFFFFFFFF)
+TABLE_SIZE = 1024  # lattice cells per side of the shared random table (power of two)
 
 
-def _hash(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
-    """Integer lattice hash → floats in [0, 1). Written by hand: numpy has no hash noise."""
-    x = ix.astype(np.int64).astype(np.uint32)
-    y = iy.astype(np.int64).astype(np.uint32)
-    h = (
-        x * np.uint32(0x8DA6B343)
-        ^ y * np.uint32(0xD8163841)
-        ^ np.uint32(seed * 0x9E3779B1 & 0xFFFFFFFF)
+@functools.lru_cache(maxsize=1)
+def _table() -> np.ndarray:
+    """The random lattice values, ``(TABLE_SIZE + 1)²`` float32 with a wrapped border.
+
+    A fixed table (its own seed, independent of any simulation seed) replaces a per-point
+    integer hash: four gathers per octave are several times cheaper than hashing, and the
+    pattern repeats only every 1024 lattice cells.
+    """
+    values = np.random.default_rng(20240613).random((TABLE_SIZE, TABLE_SIZE), dtype=np.float32)
+    return np.pad(values, ((0, 1), (0, 1)), mode="wrap")
+
+
+def _offset(seed: int) -> tuple[float, float]:
+    """Lattice offset selecting an independent-looking region of the table for ``seed``."""
+    golden = 0.6180339887498949
+    return (
+        (seed * golden % 1.0) * TABLE_SIZE,
+        ((seed * golden * golden + 0.5) % 1.0) * TABLE_SIZE,
     )
-    h ^= h >> np.uint32(15)
-    h *= np.uint32(0x2C1B3C6D)
-    h ^= h >> np.uint32(12)
-    h *= np.uint32(0x297A2D39)
-    h ^= h >> np.uint32(15)
-    return h.astype(np.float64) * (1.0 / 4294967296.0)
 
 
 def value_noise(u: np.ndarray, v: np.ndarray, seed: int = 0) -> np.ndarray:
-    """Smooth value noise in [0, 1) on a unit lattice (C¹, cubic fade)."""
+    """Smooth value noise in [0, 1) on a unit lattice (C¹, cubic fade), float32."""
+    table = _table()
+    du, dv = _offset(seed)
+    u = np.asarray(u, dtype=np.float64) + du
+    v = np.asarray(v, dtype=np.float64) + dv
     fu = np.floor(u)
     fv = np.floor(v)
-    su = u - fu
-    sv = v - fv
+    su = (u - fu).astype(np.float32)
+    sv = (v - fv).astype(np.float32)
     su = su * su * (3.0 - 2.0 * su)
     sv = sv * sv * (3.0 - 2.0 * sv)
-    iu = fu.astype(np.int64)
-    iv = fv.astype(np.int64)
-    n00 = _hash(iu, iv, seed)
-    n10 = _hash(iu + 1, iv, seed)
-    n01 = _hash(iu, iv + 1, seed)
-    n11 = _hash(iu + 1, iv + 1, seed)
+    mask = TABLE_SIZE - 1
+    iu = fu.astype(np.int64) & mask
+    iv = fv.astype(np.int64) & mask
+    flat = table.reshape(-1)
+    index = iu * (TABLE_SIZE + 1) + iv
+    n00 = flat.take(index)
+    n01 = flat.take(index + 1)
+    n10 = flat.take(index + (TABLE_SIZE + 1))
+    n11 = flat.take(index + (TABLE_SIZE + 2))
     top = n00 + (n10 - n00) * su
     bottom = n01 + (n11 - n01) * su
     return top + (bottom - top) * sv
@@ -69,15 +82,16 @@ def fbm(
         gain: amplitude ratio between successive octaves.
 
     Returns:
-        Noise with mean 0.5; octaves finer than about two footprints blend to their mean.
+        Noise with mean 0.5; an octave fades out between 4 and 2 footprints (below the
+        sampling limit it would only alias).
     """
-    total = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(footprint)))
+    total = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(footprint)), dtype=np.float32)
     norm = 0.0
     amplitude = 1.0
     size = scale
     for octave in range(octaves):
-        weight = np.clip(size / (2.0 * footprint) - 0.5, 0.0, 1.0)
-        if np.any(weight > 0):
+        weight = np.clip(size / (2.0 * footprint) - 1.0, 0.0, 1.0).astype(np.float32)
+        if weight.max(initial=0.0) > 0:
             noise = value_noise(u / size, v / size, seed * 131 + octave)
             total += amplitude * (0.5 + weight * (noise - 0.5))
         else:

@@ -24,6 +24,9 @@ ROAD_HALF_WIDTH = 3.6  # m, two lanes; edge lines at ±3.5 m
 KERB = 5.8  # m from the centre line: asphalt (parking strip) ends, the pavement begins
 PAVEMENT_END = 8.5  # m from the centre line
 ROUTE_STEP = 0.5  # m between route samples
+TILE_CELL = 0.25  # m, road-coordinate table cell
+TILE_CELLS = 128  # cells per tile side (32 m tiles)
+FAR = 20.0  # m from the centre line beyond which the ground is open land
 
 
 class Kind(IntEnum):
@@ -53,12 +56,13 @@ class Road:
     heights: np.ndarray
 
     tree: cKDTree = field(init=False, repr=False, compare=False)
+    _tiles: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # Built once: every frame's ground pixels query it.
         object.__setattr__(self, "tree", cKDTree(self.points))
+        object.__setattr__(self, "_tiles", {})
 
-    def locate(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def locate_exact(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Arc length, signed lateral offset (left positive) and distance to the centre line.
 
         Args:
@@ -73,6 +77,63 @@ class Road:
         along = np.sum(delta * tangent, axis=1)
         lateral = tangent[:, 0] * delta[:, 1] - tangent[:, 1] * delta[:, 0]
         return self.arclength[index] + along, lateral, distance
+
+    def locate(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length and lateral offset of ``(n, 2)`` points, from cached road tiles.
+
+        Every frame shades thousands of ground points, and a k-d tree query per point per
+        frame would dominate rendering, so ``(s, lateral)`` is tabulated once per
+        :data:`TILE` m tile near the road (0.25 m cells) and interpolated bilinearly. Points
+        more than :data:`FAR` m from the road get ``lateral = FAR`` (open ground).
+
+        Returns:
+            ``(s, lateral)``, each ``(n,)`` in metres.
+        """
+        xy = np.asarray(xy, dtype=np.float64)
+        cell = xy / TILE_CELL
+        base = np.floor(cell).astype(np.int64)
+        frac = cell - base
+        tile = np.floor_divide(base, TILE_CELLS)
+        key = tile[:, 0] * 1_000_003 + tile[:, 1]
+        s = np.zeros(len(xy))
+        lateral = np.full(len(xy), FAR)
+        for k in np.unique(key):
+            sel = np.flatnonzero(key == k)
+            tx, ty = tile[sel[0]]
+            table = self._tile(int(tx), int(ty))
+            if table is None:
+                continue
+            local = base[sel] - np.array([tx, ty]) * TILE_CELLS
+            i, j = local[:, 0], local[:, 1]
+            fx, fy = frac[sel, 0, None], frac[sel, 1, None]
+            value = (
+                table[i, j] * (1 - fx) * (1 - fy)
+                + table[i + 1, j] * fx * (1 - fy)
+                + table[i, j + 1] * (1 - fx) * fy
+                + table[i + 1, j + 1] * fx * fy
+            )
+            s[sel] = value[:, 0]
+            lateral[sel] = value[:, 1]
+        return s, lateral
+
+    def _tile(self, tx: int, ty: int) -> np.ndarray | None:
+        key = (tx, ty)
+        if key in self._tiles:
+            return self._tiles[key]
+        size = TILE_CELL * TILE_CELLS
+        centre = (np.array([tx, ty]) + 0.5) * size
+        if self.tree.query(centre)[0] > FAR + size:
+            table = None  # the whole tile is open ground
+        else:
+            grid = np.arange(TILE_CELLS + 1) * TILE_CELL
+            gx, gy = np.meshgrid(tx * size + grid, ty * size + grid, indexing="ij")
+            pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+            s, lateral, distance = self.locate_exact(pts)
+            far = distance > FAR
+            lateral = np.where(far, FAR, lateral)
+            table = np.stack([s, lateral], axis=1).reshape(TILE_CELLS + 1, TILE_CELLS + 1, 2)
+        self._tiles[key] = table
+        return table
 
 
 @dataclass(frozen=True)
