@@ -2,7 +2,7 @@
 
 Decoding a 1241×376 PNG costs ~10 ms, which caps a CPU data loader at a few windows per
 second. The cache decodes and resizes (with :func:`vsvio.data.preprocess.resize_uint8`,
-the one image path) every frame once, into ``NAME-HxW-KEY.npy`` of shape ``(N, 3, h, w)``.
+the one image path) every frame once, into ``NAME-FOLDER-HxW-KEY.npy``, ``(N, 3, h, w)``.
 
 * **Built once, atomically**: written under a temporary name and renamed, so a killed build
   leaves nothing that looks complete, and two ranks racing to build end with one good file.
@@ -59,7 +59,9 @@ class FrameCache:
         self.sequence = sequence
         self.image_size = (int(image_size[0]), int(image_size[1]))
         h, w = self.image_size
-        self._stem = f"{sequence.name}-{h}x{w}"
+        # the source folder is part of the stem: "00" of two datasets must not evict each other
+        folder = str(sequence.image_paths[0].parent.resolve()).encode()
+        self._stem = f"{sequence.name}-{hashlib.sha256(folder).hexdigest()[:8]}-{h}x{w}"
         self.path = self.cache_dir / f"{self._stem}-{source_key(sequence, self.image_size)}.npy"
         self._array: np.ndarray | None = None
 
