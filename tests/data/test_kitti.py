@@ -106,3 +106,11 @@ def test_pose_and_imu_only_reference_data(shared_data: Path, tmp_path: Path) -> 
         KITTIOdometry(root)
     seq = KITTIOdometry(root, require_images=False)["04"]
     assert len(seq) == 271 and seq.imu.shape == (2701, 6) and not seq.has_images
+
+
+def test_verify_images_catches_a_truncated_png(kitti_root: Path) -> None:
+    path = kitti_root / "sequences/01/image_2/000004.png"
+    path.write_bytes(path.read_bytes()[:-200])
+    KITTIOdometry(kitti_root)  # counts and headers are fine
+    with pytest.raises(DataError, match="01/image_2/000004.png"):
+        KITTIOdometry(kitti_root, verify_images=True)

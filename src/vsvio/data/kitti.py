@@ -211,10 +211,9 @@ class KITTIOdometry:
         sequences: names to load (all found when ``None``).
         require_poses: every sequence must have ground truth.
         require_images: ``False`` allows IMU/pose-only sequences (e.g. the reference GT).
-
-    Image files are checked for existence and count here; decoding every PNG is the job of
-    :meth:`verify_images` (called by ``vsvio data check``), because a full decode of real
-    KITTI takes minutes.
+        verify_images: decode every PNG now (catches truncated files). Off by default: a
+            full decode of real KITTI takes minutes; ``vsvio data check`` does it, and every
+            later decode (cache build, streaming) raises a :class:`DataError` naming the file.
     """
 
     name = "kitti"
@@ -225,6 +224,7 @@ class KITTIOdometry:
         sequences: list[str] | None = None,
         require_poses: bool = False,
         require_images: bool = True,
+        verify_images: bool = False,
     ) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
@@ -233,6 +233,8 @@ class KITTIOdometry:
         self.sequences: dict[str, Sequence] = {
             n: load_kitti_sequence(self.root, n, require_poses, require_images) for n in names
         }
+        if verify_images:
+            self.verify_images()
         logger.info("loaded %d KITTI sequence(s) from %s", len(self.sequences), self.root)
 
     def __getitem__(self, name: str) -> Sequence:
