@@ -6,7 +6,8 @@ folder, then measures for the tiny (64×208) and paper (256×512) model input si
 * the cache build (decode + resize of every frame, once),
 * windows/s from a ``DataLoader`` over ``WindowDataset`` with the cache,
 * windows/s without the cache (every window decodes its 11 PNGs),
-* optionally (``--model-step``) windows/s that one training step of the tiny model consumes.
+* optionally (``--model-step``) windows/s that one training step of the tiny model consumes
+  (forward + backward + Adam step on random input, all torch threads).
 
 Usage::
 
@@ -103,8 +104,17 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     parser.add_argument("--windows", type=int, default=160, help="windows timed per figure")
     parser.add_argument("--model-step", action="store_true")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads of the loading process (DataLoader workers always use 1)",
+    )
     args = parser.parse_args()
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    model_threads = torch.get_num_threads()
+    # Per-window work is small tensor ops; on a busy machine extra intra-op threads only
+    # contend (measured: 1 thread ~10x faster than 2 on a loaded 2-core box).
+    torch.set_num_threads(args.threads)
     console = Console()
     table = Table(
         title=f"WindowDataset throughput (source {args.source_size[0]}×{args.source_size[1]} PNG)"
@@ -128,6 +138,7 @@ def main() -> None:
             rate = windows_per_second(plain, args.batch, args.workers[-1], args.batch * 3)
             table.add_row(label, "-", "PNG decode", str(args.workers[-1]), f"{rate:.1f}")
     if args.model_step:
+        torch.set_num_threads(model_threads)
         rate = model_step_rate(args.batch)
         table.add_row("tiny 64×208", "-", "model train step", "-", f"{rate:.0f} (consumed)")
     console.print(table)
