@@ -7,6 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from vsvio.data.augment import (
@@ -119,3 +122,19 @@ def test_augment_flips_with_probability(seed: int) -> None:
     never = Augment(flip_prob=0.0, brightness=0.0, colour=0.0, gamma=0.0)
     out, imu, _ = never(images, np.ones((11, 6)), np.ones((1, 6)), np.random.default_rng(seed))
     assert torch.equal(out, images) and (imu == 1).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(
+        np.float64,
+        (6, 6),
+        elements=st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False),
+    )
+)
+def test_flip_is_the_mirror_for_any_relative_poses(rel: np.ndarray) -> None:
+    rel = rel * np.array([0.5, 0.5, 0.5, 3.0, 3.0, 3.0])  # |angles| < 0.5 rad, clear of gimbal lock
+    np.testing.assert_allclose(
+        accumulate(rel * POSE_FLIP_SIGNS), MIRROR @ accumulate(rel) @ MIRROR, atol=1e-9
+    )
+    np.testing.assert_allclose(rel * POSE_FLIP_SIGNS * POSE_FLIP_SIGNS, rel)  # an involution

@@ -46,6 +46,17 @@ def test_simulator_output_passes(sim_root: Path, capsys: pytest.CaptureFixture[s
     assert "00" in table and "64×208" in table
 
 
+def test_euroc_with_ground_truth(kitti_root: Path, tmp_path: Path, capsys) -> None:
+    from vsvio.data.euroc import write_euroc
+    from vsvio.data.kitti import KITTIOdometry
+
+    src = KITTIOdometry(kitti_root)["01"]
+    write_euroc(tmp_path / "MH_09", src)
+    row = _check_json(capsys, str(tmp_path), "--dataset", "euroc")["sequences"]["MH_09"]
+    assert row["has_gt"] is True and row["frames"] == len(src)
+    assert row["path_length_m"] == pytest.approx(src.path_length(), abs=1e-3)
+
+
 def _corrupt(root: Path, damage: str) -> str:
     images = root / "sequences/00/image_2"
     imu_path = root / "imus/00.mat"
