@@ -14,8 +14,9 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 
 Every strategy uses vision at step 0 (the LSTM has no memory yet). Decisions are float
 ``{0, 1}`` tensors, ``1`` = the visual encoder runs. Random strategies draw from an explicit
-``torch.Generator`` so evaluation over seeds is reproducible; one draw of ``(B,)`` per step,
-so a batched forward and a streaming run with the same seed take the same decisions.
+``torch.Generator`` so evaluation over seeds is reproducible. They draw ``(B,)`` values per
+step after step 0, in step order, so a batched forward and a streaming run with the same seed
+take the same decisions.
 """
 
 from __future__ import annotations

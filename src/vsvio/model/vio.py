@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from vsvio.errors import ModelError
@@ -98,8 +99,38 @@ class PoseLSTM(nn.Module):
         self, fused: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor] | None
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """``(B, T, in_dim)`` → LSTM outputs ``(B, T, hidden)`` and the new ``(h, c)``."""
-        out, hc_new = self.rnn(fused, hc)
-        return out, hc_new
+        if fused.shape[1] == 1:
+            return self._single_step(fused, hc)
+        return self.rnn(fused, hc)
+
+    def _single_step(
+        self, fused: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor] | None
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        # Written out with the nn.LSTM's own weights because, on CPU, oneDNN's LSTM lays
+        # its weights out afresh on every call: one step of the paper's 2x1024 LSTM took
+        # 32 ms that way and 8 ms as plain matmuls. Streaming runs one step per frame.
+        rnn = self.rnn
+        batch = fused.shape[0]
+        if hc is None:
+            zeros = fused.new_zeros(rnn.num_layers, batch, rnn.hidden_size)
+            hc = (zeros, zeros)
+        x = fused[:, 0]
+        h_out, c_out = [], []
+        for layer in range(rnn.num_layers):
+            if layer > 0:
+                x = F.dropout(x, rnn.dropout, self.training)
+            gates = F.linear(
+                x, getattr(rnn, f"weight_ih_l{layer}"), getattr(rnn, f"bias_ih_l{layer}")
+            )
+            gates = gates + F.linear(
+                hc[0][layer], getattr(rnn, f"weight_hh_l{layer}"), getattr(rnn, f"bias_hh_l{layer}")
+            )
+            i, f, g, o = gates.chunk(4, dim=-1)  # nn.LSTM's gate order
+            c = torch.sigmoid(f) * hc[1][layer] + torch.sigmoid(i) * torch.tanh(g)
+            x = torch.sigmoid(o) * torch.tanh(c)
+            h_out.append(x)
+            c_out.append(c)
+        return x[:, None], (torch.stack(h_out), torch.stack(c_out))
 
     def regress(self, out: torch.Tensor) -> torch.Tensor:
         """LSTM outputs ``(B, T, hidden)`` → poses ``(B, T, 6)``."""
@@ -153,6 +184,9 @@ class VIO(nn.Module):
         Returns:
             ``(..., v_dim)``; the encoder runs once, on the selected pairs only.
         """
+        if bool(decisions.detach().all()):  # `full`: no gather/scatter copies needed
+            pairs = torch.cat([first, second], dim=-3).flatten(0, decisions.ndim - 1)
+            return self.visual_encoder(pairs).view(*decisions.shape, -1)
         index = decisions.detach().nonzero(as_tuple=True)
         out = first.new_zeros((*decisions.shape, self.config.v_dim))
         if index[0].numel():
