@@ -1,1 +1,92 @@
-"""vsvio simulate commands (being written)."""
+"""``vsvio simulate``: write simulated KITTI-layout sequences (drives, IMU, rendered camera)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import app, console, parse_list
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """``"64x208"`` → ``(64, 208)`` (height × width)."""
+    from vsvio.errors import SimulationError
+
+    parts = text.lower().replace("×", "x").split("x")
+    try:
+        height, width = (int(p) for p in parts)
+    except ValueError:
+        raise SimulationError(
+            f"--resolution {text!r}: expected HEIGHTxWIDTH in pixels, e.g. 64x208"
+        ) from None
+    return height, width
+
+
+def sequence_names(count: int | None, sequence_id: str | None) -> list[str]:
+    """``--count N`` → ``00 … N-1``; ``--sequence-id NN[,MM]`` → those names; default ``00``."""
+    from vsvio.errors import SimulationError
+
+    if count is not None and sequence_id is not None:
+        raise SimulationError("give either --count or --sequence-id, not both")
+    if sequence_id is not None:
+        names = parse_list(sequence_id) or []
+        if not names:
+            raise SimulationError(f"--sequence-id {sequence_id!r}: no sequence name")
+        return names
+    count = 1 if count is None else count
+    if count < 1:
+        raise SimulationError(f"--count {count}: must be at least 1")
+    return [f"{i:02d}" for i in range(count)]
+
+
+@app.command()
+def simulate(
+    out_root: Path = typer.Argument(..., help="Dataset root to write (KITTI odometry layout)."),
+    count: int | None = typer.Option(
+        None, "--count", help="Number of sequences, named 00, 01, … [default: 1]"
+    ),
+    sequence_id: str | None = typer.Option(
+        None, "--sequence-id", help="Sequence name(s) to write, e.g. 07 or 07,08."
+    ),
+    frames: int | None = typer.Option(
+        None,
+        "--frames",
+        help="Frames per sequence at 10 Hz [default: 100; with --trajectory: every pose].",
+    ),
+    resolution: str = typer.Option("64x208", "--resolution", help="Image size HEIGHTxWIDTH."),
+    seed: int = typer.Option(0, "--seed", help="Master seed: same seed, byte-identical files."),
+    trajectory: Path | None = typer.Option(
+        None, "--trajectory", help="KITTI camera pose file to drive along (e.g. poses/04.txt)."
+    ),
+    imu: Path | None = typer.Option(
+        None, "--imu", help="Real IMU .mat (imu_data_interp) to use as is; needs --trajectory."
+    ),
+    depth: bool = typer.Option(False, "--depth", help="Also write depth_2 (KITTI uint16 PNG)."),
+    noise: bool = typer.Option(
+        True, "--noise/--no-noise", help="IMU noise, sensor noise and exposure drift."
+    ),
+    force: bool = typer.Option(False, "--force", help="Overwrite existing sequences."),
+) -> None:
+    """Simulate car drives with a physically consistent IMU and a rendered camera."""
+    from vsvio.data.sim import simulate as run_simulation
+
+    names = sequence_names(count, sequence_id)
+    if frames is None and trajectory is None:
+        frames = 100
+    written = run_simulation(
+        out_root,
+        names=names,
+        frames=frames,
+        resolution=parse_resolution(resolution),
+        seed=seed,
+        noise=noise,
+        depth=depth,
+        force=force,
+        trajectory=trajectory,
+        imu=imu,
+        progress=True,
+    )
+    for path in written:
+        console.print(f"wrote {path}", highlight=False)
+    console.print(f"wrote {out_root / 'sim.yaml'}", highlight=False)

@@ -259,6 +259,7 @@ def _render(
 def _progress_bar(enabled: bool) -> object:
     if not enabled:
         return nullcontext(None)
+    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -272,6 +273,7 @@ def _progress_bar(enabled: bool) -> object:
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),
+        console=Console(stderr=True),  # stdout stays for results
         transient=False,
     )
 

@@ -1,0 +1,17 @@
+"""Simulated sequences shared by the simulator tests (written once per session)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def exact_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A noise-free 50-frame sequence at 96×320 with depth (geometry and layout tests)."""
+    from vsvio.data.sim import simulate
+
+    root = tmp_path_factory.mktemp("sim_exact") / "kitti"
+    simulate(root, names=["00"], frames=50, resolution=(96, 320), seed=7, noise=False, depth=True)
+    return root
