@@ -134,6 +134,7 @@ def test_flownet_import(flownet_layout, tmp_path, with_counters):
                         "conv5_1.", "conv6.")  # fmt: skip
     expected = sorted(k for k in layout if k.startswith(encoder_prefixes))
     assert report.matched == expected
+    assert str(report).startswith(f"{len(expected)} keys matched") and "tensor" not in repr(report)
     assert "conv6_1.0.weight" in report.ignored and "deconv5.0.weight" in report.ignored
     assert "visual_head.weight" in report.missing
     assert ("conv1.1.num_batches_tracked" in report.missing) != with_counters

@@ -166,3 +166,18 @@ def test_paper_preset_sizes_match_the_original():
     assert model.visual_encoder.visual_head.weight.shape == (512, 32768)
     assert model.pose_net.rnn.weight_ih_l0.shape == (4096, 768)
     assert model.policy.net[0].weight.shape == (256, 1280)
+
+
+def test_single_step_lstm_matches_nn_lstm(model):
+    net = model.pose_net
+    x = torch.randn(3, 1, net.rnn.input_size)
+    h0 = torch.randn(2, 3, net.rnn.hidden_size)
+    c0 = torch.randn(2, 3, net.rnn.hidden_size)
+    ref, (h_ref, c_ref) = net.rnn(x, (h0, c0))
+    out, (h, c) = net.run(x, (h0, c0))
+    for a, b in ((out, ref), (h, h_ref), (c, c_ref)):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=0)
+    grads = torch.autograd.grad(out.sum(), [net.rnn.weight_ih_l0, net.rnn.weight_hh_l1])
+    grads_ref = torch.autograd.grad(ref.sum(), [net.rnn.weight_ih_l0, net.rnn.weight_hh_l1])
+    for a, b in zip(grads, grads_ref, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)

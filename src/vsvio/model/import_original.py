@@ -173,10 +173,14 @@ class FlowNetImport:
         ignored: file keys that are not part of the encoder (decoder, flow heads, conv6_1).
     """
 
-    state_dict: dict[str, torch.Tensor]
+    state_dict: dict[str, torch.Tensor] = field(repr=False)
     matched: list[str] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        return (f"{len(self.matched)} keys matched, {len(self.missing)} missing "
+                f"({', '.join(self.missing)}), {len(self.ignored)} ignored")  # fmt: skip
 
 
 def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetImport:
