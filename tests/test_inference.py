@@ -133,3 +133,15 @@ def test_from_checkpoint_and_root_exports(model, tmp_path):
     b = stream(StreamingVIO(model, "regular:2"), frames, imu)
     np.testing.assert_array_equal(a[-1].pose, b[-1].pose)
     assert vsvio.StepResult is StepResult and vsvio.build_model is build_model
+
+
+def test_run_a_whole_sequence(model):
+    frames, imu = sequence(9, seed=4)
+    resized = torch.stack([resize_uint8(f, SIZE) for f in frames])
+    run = StreamingVIO(model, "learned", seed=3).run(resized, imu)
+    pushed = stream(StreamingVIO(model, "learned", seed=3), frames, imu)
+    np.testing.assert_array_equal(run["poses"][1:], np.stack([r.pose for r in pushed[1:]]))
+    assert run["decisions"].tolist() == [int(r.used_visual) for r in pushed[1:]]
+    assert np.isnan(run["probs"][0]) and np.all(np.isfinite(run["probs"][1:]))
+    with pytest.raises(ModelError, match="for 9 frames"):
+        StreamingVIO(model, "full").run(resized, imu[:-1])

@@ -148,3 +148,40 @@ class StreamingVIO:
         if self.selection.uses_policy and self._state.step > 1:
             p_visual = float(prob[0])
         return StepResult(self.pose.copy(), rel_pose, used, p_visual)
+
+    def run(
+        self, frames: torch.Tensor | np.ndarray, imu: np.ndarray | torch.Tensor
+    ) -> dict[str, np.ndarray]:
+        """Stream a whole pre-resized sequence from the current state (one push per frame).
+
+        Args:
+            frames: ``(N, 3, h, w)`` uint8 (``resize_uint8`` output, e.g. the frame cache).
+            imu: ``(10(N-1)+1, 6)`` samples; gap ``k`` uses ``imu[10k : 10k+11]``.
+
+        Returns:
+            ``rel_poses (N-1, 6)``, ``poses (N, 4, 4)`` (the first is the pose before the
+            first push), ``decisions (N-1,)`` int {0, 1} and ``probs (N-1,)`` (NaN where
+            there was no policy probability).
+        """
+        frames = torch.as_tensor(frames)
+        imu = np.asarray(imu, dtype=np.float32)
+        n = len(frames)
+        if imu.shape != (10 * (n - 1) + 1, 6):
+            raise ModelError(f"imu must be (10(N-1)+1, 6) = ({10 * (n - 1) + 1}, 6) for {n} "
+                             f"frames, got {imu.shape}")  # fmt: skip
+        out = {
+            "rel_poses": np.zeros((n - 1, 6)),
+            "poses": np.zeros((n, 4, 4)),
+            "decisions": np.zeros(n - 1, dtype=np.int64),
+            "probs": np.full(n - 1, np.nan),
+        }
+        out["poses"][0] = self.pose
+        self.push_resized(frames[0], None)
+        for k in range(1, n):
+            r = self.push_resized(frames[k], imu[10 * (k - 1) : 10 * k + 1])
+            out["rel_poses"][k - 1] = r.rel_pose
+            out["poses"][k] = r.pose
+            out["decisions"][k - 1] = int(r.used_visual)
+            if r.p_visual is not None:
+                out["probs"][k - 1] = r.p_visual
+        return out

@@ -143,6 +143,12 @@ def test_bad_inputs_raise_model_error(model, make_window):
         model(images[:, :, :, :16], imu)
     with pytest.raises(ModelError, match="unknown selection"):
         model(images, imu, "sometimes")
+    with pytest.raises(ModelError, match="temperature"):
+        model(images, imu, "learned", temperature=0.0)
+    with torch.no_grad():
+        state = model(images[:1], imu[:1]).state
+    with pytest.raises(ModelError, match="state is for 1 sequences, the input has 2"):
+        model(images, imu, state=state)
 
 
 def test_build_model_presets_and_overrides():

@@ -247,6 +247,10 @@ class VIO(nn.Module):
         """
         sel = parse_selection(selection)
         batch, steps = self._check_inputs(images, imu)
+        if not temperature > 0:
+            raise ModelError(f"the Gumbel-Softmax temperature must be > 0, got {temperature}")
+        if state is not None and state.h.shape[1] != batch:
+            raise ModelError(f"state is for {state.h.shape[1]} sequences, the input has {batch}")
         start = 0 if state is None else state.step
         hc = None if state is None else (state.h, state.c)
         fi = self.inertial_encoder(self.imu_windows(imu))
