@@ -71,7 +71,7 @@ class Selection(ABC):
         """
         if step == 0:
             ones = torch.ones(batch, device=device)
-            return ones, ones
+            return ones, ones.clone()
         return self._decide(step, batch, logits, training, temperature, generator, device)
 
     @abstractmethod
@@ -110,7 +110,7 @@ class Full(Selection):
 
     def _decide(self, step, batch, logits, training, temperature, generator, device):
         ones = torch.ones(batch, device=device)
-        return ones, ones
+        return ones, ones.clone()
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ class ImuOnly(Selection):
 
     def _decide(self, step, batch, logits, training, temperature, generator, device):
         zeros = torch.zeros(batch, device=device)
-        return zeros, zeros
+        return zeros, zeros.clone()
 
 
 @dataclass(frozen=True)
