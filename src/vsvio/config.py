@@ -188,6 +188,15 @@ def _resolve_stage_key(cfg: DictConfig, key: str) -> str:
     return ".".join(parts)
 
 
+def _parse_value(key: str, text: str) -> Any:
+    """YAML, except that sequence names stay strings: ``[00, 01]`` is not ``[0, 1]``."""
+    text = text.strip()
+    if key.endswith("_sequences") and not text.startswith(("'", '"')):
+        inner = text[1:-1] if text.startswith("[") and text.endswith("]") else text
+        return [item.strip().strip("'\"") for item in inner.split(",") if item.strip()]
+    return yaml.safe_load(text) if text else None
+
+
 def apply_overrides(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     """Apply ``a.b=c`` overrides (values parsed as YAML) in place and return ``cfg``.
 
@@ -200,7 +209,7 @@ def apply_overrides(cfg: DictConfig, overrides: list[str]) -> DictConfig:
         if not sep or not key:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. train.batch_size=8")
         try:
-            value = yaml.safe_load(text) if text.strip() else None
+            value = _parse_value(key, text)
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {item!r}: value is not valid YAML ({exc})") from exc
         key = _resolve_stage_key(cfg, key)

@@ -28,12 +28,14 @@ class DistInfo:
         world_size: number of processes.
         local_rank: rank on this node (picks the CUDA device).
         device: the torch device this process trains on.
+        owns_group: :func:`setup` created the process group (so :func:`teardown` ends it).
     """
 
     rank: int = 0
     world_size: int = 1
     local_rank: int = 0
     device: torch.device = torch.device("cpu")
+    owns_group: bool = False
 
     @property
     def is_main(self) -> bool:
@@ -63,16 +65,18 @@ def setup(device: str = "cpu") -> DistInfo:
         torch.cuda.set_device(torch_device)
     else:
         torch_device = torch.device(device)
+    owns = False
     if world_size > 1 and not dist.is_initialized():
         backend = "nccl" if torch_device.type == "cuda" else "gloo"
         dist.init_process_group(backend=backend)
+        owns = True
         logger.info("process group: rank %d of %d, backend %s", rank, world_size, backend)
-    return DistInfo(rank=rank, world_size=world_size, local_rank=local_rank, device=torch_device)
+    return DistInfo(rank, world_size, local_rank, torch_device, owns_group=owns)
 
 
-def teardown() -> None:
-    """Destroy the process group if this module's :func:`setup` created one."""
-    if dist.is_available() and dist.is_initialized():
+def teardown(info: DistInfo) -> None:
+    """Destroy the process group if :func:`setup` created it (a caller's group stays)."""
+    if info.owns_group and dist.is_initialized():
         dist.destroy_process_group()
 
 

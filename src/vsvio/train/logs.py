@@ -44,6 +44,7 @@ class RunLog:
         self._handler.setLevel(logging.INFO)
         package_logger = logging.getLogger("vsvio")
         package_logger.addHandler(self._handler)
+        self._old_level = package_logger.level
         if package_logger.getEffectiveLevel() > logging.INFO:
             package_logger.setLevel(logging.INFO)
         from torch.utils.tensorboard import SummaryWriter
@@ -72,6 +73,7 @@ class RunLog:
             self._writer = None
         if self._handler is not None:
             logging.getLogger("vsvio").removeHandler(self._handler)
+            logging.getLogger("vsvio").setLevel(self._old_level)
             self._handler.close()
             self._handler = None
 

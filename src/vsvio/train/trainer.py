@@ -370,6 +370,7 @@ def train(
     """
     run_dir = Path(run_dir)
     info = ddp.setup(cfg.train.device)
+    deterministic = torch.are_deterministic_algorithms_enabled()
     try:
         problem = prepare_run_dir(run_dir, cfg, resume) if info.is_main else None
         problem = ddp.broadcast_object(problem, info)
@@ -380,7 +381,8 @@ def train(
             state = _start_state(ctx, run_dir, resume, init_from)
             return _fit(ctx, state, run_dir)
     finally:
-        ddp.teardown()
+        torch.use_deterministic_algorithms(deterministic)  # a process-wide switch: put it back
+        ddp.teardown(info)
 
 
 def _build(cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool) -> _Context:

@@ -1,0 +1,234 @@
+"""End-to-end training on simulated data: the tiny recipe, λ, resume after SIGKILL/SIGTERM, DDP."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from vsvio.cli import main
+from vsvio.config import load_config, to_yaml
+from vsvio.errors import TrainingError
+from vsvio.train import train
+from vsvio.train.trainer import CONFIG_FILE
+
+from .conftest import run_cli, run_env, vsvio_command
+
+pytestmark = pytest.mark.slow
+
+
+def data_args(root: Path, val: bool = True) -> list[str]:
+    args = ["--data", str(root), "--train-seqs", "00,01"]
+    return [*args, "--val-seqs", "02"] if val else args
+
+
+def weights(path: Path) -> dict[str, torch.Tensor]:
+    return torch.load(path, weights_only=True)["state_dict"]
+
+
+def trainer_state(path: Path) -> dict:
+    return torch.load(path, weights_only=True)["trainer"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(sim_root, cache_dir, tmp_path_factory) -> Path:
+    """The tiny preset as a user runs it: ``vsvio train --preset tiny …`` (8 epochs)."""
+    run = tmp_path_factory.mktemp("runs") / "tiny"
+    args = ["train", "--preset", "tiny", *data_args(sim_root), "--out", str(run)]
+    code = main([*args, "--no-progress", "--set", f"data.cache_dir={cache_dir}"])
+    assert code == 0
+    return run
+
+
+def test_tiny_preset_end_to_end(tiny_run):
+    files = {p.name for p in tiny_run.iterdir()}
+    expected = {CONFIG_FILE, "last.pt", "best.pt", "warmup.pt", "joint.pt", "finetune.pt"}
+    assert expected | {"train.log", "tensorboard"} <= files
+    history = trainer_state(tiny_run / "last.pt")["history"]
+    assert [h["stage"] for h in history] == ["warmup"] * 4 + ["joint"] * 3 + ["finetune"]
+    assert history[-1]["pose"] <= 0.5 * history[0]["pose"], [h["pose"] for h in history]
+    assert all(h["val_t_rmse"] is not None and 0 <= h["val_usage"] <= 100 for h in history)
+    assert trainer_state(tiny_run / "warmup.pt")["epoch"] == 4
+    saved = yaml.safe_load((tiny_run / CONFIG_FILE).read_text())
+    assert saved["train"]["stages"][0]["name"] == "warmup"
+    log = (tiny_run / "train.log").read_text()
+    assert log.count("vsvio.train.trainer: epoch ") == 8 and "windows/s" in log
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tiny_run / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    for tag in ("pose", "angle", "translation", "penalty", "usage", "temperature", "lr"):
+        assert f"train/{tag}" in tags
+    assert {"val/t_rmse", "val/usage"} <= tags
+    assert len(events.Scalars("train/pose")) == 8
+
+
+def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_dir, tmp_path):
+    usage = {}
+    for lam in (0.0, 1.0):
+        cfg = load_config(
+            "tiny",
+            [
+                f"data.root={sim_root}",
+                f"data.cache_dir={cache_dir}",
+                "data.val_sequences=[]",
+                "train.stages.joint.epochs=2",
+                "train.stages.finetune.epochs=0",
+                f"train.loss.usage_weight={lam}",
+            ],
+        )
+        result = train(cfg, tmp_path / f"lambda-{lam}", init_from=tiny_run / "warmup.pt")
+        joint = [h for h in result.state.history if h["stage"] == "joint"]
+        assert len(joint) == 2 and result.state.history[0]["stage"] == "warmup"
+        usage[lam] = joint[-1]["usage"]
+    assert usage[1.0] < usage[0.0], usage
+
+
+def test_init_from_refuses_a_different_history(tiny_run, sim_root, tmp_path):
+    cfg = load_config("tiny", [f"data.root={sim_root}", "train.selection_override=full"])
+    with pytest.raises(TrainingError, match="differ"):
+        train(cfg, tmp_path / "full", init_from=tiny_run / "warmup.pt")
+
+
+# warm-up (random selection) then joint (Gumbel): both stages' random streams must replay
+RESUME_SETS = [
+    "data.val_sequences=[]",
+    "train.batch_size=4",
+    "train.stages.warmup.epochs=1",
+    "train.stages.joint.epochs=1",
+    "train.stages.finetune.epochs=0",
+]
+
+
+def resume_args(root: Path, cache: Path, run: Path) -> list[str]:
+    sets = [x for s in [*RESUME_SETS, f"data.cache_dir={cache}"] for x in ("--set", s)]
+    return ["train", *data_args(root, val=False), "--out", str(run), "--no-progress", *sets]
+
+
+@pytest.fixture(scope="module")
+def reference_run(sim_root, cache_dir, tmp_path_factory) -> Path:
+    """The uninterrupted run the interrupted ones must reproduce."""
+    run = tmp_path_factory.mktemp("ref") / "run"
+    done = run_cli(*resume_args(sim_root, cache_dir, run))
+    assert done.returncode == 0, done.stderr
+    return run
+
+
+def start_and_stop(args: list[str], run: Path, sig: int) -> tuple[int, float]:
+    """Start ``vsvio ARGS``; once epoch 1's last.pt exists, wait part of an epoch, send sig."""
+    started = time.monotonic()
+    proc = subprocess.Popen(
+        vsvio_command(*args), env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        while not (run / "last.pt").exists():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.05)
+        first_epoch = time.monotonic() - started
+        time.sleep(min(1.0, 0.15 * first_epoch))
+        proc.send_signal(sig)
+        return proc.wait(timeout=120), first_epoch
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+
+
+def assert_same_weights(a: Path, b: Path) -> None:
+    wa, wb = weights(a), weights(b)
+    assert wa.keys() == wb.keys()
+    for key in wa:
+        torch.testing.assert_close(wa[key], wb[key], rtol=1e-6, atol=1e-7, msg=key)
+
+
+def test_resume_after_sigkill_equals_an_uninterrupted_run(
+    reference_run, sim_root, cache_dir, tmp_path
+):
+    run = tmp_path / "killed"
+    code, _ = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGKILL)
+    assert code == -signal.SIGKILL
+    killed_at = trainer_state(run / "last.pt")
+    assert killed_at["epoch"] < 2  # it really was stopped before the end
+    assert not list(run.glob("*.tmp")), "no half-written checkpoint is left visible"
+    resumed = run_cli("train", "--resume", str(run), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    assert (
+        trainer_state(run / "last.pt")["global_step"]
+        == trainer_state(reference_run / "last.pt")["global_step"]
+    )
+    assert_same_weights(run / "last.pt", reference_run / "last.pt")
+
+
+def test_sigterm_saves_mid_epoch_and_resumes_exactly(reference_run, sim_root, cache_dir, tmp_path):
+    run = tmp_path / "stopped"
+    code, _ = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGTERM)
+    state = trainer_state(run / "last.pt")
+    if code == 0:
+        pytest.skip("the run finished before the signal arrived (machine too fast)")
+    assert code == 130
+    assert state["epoch"] < 2
+    if state["step_in_epoch"]:
+        assert len(state["rng"]) == 1  # mid-epoch: this rank's RNG states were saved
+    resumed = run_cli("train", "--resume", str(run), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    assert_same_weights(run / "last.pt", reference_run / "last.pt")
+
+
+def test_ddp_two_gloo_processes_agree_and_only_rank0_writes(sim_root, cache_dir, tmp_path):
+    cfg = load_config(
+        "tiny",
+        [
+            f"data.root={sim_root}",
+            f"data.cache_dir={cache_dir}",
+            "data.val_sequences=[]",
+            "train.batch_size=4",
+            "train.max_steps_per_epoch=3",
+            "train.stages.warmup.epochs=1",
+            "train.stages.joint.epochs=1",
+            "train.stages.finetune.epochs=0",
+        ],
+    )
+    config = tmp_path / "ddp.yaml"
+    config.write_text(to_yaml(cfg))
+    run, params = tmp_path / "run", tmp_path / "params"
+    worker = Path(__file__).with_name("ddp_worker.py")
+    launch = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
+    done = subprocess.run(
+        [*launch, str(worker), str(config), str(run), str(params)],
+        env=run_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    ranks = [torch.load(params / f"rank{r}.pt", weights_only=True) for r in range(2)]
+    assert ranks[0]["steps"] == ranks[1]["steps"] == 6
+    assert ranks[0]["params"].keys() == ranks[1]["params"].keys()
+    for key, value in ranks[0]["params"].items():
+        torch.testing.assert_close(value, ranks[1]["params"][key], rtol=0, atol=0, msg=key)
+    assert (run / "last.pt").exists() and (run / "warmup.pt").exists()
+    assert not run.with_name("run-rank1").exists()  # rank 1 wrote nothing
+    initial = torch.load(run / "warmup.pt", weights_only=True)["state_dict"]
+    assert any(not torch.equal(initial[k], v) for k, v in ranks[0]["params"].items())
+
+
+def test_cli_refuses_a_folder_that_is_not_its_own(sim_root, tmp_path, capsys):
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    code = main(["train", *data_args(sim_root), "--out", str(foreign), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "not empty" in err
+    assert main(["train", "--resume", str(foreign)]) == 2
+    assert "not a vsvio run folder" in capsys.readouterr().err
+    assert main(["train", "--resume", str(foreign), "--set", "train.seed=1"]) == 2
+    assert main(["train", *data_args(sim_root)]) == 2  # neither --out nor --resume
+    assert (foreign / "notes.txt").read_text() == "mine" and len(list(foreign.iterdir())) == 1
