@@ -67,6 +67,12 @@ def simulate(
         True, "--noise/--no-noise", help="IMU noise, sensor noise and exposure drift."
     ),
     force: bool = typer.Option(False, "--force", help="Overwrite existing sequences."),
+    workers: int | None = typer.Option(
+        None,
+        "--workers",
+        help="Rendering processes [default: one per core for long sequences]. "
+        "The files do not depend on it.",
+    ),
 ) -> None:
     """Simulate car drives with a physically consistent IMU and a rendered camera."""
     from vsvio.data.sim import simulate as run_simulation
@@ -86,6 +92,7 @@ def simulate(
         trajectory=trajectory,
         imu=imu,
         progress=True,
+        workers=workers,
     )
     for path in written:
         console.print(f"wrote {path}", highlight=False)

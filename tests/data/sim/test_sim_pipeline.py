@@ -52,6 +52,15 @@ def test_same_seed_gives_byte_identical_files(tmp_path):
     )
 
 
+def test_parallel_rendering_gives_the_same_files(tmp_path):
+    kwargs = dict(frames=60, resolution=(16, 40), seed=2, depth=True)
+    simulate(tmp_path / "one", workers=1, **kwargs)
+    simulate(tmp_path / "two", workers=2, **kwargs)  # 3 chunks over 2 processes
+    assert _files(tmp_path / "one") == _files(tmp_path / "two")
+    with pytest.raises(SimulationError, match="workers"):
+        simulate(tmp_path / "bad", workers=0, **kwargs)
+
+
 def test_noise_switch(tmp_path):
     simulate(tmp_path / "n", frames=6, resolution=(16, 32), seed=1, noise=True)
     simulate(tmp_path / "q", frames=6, resolution=(16, 32), seed=1, noise=False)

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +29,9 @@ logger = logging.getLogger(__name__)
 SENSOR_NOISE = 2.0  # 8-bit digital numbers, Gaussian
 EXPOSURE_SPREAD = 0.12  # standard deviation of log exposure
 EXPOSURE_CORRELATION = 0.95  # per frame: exposure drifts over a few seconds
+MAX_WORKERS = 4  # rendering processes at most
+PARALLEL_MIN_PIXELS = 4_000_000  # e.g. 300 frames of 64×208: below, one process is quicker
+CHUNK_FRAMES = 25  # frames per rendering task
 CONFIG_VERSION = 1
 
 
@@ -42,6 +48,7 @@ def simulate(
     imu: str | os.PathLike | None = None,
     progress: bool = False,
     imu_noise: ImuNoise | None = None,
+    workers: int | None = 1,
 ) -> list[Path]:
     """Simulate sequences and write them under ``root`` in the KITTI odometry layout.
 
@@ -61,6 +68,10 @@ def simulate(
             ``trajectory``. Without it the IMU is synthesised from the trajectory.
         progress: show a rich progress bar.
         imu_noise: IMU noise parameters; OXTS-like defaults when ``None``.
+        workers: rendering processes (forked; 1 renders in this process). ``None`` picks
+            one per CPU core (at most :data:`MAX_WORKERS`) for sequences of
+            :data:`PARALLEL_MIN_PIXELS` pixels or more, and 1 below that, where starting
+            processes costs more than it saves. The files do not depend on it.
 
     Returns:
         The sequence folders written, in the order of ``names``.
@@ -73,6 +84,8 @@ def simulate(
     height, width = _check_resolution(resolution)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
+    if workers is not None and (not isinstance(workers, (int, np.integer)) or workers < 1):
+        raise SimulationError(f"workers must be a positive integer, got {workers!r}")
     if imu is not None and trajectory is None:
         raise SimulationError(f"{imu}: an IMU file needs --trajectory (the poses it belongs to)")
     given_poses = _load_trajectory(trajectory, frames) if trajectory is not None else None
@@ -102,9 +115,14 @@ def simulate(
                 poses = given_poses
             world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)))
             imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
-            renderer = Renderer(world, camera_matrix, (height, width), options)
+            job = _RenderJob(world, camera_matrix, (height, width), options, depth)
             images, depths = _render(
-                renderer, world_poses, noise, rng, bar, f"sequence {name}", with_depth=depth
+                job,
+                world_poses,
+                _frame_settings(n_frames, noise, rng),
+                _worker_count(workers, n_frames * height * width),
+                bar,
+                f"sequence {name}",
             )
             times = np.arange(n_frames) / FRAME_RATE
             written.append(
@@ -224,36 +242,118 @@ def _make_imu(
     return add_noise(data, params, rng) if noise else data
 
 
-def _render(
-    renderer: Renderer,
-    poses: np.ndarray,
-    noise: bool,
-    rng: np.random.Generator,
-    bar: object | None,
-    label: str,
-    with_depth: bool,
-) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
-    images: list[np.ndarray] = []
-    depths: list[np.ndarray] = []
-    task = bar.add_task(label, total=len(poses)) if bar is not None else None
+@dataclass(frozen=True)
+class _RenderJob:
+    """Everything a rendering process needs besides the poses (sent once per process)."""
+
+    world: World
+    camera_matrix: np.ndarray
+    resolution: tuple[int, int]
+    options: RenderOptions
+    with_depth: bool
+
+
+def _frame_settings(frames: int, noise: bool, rng: np.random.Generator) -> list[tuple]:
+    """Per frame: ``(exposure, sensor noise DN, noise seed)``, drawn up front.
+
+    Each frame's sensor noise has its own seed, so the images do not depend on how frames
+    are split between rendering processes.
+    """
+    settings = []
     log_exposure = 0.0
-    for pose in poses:
+    seeds = rng.integers(2**63, size=frames)
+    for k in range(frames):
         if noise:
             # AR(1) in log exposure: an auto-exposure that drifts but never jumps.
             innovation = np.sqrt(1 - EXPOSURE_CORRELATION**2) * rng.standard_normal()
             log_exposure = EXPOSURE_CORRELATION * log_exposure + EXPOSURE_SPREAD * innovation
-        rgb, z = renderer.render(
-            pose,
-            exposure=float(np.exp(log_exposure)),
-            noise_sigma=SENSOR_NOISE if noise else 0.0,
-            rng=rng,
+        settings.append(
+            (float(np.exp(log_exposure)), SENSOR_NOISE if noise else 0.0, int(seeds[k]))
         )
-        images.append(rgb)
-        if with_depth:
-            depths.append(z)
-        if bar is not None:
-            bar.advance(task)
-    return images, (depths if with_depth else None)
+    return settings
+
+
+def _worker_count(workers: int | None, pixels: int) -> int:
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if workers is not None:
+        return int(workers)
+    if pixels < PARALLEL_MIN_PIXELS:
+        return 1
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
+
+
+_WORKER_RENDERER: dict[str, object] = {}
+
+
+def _init_worker(job: _RenderJob) -> None:
+    # One renderer per process keeps its road tiles and k-d trees across chunks.
+    _WORKER_RENDERER["job"] = job
+    _WORKER_RENDERER["renderer"] = Renderer(
+        job.world, job.camera_matrix, job.resolution, job.options
+    )
+
+
+def _render_frames(
+    poses: np.ndarray, settings: list[tuple]
+) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    renderer = _WORKER_RENDERER["renderer"]
+    with_depth = _WORKER_RENDERER["job"].with_depth
+    out = []
+    for pose, (exposure, sigma, noise_seed) in zip(poses, settings, strict=True):
+        rgb, z = renderer.render(
+            pose, exposure=exposure, noise_sigma=sigma, rng=np.random.default_rng(noise_seed)
+        )
+        out.append((rgb, z if with_depth else None))
+    return out
+
+
+def _render(
+    job: _RenderJob,
+    poses: np.ndarray,
+    settings: list[tuple],
+    workers: int,
+    bar: object | None,
+    label: str,
+) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    """Render every frame, in ``workers`` processes when more than one."""
+    task = bar.add_task(label, total=len(poses)) if bar is not None else None
+    chunk = CHUNK_FRAMES
+    starts = list(range(0, len(poses), chunk))
+    results: dict[int, list] = {}
+    if workers <= 1:
+        _init_worker(job)
+        try:
+            for start in starts:
+                results[start] = _render_frames(
+                    poses[start : start + chunk], settings[start : start + chunk]
+                )
+                if bar is not None:
+                    bar.advance(task, len(results[start]))
+        finally:
+            _WORKER_RENDERER.clear()
+    else:
+        # fork, not spawn: spawn re-runs the caller's main module (a script without a
+        # __main__ guard, or `python -m vsvio`, would start over). The children only run
+        # numpy/scipy, so threads the parent may hold (torch's pool) are never touched there.
+        context = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(
+            workers, context, initializer=_init_worker, initargs=(job,)
+        ) as pool:
+            futures = {
+                pool.submit(
+                    _render_frames, poses[start : start + chunk], settings[start : start + chunk]
+                ): start
+                for start in starts
+            }
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                if bar is not None:
+                    bar.advance(task, len(results[futures[future]]))
+    frames = [frame for start in starts for frame in results[start]]
+    images = [rgb for rgb, _ in frames]
+    depths = [z for _, z in frames] if job.with_depth else None
+    return images, depths
 
 
 def _progress_bar(enabled: bool) -> object:
