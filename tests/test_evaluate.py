@@ -31,14 +31,14 @@ from vsvio.evaluate import (
 )
 from vsvio.geometry import accumulate
 
-FRAMES = {"00": 90, "01": 30}
+FRAMES = {"00": 80, "01": 30}
 SIZE = (64, 208)  # the tiny preset's input size, so resizing is the identity
 
 
 def _drive(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Camera poses (x right, y down, z forward), IMU and times of a curving 10 Hz drive."""
     dt = 0.1
-    speed = 13.0 + 2.0 * np.sin(np.arange(n) / 15.0)  # m/s, inside the paper's speed bins
+    speed = 14.5 + 1.0 * np.sin(np.arange(n) / 15.0)  # m/s, inside the paper's speed bins
     yaw_rate = 0.35 * np.sin(np.arange(n) / 9.0)  # rad/s, spans the angular bins
     yaw = np.concatenate([[0.0], np.cumsum(yaw_rate[:-1] * dt)])
     poses = np.repeat(np.eye(4)[None], n, axis=0)
@@ -225,6 +225,7 @@ def test_run_sequence_full_and_imu_only(kitti_root, checkpoint):
 METHOD_NAMES = ("learned", "full", "random", "imu")
 
 
+@pytest.mark.slow  # shares one ~15-25 s end-to-end evaluation
 def test_evaluate_json_shape_and_files(evaluated):
     out, printed = evaluated
     assert set(printed["methods"]) == {*METHOD_NAMES, "learned@random", "learned@regular"}
@@ -250,6 +251,7 @@ def _decisions(path: Path) -> np.ndarray:
         return np.array([int(row["used_visual"]) for row in csv.DictReader(handle)])
 
 
+@pytest.mark.slow  # shares one ~15-25 s end-to-end evaluation
 def test_report_numbers_are_consistent(evaluated, checkpoint):
     from vsvio.model import load_checkpoint
     from vsvio.model.flops import gflops_per_frame as model_gflops
@@ -283,6 +285,7 @@ def test_report_numbers_are_consistent(evaluated, checkpoint):
     assert p == pytest.approx(results["methods"]["learned"]["mean"]["usage"] / 100.0, abs=1e-4)
 
 
+@pytest.mark.slow  # shares one ~15-25 s end-to-end evaluation
 def test_metrics_recomputed_from_pred_files_match(evaluated, kitti_root, capsys):
     out, printed = evaluated
     results = json.loads((out / "results.json").read_text())

@@ -458,6 +458,11 @@ def _matched_methods(name: str, ckpt: Path, usage: float | None) -> list[tuple]:
     ]
 
 
+def _label(name: str, selection: str) -> str:
+    """``"fast (learned:0.5)"``, or just the name when it is the selection."""
+    return name if name == selection else f"{name} ({selection})"
+
+
 def _slug(name: str) -> str:
     """A file-name-safe version of a method name."""
     return re.sub(r"[^A-Za-z0-9_.@-]+", "_", name).strip("_") or "method"
@@ -508,8 +513,8 @@ def make_plots(
     """Draw every figure into ``out_dir/plots``; return kind → paths relative to ``out_dir``.
 
     Per sequence: the trajectories of all methods and the speed heatmap. Per method whose
-    decisions vary (not ``full`` / ``imu-only`` / ``regular``): the usage heatmap and the
-    decision plot per sequence, and one usage-by-motion figure pooled over sequences.
+    decisions vary (``learned``, ``random``; not the matched baselines): the usage heatmap
+    and the decision plot per sequence, and one usage-by-motion figure pooled over sequences.
     """
     from vsvio import plots
     from vsvio.model.selection import Learned, Random, parse_selection
@@ -521,6 +526,7 @@ def make_plots(
         n
         for n, m in results["methods"].items()
         if isinstance(parse_selection(m["selection"]), (Learned, Random))
+        and m.get("matched_to") is None  # Table 3's baselines only add clutter here
     ]
     motion: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {n: [] for n in varying}
 
@@ -569,7 +575,7 @@ def make_plots(
                     run.probs,
                     [s for s, _ in segments],
                     [c for _, c in segments],
-                    title=f"{name} ({run.selection}) on sequence {seq}",
+                    title=f"{_label(name, run.selection)} on sequence {seq}",
                 )
             )
             motion[name].append((run.decisions, omega, speed))

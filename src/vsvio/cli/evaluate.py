@@ -94,17 +94,28 @@ def evaluate(
     if as_json:
         typer.echo(json.dumps(summary(results), indent=2))
         return
+    from rich import box
     from rich.table import Table
 
-    table = Table(title=f"{dataset} {', '.join(names)} · {seeds} seed(s)")
-    for column in ("method", "selection", "t_rel %", "r_rel °/100m", "t_rmse m", "r_rmse °",
-                   "usage %", "GFLOPs", "ms/frame"):  # fmt: skip
-        table.add_column(column, justify="left" if column in ("method", "selection") else "right")
+    # The terminal table is a compact digest (report.md has every column with its std).
+    table = Table(title=f"{dataset} {', '.join(names)} · {seeds} seed(s)", box=box.SIMPLE)
+    table.add_column("method", no_wrap=True)
+    columns = {
+        "t_rel": "t_rel\n%",
+        "r_rel": "r_rel\n°/100m",
+        "t_rmse": "t_rmse\nm",
+        "usage": "usage\n%",
+        "gflops": "GFLOPs\n/frame",
+        "ms_per_frame": "ms\n/frame",
+    }
+    for title in columns.values():
+        table.add_column(title, justify="right", no_wrap=True)
     for name, m in results["methods"].items():
-        cells = [
-            fmt(m["mean"][k], m["std"][k], k)
-            for k in ("t_rel", "r_rel", "t_rmse", "r_rmse", "usage", "gflops", "ms_per_frame")
-        ]
-        table.add_row(name, m["selection"], *cells)
+        cells = []
+        for key in columns:
+            std = m["std"][key] if key == "usage" else None
+            cells.append(fmt(m["mean"][key], std, key).replace(" ± ", "±"))
+        table.add_row(f"{name}\n[dim]{m['selection']}[/]", *cells)
+    table.caption = "mean over seeds (usage ± std); report.md has every metric with its std"
     console.print(table)
     err_console.print(f"wrote {Path(out) / 'report.md'}", highlight=False)
