@@ -9,6 +9,7 @@ canopies), stored as flat arrays for vectorised ray casting.
 from __future__ import annotations
 
 import logging
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -27,6 +28,7 @@ ROUTE_STEP = 0.5  # m between route samples
 TILE_CELL = 0.25  # m, road-coordinate table cell
 TILE_CELLS = 128  # cells per tile side (32 m tiles)
 FAR = 20.0  # m from the centre line beyond which the ground is open land
+MAX_TILES = 400  # cached road tiles (about 130 kB each)
 
 
 class Kind(IntEnum):
@@ -56,11 +58,11 @@ class Road:
     heights: np.ndarray
 
     tree: cKDTree = field(init=False, repr=False, compare=False)
-    _tiles: dict = field(init=False, repr=False, compare=False)
+    _tiles: OrderedDict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tree", cKDTree(self.points))
-        object.__setattr__(self, "_tiles", {})
+        object.__setattr__(self, "_tiles", OrderedDict())
 
     def locate_exact(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Arc length, signed lateral offset (left positive) and distance to the centre line.
@@ -119,6 +121,7 @@ class Road:
     def _tile(self, tx: int, ty: int) -> np.ndarray | None:
         key = (tx, ty)
         if key in self._tiles:
+            self._tiles.move_to_end(key)
             return self._tiles[key]
         size = TILE_CELL * TILE_CELLS
         centre = (np.array([tx, ty]) + 0.5) * size
@@ -131,8 +134,11 @@ class Road:
             s, lateral, distance = self.locate_exact(pts)
             far = distance > FAR
             lateral = np.where(far, FAR, lateral)
-            table = np.stack([s, lateral], axis=1).reshape(TILE_CELLS + 1, TILE_CELLS + 1, 2)
+            table = np.stack([s, lateral], axis=1).astype(np.float32)
+            table = table.reshape(TILE_CELLS + 1, TILE_CELLS + 1, 2)
         self._tiles[key] = table
+        if len(self._tiles) > MAX_TILES:  # frames come in route order: drop the stalest
+            self._tiles.popitem(last=False)
         return table
 
 
