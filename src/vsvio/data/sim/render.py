@@ -301,8 +301,11 @@ class Renderer:
             (0 = x, 1 = y, 2 = z).
         """
         world = self.world
-        # Per-object terms once, then cheap gathers per pair (index repeats a lot).
-        objects, inverse = np.unique(index, return_inverse=True)
+        # Per-object terms once, then cheap gathers per pair (index repeats a lot). The pairs
+        # come grouped by object (see _pairs), so runs give the unique objects without a sort.
+        starts = np.flatnonzero(np.concatenate([[True], index[1:] != index[:-1]]))
+        objects = index[starts]
+        inverse = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(index))))
         yaw = world.box_yaw[objects]
         c, s = np.cos(yaw), np.sin(yaw)
         rel = origin[:2] - world.box_centre[objects]
