@@ -44,7 +44,7 @@ def sequence_names(count: int | None, sequence_id: str | None) -> list[str]:
 def simulate(
     out_root: Path = typer.Argument(..., help="Dataset root to write (KITTI odometry layout)."),
     count: int | None = typer.Option(
-        None, "--count", help="Number of sequences, named 00, 01, … [default: 1]"
+        None, "--count", help="Number of sequences, named 00, 01, … (default 1)."
     ),
     sequence_id: str | None = typer.Option(
         None, "--sequence-id", help="Sequence name(s) to write, e.g. 07 or 07,08."
@@ -52,7 +52,7 @@ def simulate(
     frames: int | None = typer.Option(
         None,
         "--frames",
-        help="Frames per sequence at 10 Hz [default: 100; with --trajectory: every pose].",
+        help="Frames per sequence at 10 Hz (default 100; with --trajectory: every pose).",
     ),
     resolution: str = typer.Option("64x208", "--resolution", help="Image size HEIGHTxWIDTH."),
     seed: int = typer.Option(0, "--seed", help="Master seed: same seed, byte-identical files."),
@@ -70,7 +70,7 @@ def simulate(
     workers: int | None = typer.Option(
         None,
         "--workers",
-        help="Rendering processes [default: one per core for long sequences]. "
+        help="Rendering processes (default: one per core for long sequences). "
         "The files do not depend on it.",
     ),
 ) -> None:
