@@ -102,3 +102,23 @@ def test_depth_of_the_road_matches_the_camera_height(exact_root):
         expected = k[1, 1] * 1.65 / (v - k[1, 2])
         assert d[v, d.shape[1] // 2] == pytest.approx(expected, rel=0.08)
     assert np.all(d[0] >= 0) and (d == 0).any()  # sky has no depth
+
+
+def test_geometry_holds_along_a_real_kitti_trajectory(tmp_path, shared_data):
+    from vsvio.data.sim import simulate
+
+    root = tmp_path / "k04"
+    simulate(root, frames=16, resolution=(64, 208), noise=False, depth=True,
+             trajectory=shared_data / "kitti" / "poses" / "04.txt")  # fmt: skip
+    grey, depth, k, poses = _load(root)
+    rel = invert(poses[:-1]) @ poses[1:]
+    for i in (0, 7, 14):
+        assert np.linalg.norm(rel[i, :3, 3]) > 0.5  # KITTI 04 is a fast straight drive
+        mask = covisible(depth[i], depth[i + 1], k, rel[i])
+        warped, unwarped = photometric_errors(grey[i], grey[i + 1], depth[i], k, rel[i], mask)
+        assert warped <= BOUND * unwarped
+        wrong = rel[i].copy()
+        wrong[0, 3] += 0.3
+        assert photometric_errors(grey[i], grey[i + 1], depth[i], k, wrong, mask)[0] > (
+            BOUND * unwarped
+        )
