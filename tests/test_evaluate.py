@@ -357,3 +357,18 @@ def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tm
     assert full["mean"]["t_rmse"] is not None and full["mean"]["ate"] is not None
     assert (tmp_path / "out" / "plots" / "trajectory_SIM01.png").stat().st_size > 5000
     assert "usage_heatmap" not in results["plots"]  # no method with varying decisions
+
+
+def test_cli_run_on_euroc_without_ground_truth(kitti_root, checkpoint, tmp_path, capsys):
+    from vsvio.data.euroc import write_euroc
+
+    source = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
+    write_euroc(tmp_path / "SIM01", source, with_gt=False)
+    argv = ["run", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "SIM01"),
+            "--dataset", "euroc", "--sequence", "SIM01", "--selection", "learned:0.5",
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    code, stdout, _ = _run_cli(argv, capsys)
+    assert code == 0 and "usage" in stdout
+    assert (tmp_path / "out" / "SIM01_pred.txt").stat().st_size > 0
+    assert len(_decisions(tmp_path / "out" / "SIM01_decisions.csv")) == FRAMES["01"] - 1
+    assert not (tmp_path / "out" / "SIM01_metrics.json").exists()  # no GT, no metrics
