@@ -25,6 +25,7 @@ logger = logging.getLogger(__name__)
 
 IMU_KEY = "imu_data_interp"
 DEPTH_SCALE = 256.0  # KITTI depth PNGs: metres = value / 256, 0 = no depth
+PNG_LEVEL = 1  # zlib level: half the encoding time of the default 6 for 13 % larger files
 CALIB_ORDER = ("P0", "P1", "P2", "P3", "Tr")
 # savemat stamps the creation time into the 116-byte header text; a fixed text keeps the
 # file byte-identical across runs with the same seed.
@@ -96,12 +97,16 @@ def write_sequence(
         image_dir = tmp / "image_2"
         image_dir.mkdir()
         for i, image in enumerate(images):
-            Image.fromarray(np.ascontiguousarray(image)).save(image_dir / f"{i:06d}.png")
+            Image.fromarray(np.ascontiguousarray(image)).save(
+                image_dir / f"{i:06d}.png", compress_level=PNG_LEVEL
+            )
         if depth is not None:
             depth_dir = tmp / "depth_2"
             depth_dir.mkdir()
             for i, d in enumerate(depth):
-                Image.fromarray(encode_depth(d)).save(depth_dir / f"{i:06d}.png")
+                Image.fromarray(encode_depth(d)).save(
+                    depth_dir / f"{i:06d}.png", compress_level=PNG_LEVEL
+                )
         (tmp / "times.txt").write_text("".join(f"{t:.6e}\n" for t in times))
         (tmp / "calib.txt").write_text(format_calib(calib))
         # The old sequence goes before the new poses/IMU land, so that an interruption from
