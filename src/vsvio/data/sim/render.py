@@ -439,33 +439,47 @@ class Renderer:
         return colour
 
     def _ground_albedo(self, p: np.ndarray, fp: np.ndarray) -> np.ndarray:
+        """Road (asphalt, lane lines), pavement (tiles) and open ground, blended at the kerbs.
+
+        Each material is evaluated only where it shows, which halves the shading time.
+        """
         seed = self.world.seed
         s, lat = self.world.road.locate(p[:, :2])
         alat = np.abs(lat)
         x, y = p[:, 0], p[:, 1]
         soft = np.maximum(fp, 0.05)
+        to_pave = np.clip((alat - KERB) / soft + 0.5, 0.0, 1.0)
+        to_grass = np.clip((alat - PAVEMENT_END) / soft + 0.5, 0.0, 1.0)
+        colour = np.zeros((len(p), 3))
 
-        asphalt = 0.2 + 0.2 * tx.fbm(x, y, fp, 3.0, 7, seed + 1)
-        dashes = tx.band(lat, 0.075, fp) * tx.band(np.mod(s, 9.0) - 1.5, 1.5, fp)
-        edges = tx.band(alat - 3.45, 0.07, fp)
-        asphalt = asphalt + (0.85 - asphalt) * np.clip(dashes + edges, 0.0, 1.0)
-        road_rgb = asphalt[:, None] * np.array([1.0, 1.0, 1.02])
+        road = np.flatnonzero((to_pave < 1) & (to_grass < 1))
+        if road.size:
+            r_lat, r_fp = lat[road], fp[road]
+            asphalt = 0.2 + 0.2 * tx.fbm(x[road], y[road], r_fp, 3.0, 7, seed + 1)
+            dashes = tx.band(r_lat, 0.075, r_fp) * tx.band(np.mod(s[road], 9.0) - 1.5, 1.5, r_fp)
+            edges = tx.band(alat[road] - 3.45, 0.07, r_fp)
+            asphalt = asphalt + (0.85 - asphalt) * np.clip(dashes + edges, 0.0, 1.0)
+            weight = ((1 - to_pave[road]) * (1 - to_grass[road]))[:, None]
+            colour[road] += weight * asphalt[:, None] * np.array([1.0, 1.0, 1.02])
 
-        tiles = 1.0 - 0.35 * np.maximum(
-            tx.grid_lines(s, 0.9, 0.03, fp), tx.grid_lines(lat, 0.9, 0.03, fp)
-        )
-        pave = (0.42 + 0.25 * tx.fbm(x, y, fp, 1.5, 5, seed + 2)) * tiles
-        pave_rgb = pave[:, None] * np.array([1.0, 0.97, 0.92])
+        pave = np.flatnonzero((to_pave > 0) & (to_grass < 1))
+        if pave.size:
+            p_fp = fp[pave]
+            tiles = 1.0 - 0.35 * np.maximum(
+                tx.grid_lines(s[pave], 0.9, 0.03, p_fp), tx.grid_lines(lat[pave], 0.9, 0.03, p_fp)
+            )
+            value = (0.42 + 0.25 * tx.fbm(x[pave], y[pave], p_fp, 1.5, 5, seed + 2)) * tiles
+            weight = (to_pave[pave] * (1 - to_grass[pave]))[:, None]
+            colour[pave] += weight * value[:, None] * np.array([1.0, 0.97, 0.92])
 
-        mix = tx.fbm(x, y, fp, 25.0, 3, seed + 4)[:, None]
-        detail = (0.55 + 0.9 * tx.fbm(x, y, fp, 2.0, 6, seed + 5, gain=0.7))[:, None]
-        grass_rgb = np.array([0.22, 0.38, 0.13]) * (1 - mix) + np.array([0.45, 0.38, 0.27]) * mix
-        grass_rgb = grass_rgb * detail
-
-        to_pave = np.clip((alat - KERB) / soft + 0.5, 0.0, 1.0)[:, None]
-        to_grass = np.clip((alat - PAVEMENT_END) / soft + 0.5, 0.0, 1.0)[:, None]
-        colour = road_rgb * (1 - to_pave) + pave_rgb * to_pave
-        return colour * (1 - to_grass) + grass_rgb * to_grass
+        grass = np.flatnonzero(to_grass > 0)
+        if grass.size:
+            g_x, g_y, g_fp = x[grass], y[grass], fp[grass]
+            mix = tx.fbm(g_x, g_y, g_fp, 25.0, 3, seed + 4)[:, None]
+            detail = (0.55 + 0.9 * tx.fbm(g_x, g_y, g_fp, 2.0, 6, seed + 5, gain=0.7))[:, None]
+            rgb = np.array([0.22, 0.38, 0.13]) * (1 - mix) + np.array([0.45, 0.38, 0.27]) * mix
+            colour[grass] += to_grass[grass, None] * rgb * detail
+        return colour
 
     def _shade_boxes(
         self,
