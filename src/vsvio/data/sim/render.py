@@ -2,10 +2,10 @@
 
 One frame: rays of all pixels (camera z component 1, so the ray parameter *is* the z-depth)
 are cast against the ground height field by Newton iterations, then against the objects near
-the camera. Objects are culled with a k-d tree, projected to a pixel rectangle and tested
-only on the rays inside it, front to back, skipping any object already hidden behind what
-is drawn there. Shading is Lambertian under a sun, with world-coordinate textures
-(:mod:`vsvio.data.sim.texture`), distance haze and a sky with clouds on a fixed world plane.
+the camera. Objects are culled with a k-d tree and projected to a pixel rectangle; all
+(pixel, object) pairs of a frame are tested in a few vectorised passes, from near to far,
+and a pair already hidden behind what is drawn there skips the full test.
+:mod:`vsvio.data.sim.shade` colours the result.
 """
 
 from __future__ import annotations
@@ -15,16 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from vsvio.data.sim import texture as tx
-from vsvio.data.sim.world import KERB, PAVEMENT_END, Kind, World
+from vsvio.data.sim.shade import GROUND, SKY, Shader
+from vsvio.data.sim.world import World
 
 NEAR = 0.1  # m, nearest z-depth drawn
-CLOUD_HEIGHT = 600.0  # m above the camera's world origin
-SKY = -1
-GROUND = -2
 DEPTH_BANDS = (0.0, 8.0, 20.0, 45.0, np.inf)  # m, object passes from near to far
-_HORIZON = np.array([0.78, 0.82, 0.86])
-_ZENITH = np.array([0.33, 0.5, 0.82])
 
 
 @dataclass(frozen=True)
@@ -66,7 +61,8 @@ class Renderer:
         v, u = np.mgrid[0 : self.height, 0 : self.width].astype(np.float64)
         pixels = np.stack([u, v, np.ones_like(u)], axis=-1)
         self.rays_cam = pixels @ np.linalg.inv(self.k).T  # (H, W, 3), z = 1
-        self.focal = float(np.sqrt(self.k[0, 0] * self.k[1, 1]))
+        focal = float(np.sqrt(self.k[0, 0] * self.k[1, 1]))
+        self.shader = Shader(world, focal, self.options.haze_distance)
         self.box_tree = cKDTree(world.box_middle) if len(world.box_kind) else None
         self.sphere_tree = cKDTree(world.sphere_centre) if len(world.sphere_radius) else None
         self._box_radius = world.box_radius
@@ -99,7 +95,7 @@ class Renderer:
 
         self._cast_ground(origin, rays, depth, label)
         self._cast_objects(rot, origin, rays, depth, label, face)
-        colour = self._shade(origin, rays, depth, label, face)
+        colour = self.shader.shade(origin, rays, depth, label, face)
 
         colour *= exposure
         image = colour * 255.0
@@ -353,193 +349,3 @@ class Renderer:
         disc = b * b - a * (np.einsum("ij,ij->i", oc, oc) - radius * radius)
         t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
         return np.where((disc > 0) & (t > NEAR), t, np.inf)
-
-    # -- shading ----------------------------------------------------------------------------
-
-    def _shade(
-        self,
-        origin: np.ndarray,
-        rays: np.ndarray,
-        depth: np.ndarray,
-        label: np.ndarray,
-        face: np.ndarray,
-    ) -> np.ndarray:
-        world = self.world
-        d = rays.reshape(-1, 3)
-        lab = label.reshape(-1)
-        z = depth.reshape(-1)
-        out = np.empty((len(lab), 3))
-        unit = d / np.linalg.norm(d, axis=1, keepdims=True)
-
-        sky = np.flatnonzero(lab == SKY)
-        out[sky] = self._sky(origin, unit[sky])
-
-        ground = np.flatnonzero(lab == GROUND)
-        if ground.size:
-            p = origin + z[ground, None] * d[ground]
-            g = world.ground.gradient(p[:, :2])
-            normal = np.column_stack([-g, np.ones(len(g))])
-            normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-            fp = self._footprint(z[ground], unit[ground], normal)
-            out[ground] = self._ground_albedo(p, fp) * self._light(normal)[:, None]
-
-        n_boxes = len(world.box_kind)
-        boxes = np.flatnonzero((lab >= 0) & (lab < n_boxes))
-        if boxes.size:
-            out[boxes] = self._shade_boxes(
-                origin, d[boxes], unit[boxes], z[boxes], lab[boxes], face.reshape(-1)[boxes]
-            )
-        spheres = np.flatnonzero(lab >= n_boxes)
-        if spheres.size:
-            idx = lab[spheres] - n_boxes
-            p = origin + z[spheres, None] * d[spheres]
-            normal = (p - world.sphere_centre[idx]) / world.sphere_radius[idx, None]
-            fp = self._footprint(z[spheres], unit[spheres], normal)
-            leaves = tx.fbm(
-                p[:, 0] + 0.6 * p[:, 2],
-                p[:, 1] - 0.8 * p[:, 2],
-                fp,
-                1.6,
-                5,
-                world.seed + 11,
-                gain=0.75,
-            )
-            albedo = world.sphere_colour[idx] * (0.35 + 1.3 * leaves)[:, None]
-            out[spheres] = albedo * self._light(normal)[:, None]
-
-        hit = np.flatnonzero(lab != SKY)
-        if hit.size:
-            distance = z[hit] * np.linalg.norm(d[hit], axis=1)
-            haze = np.exp(-distance / self.options.haze_distance)[:, None]
-            out[hit] = out[hit] * haze + _HORIZON * (1.0 - haze)
-        return out.reshape(self.height, self.width, 3)
-
-    def _footprint(self, z: np.ndarray, unit: np.ndarray, normal: np.ndarray) -> np.ndarray:
-        """Size (m) of one pixel on the surface: grows with depth and grazing incidence."""
-        cos = np.abs(np.sum(unit * normal, axis=1))
-        return z / self.focal / np.maximum(cos, 0.15)
-
-    def _light(self, normal: np.ndarray) -> np.ndarray:
-        return 0.45 + 0.55 * np.clip(normal @ self.world.sun, 0.0, 1.0)
-
-    def _sky(self, origin: np.ndarray, unit: np.ndarray) -> np.ndarray:
-        elevation = np.clip(unit[:, 2], -1.0, 1.0)
-        blend = np.clip(elevation * 3.0, 0.0, 1.0)[:, None]
-        colour = _HORIZON * (1.0 - blend) + _ZENITH * blend
-        up = unit[:, 2] > 0.02
-        if up.any():
-            # Clouds live on a fixed world plane, so they move correctly with the camera.
-            t = (CLOUD_HEIGHT - origin[2]) / unit[up, 2]
-            xy = origin[:2] + t[:, None] * unit[up, :2]
-            fp = t * 0.004
-            cloud = tx.fbm(xy[:, 0], xy[:, 1], fp, 400.0, 5, self.world.seed + 3)
-            cover = np.clip((cloud - 0.5) * 3.0, 0.0, 1.0)[:, None]
-            fade = np.clip(unit[up, 2] * 8.0, 0.0, 1.0)[:, None]
-            colour[up] = colour[up] * (1 - cover * fade) + 0.95 * cover * fade
-        return colour
-
-    def _ground_albedo(self, p: np.ndarray, fp: np.ndarray) -> np.ndarray:
-        """Road (asphalt, lane lines), pavement (tiles) and open ground, blended at the kerbs.
-
-        Each material is evaluated only where it shows, which halves the shading time.
-        """
-        seed = self.world.seed
-        s, lat = self.world.road.locate(p[:, :2])
-        alat = np.abs(lat)
-        x, y = p[:, 0], p[:, 1]
-        soft = np.maximum(fp, 0.05)
-        to_pave = np.clip((alat - KERB) / soft + 0.5, 0.0, 1.0)
-        to_grass = np.clip((alat - PAVEMENT_END) / soft + 0.5, 0.0, 1.0)
-        colour = np.zeros((len(p), 3))
-
-        road = np.flatnonzero((to_pave < 1) & (to_grass < 1))
-        if road.size:
-            r_lat, r_fp = lat[road], fp[road]
-            asphalt = 0.2 + 0.2 * tx.fbm(x[road], y[road], r_fp, 3.0, 7, seed + 1)
-            dashes = tx.band(r_lat, 0.075, r_fp) * tx.band(np.mod(s[road], 9.0) - 1.5, 1.5, r_fp)
-            edges = tx.band(alat[road] - 3.45, 0.07, r_fp)
-            asphalt = asphalt + (0.85 - asphalt) * np.clip(dashes + edges, 0.0, 1.0)
-            weight = ((1 - to_pave[road]) * (1 - to_grass[road]))[:, None]
-            colour[road] += weight * asphalt[:, None] * np.array([1.0, 1.0, 1.02])
-
-        pave = np.flatnonzero((to_pave > 0) & (to_grass < 1))
-        if pave.size:
-            p_fp = fp[pave]
-            tiles = 1.0 - 0.35 * np.maximum(
-                tx.grid_lines(s[pave], 0.9, 0.03, p_fp), tx.grid_lines(lat[pave], 0.9, 0.03, p_fp)
-            )
-            value = (0.42 + 0.25 * tx.fbm(x[pave], y[pave], p_fp, 1.5, 5, seed + 2)) * tiles
-            weight = (to_pave[pave] * (1 - to_grass[pave]))[:, None]
-            colour[pave] += weight * value[:, None] * np.array([1.0, 0.97, 0.92])
-
-        grass = np.flatnonzero(to_grass > 0)
-        if grass.size:
-            g_x, g_y, g_fp = x[grass], y[grass], fp[grass]
-            mix = tx.fbm(g_x, g_y, g_fp, 25.0, 3, seed + 4)[:, None]
-            detail = (0.55 + 0.9 * tx.fbm(g_x, g_y, g_fp, 2.0, 6, seed + 5, gain=0.7))[:, None]
-            rgb = np.array([0.22, 0.38, 0.13]) * (1 - mix) + np.array([0.45, 0.38, 0.27]) * mix
-            colour[grass] += to_grass[grass, None] * rgb * detail
-        return colour
-
-    def _shade_boxes(
-        self,
-        origin: np.ndarray,
-        d: np.ndarray,
-        unit: np.ndarray,
-        z: np.ndarray,
-        idx: np.ndarray,
-        face: np.ndarray,
-    ) -> np.ndarray:
-        world = self.world
-        p = origin + z[:, None] * d
-        yaw = world.box_yaw[idx]
-        c, s = np.cos(yaw), np.sin(yaw)
-        rel = p[:, :2] - world.box_centre[idx]
-        lx = c * rel[:, 0] + s * rel[:, 1]
-        ly = -s * rel[:, 0] + c * rel[:, 1]
-        axis = face // 2
-        sign = np.where(face % 2 == 1, -1.0, 1.0)  # outward normal opposes the ray
-        local_n = np.zeros((len(idx), 3))
-        local_n[np.arange(len(idx)), axis] = sign
-        normal = np.column_stack(
-            [
-                c * local_n[:, 0] - s * local_n[:, 1],
-                s * local_n[:, 0] + c * local_n[:, 1],
-                local_n[:, 2],
-            ]
-        )
-        fp = self._footprint(z, unit, normal)
-        # Surface coordinates: along the face and up it; the roof uses the footprint plane.
-        # Each object gets its own stretch of texture plane by an offset of 1000 m per index.
-        offset = 1000.0 * idx
-        u = np.where(axis == 0, ly, lx) + offset
-        height = p[:, 2] - world.box_z[idx, 0]
-        v = np.where(axis == 2, ly, height)
-        kind = world.box_kind[idx]
-        base = world.box_colour[idx]
-        seed = world.seed
-        albedo = base * (0.75 + 0.5 * tx.fbm(u, v, fp, 2.0, 6, seed + 6))[:, None]
-
-        building = (kind == Kind.BUILDING) & (axis != 2)
-        if building.any():
-            b = np.flatnonzero(building)
-            period = 2.8 + 1.6 * ((idx[b] * 0.6180339887) % 1.0)
-            floor = 3.2
-            fu = np.mod(u[b], period) - 0.5 * period
-            fv = np.mod(v[b], floor) - 0.55 * floor
-            win = tx.band(fu, 0.28 * period, fp[b]) * tx.band(fv, 0.25 * floor, fp[b])
-            win *= np.clip(period / (3.0 * fp[b]), 0.0, 1.0) * (v[b] > 1.2)
-            glass = 0.12 + 0.25 * tx.fbm(u[b] * 0.5, v[b], fp[b], 4.0, 3, seed + 7)
-            albedo[b] = (
-                albedo[b] * (1 - win[:, None]) + (glass[:, None] * [0.8, 0.9, 1.0]) * win[:, None]
-            )
-        roof = (kind == Kind.BUILDING) & (axis == 2)
-        albedo[roof] *= 0.5
-        car = np.flatnonzero(kind == Kind.CAR)
-        if car.size:
-            rise = height[car] - 0.3  # the box starts 0.3 m below the ground
-            tyres = np.clip(0.45 - rise, 0.0, 1.0) * 2.0
-            glass = (rise > 0.95) & (rise < 1.35) & (axis[car] != 2)
-            shade = np.where(glass, 0.15, 1.0) * (1.0 - 0.8 * np.clip(tyres, 0.0, 1.0))
-            albedo[car] = albedo[car] * shade[:, None]
-        return albedo * self._light(normal)[:, None]
