@@ -115,7 +115,7 @@ def _stream(model, sequence, selection, seed, device, progress, on_frame) -> Seq
     decisions = np.zeros(n - 1, dtype=np.int64)
     probs = np.full(n - 1, np.nan)
     elapsed = 0.0
-    with _progress_bar(progress, n, f"{sequence.name} · {selection}") as advance:
+    with _ProgressBar(progress, n, f"{sequence.name} · {selection}") as advance:
         for frame in sequence.frames():
             tick = time.perf_counter()
             result = vio.push(frame.image, frame.imu)
@@ -145,7 +145,7 @@ def _stream(model, sequence, selection, seed, device, progress, on_frame) -> Seq
     )
 
 
-class _progress_bar:
+class _ProgressBar:
     """A rich progress bar when asked for, a no-op otherwise (``with … as advance``)."""
 
     def __init__(self, enabled: bool, total: int, label: str) -> None:
@@ -391,7 +391,7 @@ def evaluate_methods(
     kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the plots
     frames = sum(len(dataset.sequences[s]) for s in names)
     queue = [(name, ckpt, sel, None) for name, (ckpt, sel) in spec.items()]
-    with _progress_bar(
+    with _ProgressBar(
         progress, _planned_frames(queue, seed_list, frames, matched), "evaluating"
     ) as tick:
         while queue:
