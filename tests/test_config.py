@@ -30,6 +30,7 @@ def test_paper_preset_is_the_papers_recipe():
         ("finetune", 20, 1e-6, "learned", True),
     ]
     assert tuple(cfg.train.optimizer.betas) == (0.9, 0.999)
+    assert cfg.train.optimizer.policy_lr_scale == 1.0
     assert cfg.train.batch_size == 16
     assert cfg.data.window == 11
     assert cfg.train.loss.usage_weight == 3e-5

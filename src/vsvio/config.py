@@ -67,11 +67,17 @@ class DataConfig:
 
 @dataclass
 class OptimizerConfig:
-    """Adam."""
+    """Adam.
+
+    ``policy_lr_scale`` multiplies the stage lr for the policy's parameters. The paper uses
+    1 over ~56k joint steps; a CPU-sized run has a few hundred steps, and Adam moves each
+    logit by about lr per step, so the tiny preset lets the policy learn faster.
+    """
 
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
     weight_decay: float = 0.0
+    policy_lr_scale: float = 1.0
 
 
 @dataclass
@@ -110,6 +116,7 @@ class TrainConfig:
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"
+    threads: int | None = None  # torch intra-op CPU threads; None = torch's default
     flownet: str | None = None  # FlowNet-S checkpoint for the visual encoder
     max_steps_per_epoch: int | None = None  # cap (smoke runs, benchmarks)
     val_every: int = 1  # validate every k epochs (and after the last one)
@@ -359,6 +366,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     beta1, beta2 = train.optimizer.betas
     if not (0 <= beta1 < 1 and 0 <= beta2 < 1):
         raise bad("train.optimizer.betas", f"must lie in [0, 1), got {list(train.optimizer.betas)}")
+    if not train.optimizer.policy_lr_scale > 0:
+        raise bad("train.optimizer.policy_lr_scale", "must be > 0")
     if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
         raise bad("train.loss", "weights must be ≥ 0")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:
@@ -369,6 +378,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.max_steps_per_epoch", "must be ≥ 1 or null")
     if train.val_every < 1:
         raise bad("train.val_every", f"must be ≥ 1, got {train.val_every}")
+    if train.threads is not None and train.threads < 1:
+        raise bad("train.threads", f"must be ≥ 1 or null, got {train.threads}")
     if train.log_every < 1:
         raise bad("train.log_every", f"must be ≥ 1, got {train.log_every}")
     if not (train.device == "cpu" or train.device.startswith(("cuda", "mps"))):

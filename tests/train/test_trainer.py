@@ -80,14 +80,13 @@ def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_
                 f"data.root={sim_root}",
                 f"data.cache_dir={cache_dir}",
                 "data.val_sequences=[]",
-                "train.stages.joint.epochs=2",
                 "train.stages.finetune.epochs=0",
                 f"train.loss.usage_weight={lam}",
             ],
         )
         result = train(cfg, tmp_path / f"lambda-{lam}", init_from=tiny_run / "warmup.pt")
         joint = [h for h in result.state.history if h["stage"] == "joint"]
-        assert len(joint) == 2 and result.state.history[0]["stage"] == "warmup"
+        assert len(joint) == 3 and result.state.history[0]["stage"] == "warmup"
         usage[lam] = joint[-1]["usage"]
     assert usage[1.0] < usage[0.0], usage
 
@@ -102,8 +101,8 @@ def test_init_from_refuses_a_different_history(tiny_run, sim_root, tmp_path):
 RESUME_SETS = [
     "data.val_sequences=[]",
     "train.batch_size=4",
-    "train.stages.warmup.epochs=1",
-    "train.stages.joint.epochs=1",
+    "train.stages.warmup.epochs=2",
+    "train.stages.joint.epochs=2",
     "train.stages.finetune.epochs=0",
 ]
 
@@ -122,20 +121,26 @@ def reference_run(sim_root, cache_dir, tmp_path_factory) -> Path:
     return run
 
 
-def start_and_stop(args: list[str], run: Path, sig: int) -> tuple[int, float]:
-    """Start ``vsvio ARGS``; once epoch 1's last.pt exists, wait part of an epoch, send sig."""
-    started = time.monotonic()
+def start_and_stop(args: list[str], run: Path, sig: int) -> int:
+    """Start ``vsvio ARGS`` and send ``sig`` in the middle of epoch 3 (of 4).
+
+    The epoch's length is measured from the first two ``last.pt`` replacements, so the
+    signal lands mid-epoch on a fast machine and on a loaded one alike.
+    """
     proc = subprocess.Popen(
         vsvio_command(*args), env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE
     )
+    last = run / "last.pt"
     try:
-        while not (run / "last.pt").exists():
+        seen: list[tuple[int, float]] = []  # (inode, time) of each new last.pt
+        while len(seen) < 2:
             assert proc.poll() is None, proc.stderr.read().decode()
-            time.sleep(0.05)
-        first_epoch = time.monotonic() - started
-        time.sleep(min(1.0, 0.15 * first_epoch))
+            if last.exists() and (not seen or last.stat().st_ino != seen[-1][0]):
+                seen.append((last.stat().st_ino, time.monotonic()))
+            time.sleep(0.01)
+        time.sleep(0.5 * (seen[1][1] - seen[0][1]))
         proc.send_signal(sig)
-        return proc.wait(timeout=120), first_epoch
+        return proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -153,10 +158,9 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(
     reference_run, sim_root, cache_dir, tmp_path
 ):
     run = tmp_path / "killed"
-    code, _ = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGKILL)
+    code = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGKILL)
     assert code == -signal.SIGKILL
-    killed_at = trainer_state(run / "last.pt")
-    assert killed_at["epoch"] < 2  # it really was stopped before the end
+    assert trainer_state(run / "last.pt")["epoch"] in (2, 3)  # killed before the end
     assert not list(run.glob("*.tmp")), "no half-written checkpoint is left visible"
     resumed = run_cli("train", "--resume", str(run), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
@@ -169,14 +173,12 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(
 
 def test_sigterm_saves_mid_epoch_and_resumes_exactly(reference_run, sim_root, cache_dir, tmp_path):
     run = tmp_path / "stopped"
-    code, _ = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGTERM)
+    code = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGTERM)
     state = trainer_state(run / "last.pt")
-    if code == 0:
-        pytest.skip("the run finished before the signal arrived (machine too fast)")
     assert code == 130
-    assert state["epoch"] < 2
-    if state["step_in_epoch"]:
-        assert len(state["rng"]) == 1  # mid-epoch: this rank's RNG states were saved
+    assert state["epoch"] in (2, 3)
+    if state["step_in_epoch"]:  # stopped mid-epoch: the position and RNG states were saved
+        assert 0 < state["step_in_epoch"] < 7 and len(state["rng"]) == 1
     resumed = run_cli("train", "--resume", str(run), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
     assert_same_weights(run / "last.pt", reference_run / "last.pt")

@@ -81,10 +81,10 @@ def train(
 
     Multi-GPU / multi-node: [bold]torchrun --nproc_per_node=N -m vsvio train …[/]
     """
-    from vsvio.config import load_config, load_run_config
+    from vsvio.config import load_config
     from vsvio.errors import ConfigError
     from vsvio.train import train as run_training
-    from vsvio.train.trainer import CONFIG_FILE
+    from vsvio.train.trainer import CONFIG_FILE, load_resume_config
 
     _setup_logging(verbose)
     overrides = _cli_overrides(data, train_seqs, val_seqs, baseline, device)
@@ -96,7 +96,7 @@ def train(
                 f"--resume {resume} continues the run as saved in {resume / CONFIG_FILE}; "
                 "drop --preset/--set/--data/--train-seqs/--val-seqs/--baseline/--init-from"
             )
-        cfg = load_run_config(resume / CONFIG_FILE)
+        cfg = load_resume_config(resume)
         run_dir = resume
     else:
         if out is None:

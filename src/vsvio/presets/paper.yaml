@@ -15,7 +15,7 @@ train:
     - {name: joint, epochs: 40, lr: 5.0e-5, selection: learned, policy_trainable: true}
     - {name: finetune, epochs: 20, lr: 1.0e-6, selection: learned, policy_trainable: true}
   batch_size: 16
-  optimizer: {betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 0.0}
+  optimizer: {betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 0.0, policy_lr_scale: 1.0}
   loss: {angle_weight: 100.0, usage_weight: 3.0e-5}
   temperature: {initial: 5.0, decay: 0.05}
   amp: "off"

@@ -131,10 +131,30 @@ def set_policy_trainable(model: Any, trainable: bool) -> None:
         param.requires_grad_(trainable)
 
 
+def build_optimizer(model: Any, cfg: DictConfig) -> torch.optim.Adam:
+    """Adam with two parameter groups: the policy (lr × ``policy_lr_scale``) and the rest."""
+    oc = cfg.train.optimizer
+    policy = list(model.policy.parameters())
+    policy_ids = {id(p) for p in policy}
+    rest = [p for p in model.parameters() if id(p) not in policy_ids]
+    lr = float(cfg.train.stages[0].lr)
+    groups = [
+        {"params": rest, "lr_scale": 1.0},
+        {"params": policy, "lr_scale": float(oc.policy_lr_scale)},
+    ]
+    return torch.optim.Adam(
+        groups,
+        lr=lr,
+        betas=tuple(float(b) for b in oc.betas),
+        eps=float(oc.eps),
+        weight_decay=float(oc.weight_decay),
+    )
+
+
 def set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
-    """The stage's constant learning rate on every parameter group."""
+    """The stage's constant learning rate on every parameter group (times its scale)."""
     for group in optimizer.param_groups:
-        group["lr"] = lr
+        group["lr"] = lr * float(group.get("lr_scale", 1.0))
 
 
 # ---------------------------------------------------------------------------------------
@@ -162,6 +182,18 @@ def prepare_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
     return None
 
 
+def load_resume_config(run_dir: str | Path) -> DictConfig:
+    """The config of the run in ``run_dir`` (its ``config.yaml``), for ``--resume``."""
+    from vsvio.config import load_run_config
+
+    config_file = Path(run_dir) / CONFIG_FILE
+    if not config_file.is_file():
+        raise TrainingError(
+            f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
+        )
+    return load_run_config(config_file)
+
+
 def _save(path: Path, model: Any, optimizer: Any, scaler: Any, state: TrainerState,
           cfg: DictConfig) -> None:  # fmt: skip
     from vsvio.model import save_checkpoint
@@ -184,7 +216,15 @@ def _load(path: Path, model: Any, optimizer: Any, scaler: Any) -> TrainerState:
     if "trainer" not in ckpt or "optimizer" not in ckpt:
         raise TrainingError(f"{path}: not a training checkpoint (no trainer/optimizer state)")
     model.load_state_dict(ckpt["state_dict"])
-    optimizer.load_state_dict(ckpt["optimizer"])
+    # The moments come from the checkpoint, the hyper-parameters from this run's config
+    # (they are equal on --resume; --init-from may change e.g. policy_lr_scale).
+    hyper = [{k: v for k, v in g.items() if k != "params"} for g in optimizer.param_groups]
+    try:
+        optimizer.load_state_dict(ckpt["optimizer"])
+    except (ValueError, KeyError) as exc:
+        raise TrainingError(f"{path}: its optimiser state does not fit this run ({exc})") from None
+    for group, values in zip(optimizer.param_groups, hyper, strict=True):
+        group.update(values)
     if ckpt.get("scaler") and scaler.is_enabled():
         scaler.load_state_dict(ckpt["scaler"])
     state = TrainerState.from_dict(ckpt["trainer"])
@@ -370,7 +410,10 @@ def train(
     """
     run_dir = Path(run_dir)
     info = ddp.setup(cfg.train.device)
-    deterministic = torch.are_deterministic_algorithms_enabled()
+    deterministic, threads = torch.are_deterministic_algorithms_enabled(), torch.get_num_threads()
+    if cfg.train.threads is not None:
+        # On a shared CPU fewer threads than cores avoids OpenMP oversubscription stalls.
+        torch.set_num_threads(int(cfg.train.threads))
     try:
         problem = prepare_run_dir(run_dir, cfg, resume) if info.is_main else None
         problem = ddp.broadcast_object(problem, info)
@@ -381,7 +424,9 @@ def train(
             state = _start_state(ctx, run_dir, resume, init_from)
             return _fit(ctx, state, run_dir)
     finally:
-        torch.use_deterministic_algorithms(deterministic)  # a process-wide switch: put it back
+        # process-wide switches: put them back for the caller
+        torch.use_deterministic_algorithms(deterministic)
+        torch.set_num_threads(threads)
         ddp.teardown(info)
 
 
@@ -396,14 +441,7 @@ def _build(cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool) -> 
     if cfg.train.flownet:
         report = load_flownet(cfg.train.flownet, model)
         logger.info("visual encoder initialised from %s: %s", cfg.train.flownet, report)
-    betas = tuple(float(b) for b in cfg.train.optimizer.betas)
-    optimizer = torch.optim.Adam(
-        model.parameters(),
-        lr=float(cfg.train.stages[0].lr),
-        betas=betas,
-        eps=float(cfg.train.optimizer.eps),
-        weight_decay=float(cfg.train.optimizer.weight_decay),
-    )
+    optimizer = build_optimizer(model, cfg)
     amp = amp_dtype(cfg.train.amp, info.device)
     scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
     train_set, sampler, loader, generator, val_sequences = build_loaders(cfg, info)
