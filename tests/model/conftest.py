@@ -20,6 +20,9 @@ def small_model(seed: int = 0, **overrides) -> VIO:
             if isinstance(module, torch.nn.modules.batchnorm._BatchNorm):
                 module.running_mean.uniform_(-0.1, 0.1)
                 module.running_var.uniform_(0.5, 1.5)
+        # an undecided policy (p near 0.5), so that `learned` mixes used and skipped pairs
+        model.policy.net[-1].weight.mul_(0.1)
+        model.policy.net[-1].bias.zero_()
     return model.eval()
 
 

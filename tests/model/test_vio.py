@@ -116,8 +116,12 @@ def test_larger_penalty_lowers_usage(make_model, make_window):
         usage = []
         for step in range(30):
             images, imu = make_window(8, 4, seed=step)
+            # a target only the images reveal (the brightness change of each pair), so that
+            # vision pays off and only the penalty argues against it
+            target = (images[:, 1:] - images[:, :-1]).mean(dim=(2, 3, 4))[..., None] * 50.0
             out = model(images, imu, "learned", temperature=1.0, generator=gen)
-            loss = out.poses.pow(2).mean() + lam * out.decisions[:, 1:].mean()
+            pose_loss = (out.poses - target).pow(2).mean()
+            loss = pose_loss + lam * out.decisions[:, 1:].mean()
             opt.zero_grad()
             loss.backward()
             opt.step()

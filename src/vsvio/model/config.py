@@ -17,6 +17,8 @@ from vsvio.errors import ModelError
 
 FusionKind = Literal["cat", "soft", "hard"]
 FUSIONS: tuple[str, ...] = ("cat", "soft", "hard")
+PolicyNorm = Literal["batch", "layer"]
+POLICY_NORMS: tuple[str, ...] = ("batch", "layer")
 
 #: Samples per inertial window: 10 IMU samples per frame gap, both ends included.
 IMU_WINDOW = 11
@@ -40,6 +42,10 @@ class ModelConfig:
         lstm_dropout: dropout between LSTM layers and on the LSTM output.
         regressor_hidden: hidden width of the pose MLP (→ 6).
         policy_hidden: the two hidden widths of the policy MLP (→ 2 logits).
+        policy_norm: normalisation inside the policy MLP: ``batch`` (the paper's BatchNorm,
+            needed to import its checkpoints) or ``layer``. BatchNorm over small batches makes
+            the policy's training-mode probabilities (batch statistics) differ from its
+            inference-mode ones (running statistics); LayerNorm behaves the same in both.
     """
 
     image_size: tuple[int, int] = (256, 512)
@@ -55,6 +61,7 @@ class ModelConfig:
     lstm_dropout: float = 0.2
     regressor_hidden: int = 128
     policy_hidden: tuple[int, int] = field(default=(256, 32))
+    policy_norm: PolicyNorm = "batch"
 
     def __post_init__(self) -> None:
         # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.
@@ -82,6 +89,11 @@ class ModelConfig:
         for name in ("visual_dropout", "imu_dropout", "lstm_dropout"):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ModelError(f"model.{name} must be in [0, 1)")
+        if self.policy_norm not in POLICY_NORMS:
+            raise ModelError(
+                f"model.policy_norm must be one of {', '.join(POLICY_NORMS)}, "
+                f"got {self.policy_norm!r}"
+            )
         if self.fusion not in FUSIONS:
             raise ModelError(
                 f"model.fusion must be one of {', '.join(FUSIONS)}, got {self.fusion!r}"
@@ -125,6 +137,9 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         lstm_dropout=0.0,
         regressor_hidden=64,
         policy_hidden=(64, 16),
+        # small CPU batches: BatchNorm's batch statistics would make training-mode and
+        # inference-mode usage disagree (measured: p 0.33 in training, 0.003 at inference)
+        policy_norm="layer",
     ),
 }
 

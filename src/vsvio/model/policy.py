@@ -26,18 +26,22 @@ class Policy(nn.Module):
         i_dim: inertial feature length.
         hidden: LSTM hidden size (``h_prev`` is the last layer's hidden state).
         widths: the two hidden widths (paper: 256, 32).
+        norm: ``batch`` (the paper's BatchNorm) or ``layer`` (LayerNorm, same layout).
     """
 
-    def __init__(self, i_dim: int, hidden: int, widths: tuple[int, int] = (256, 32)) -> None:
+    def __init__(
+        self, i_dim: int, hidden: int, widths: tuple[int, int] = (256, 32), norm: str = "batch"
+    ) -> None:
         super().__init__()
         w1, w2 = widths
+        norm_layer = nn.BatchNorm1d if norm == "batch" else nn.LayerNorm
         self.net = nn.Sequential(
             nn.Linear(i_dim + hidden, w1),
             nn.LeakyReLU(0.1, inplace=True),
-            nn.BatchNorm1d(w1),
+            norm_layer(w1),
             nn.Linear(w1, w2),
             nn.LeakyReLU(0.1, inplace=True),
-            nn.BatchNorm1d(w2),
+            norm_layer(w2),
             nn.Linear(w2, 2),
         )
 

@@ -163,7 +163,9 @@ class VIO(nn.Module):
             config.v_dim + config.i_dim, config.lstm_hidden, config.lstm_layers,
             config.lstm_dropout, config.regressor_hidden,
         )  # fmt: skip
-        self.policy = Policy(config.i_dim, config.lstm_hidden, config.policy_hidden)
+        self.policy = Policy(
+            config.i_dim, config.lstm_hidden, config.policy_hidden, norm=config.policy_norm
+        )
 
     # ----------------------------------------------------------------- building blocks
 
