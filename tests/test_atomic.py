@@ -39,3 +39,13 @@ def test_atomic_directory(tmp_path):
     with atomic_directory(target, overwrite=True) as tmp:
         (tmp / "y").write_text("new")
     assert sorted(p.name for p in target.iterdir()) == ["y"]
+
+
+def test_atomic_files_get_normal_permissions(tmp_path):
+    import os
+
+    target = tmp_path / "f.txt"
+    atomic_write_text(target, "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -155,8 +155,10 @@ def test_normalize_methods_checks_files_and_selections(tmp_path):
     ckpt = tmp_path / "m.pt"
     ckpt.write_bytes(b"x")
     out = normalize_methods([f"a={ckpt}", ("b", ckpt, "random:0.5")])
-    assert out == {"a": (ckpt, "learned"), "b": (ckpt, "random:0.5")}
-    assert normalize_methods({"c": ckpt}) == {"c": (ckpt, "learned")}
+    assert out == {"a": (ckpt, "learned", None), "b": (ckpt, "random:0.5", None)}
+    assert normalize_methods({"c": ckpt}) == {"c": (ckpt, "learned", None)}
+    target = {"method": "a", "usage": 20.0}
+    assert normalize_methods([("d", ckpt, "regular:5", target)])["d"] == (ckpt, "regular:5", target)
     with pytest.raises(EvaluationError, match="does not exist"):
         normalize_methods([f"a={tmp_path / 'missing.pt'}"])
     with pytest.raises(EvaluationError, match="unknown selection"):

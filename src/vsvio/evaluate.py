@@ -283,10 +283,18 @@ def parse_method(text: str) -> tuple[str, Path, str]:
     return name, Path(rest), DEFAULT_SELECTION
 
 
-def normalize_methods(methods) -> dict[str, tuple[Path, str]]:
+def normalize_methods(methods) -> dict[str, tuple[Path, str, dict | None]]:
     """Accept ``{name: (ckpt, selection)}``, ``{name: ckpt}``, ``["NAME=CKPT[:S]", …]`` or
-    ``[(name, ckpt, selection), …]``; check selections and that checkpoints exist."""
-    out: dict[str, tuple[Path, str]] = {}
+    ``[(name, ckpt, selection[, matched_to]), …]``; check selections and that checkpoints
+    exist.
+
+    ``matched_to`` (``{"method": NAME, "usage": %}``) marks a baseline trained at another
+    method's usage, so that it joins that method's row group in Table 3.
+
+    Returns:
+        ``{name: (checkpoint, selection, matched_to or None)}`` in the given order.
+    """
+    out: dict[str, tuple[Path, str, dict | None]] = {}
     items: Iterable
     if isinstance(methods, Mapping):
         items = [
@@ -295,7 +303,11 @@ def normalize_methods(methods) -> dict[str, tuple[Path, str]]:
         ]
     else:
         items = [parse_method(m) if isinstance(m, str) else tuple(m) for m in methods]
-    for name, checkpoint, selection in items:
+    for item in items:
+        if len(item) not in (3, 4):
+            raise EvaluationError(f"method {item!r}: expected (name, checkpoint, selection)")
+        name, checkpoint, selection = item[:3]
+        matched_to = item[3] if len(item) == 4 else None
         if name in out:
             raise EvaluationError(f"method {name!r} is given twice")
         if not _valid_selection(selection):
@@ -307,7 +319,7 @@ def normalize_methods(methods) -> dict[str, tuple[Path, str]]:
         checkpoint = Path(checkpoint)
         if not checkpoint.is_file():
             raise EvaluationError(f"method {name!r}: checkpoint {checkpoint} does not exist")
-        out[str(name)] = (checkpoint, str(selection))
+        out[str(name)] = (checkpoint, str(selection), matched_to)
     if not out:
         raise EvaluationError("no methods to evaluate: give at least one --method")
     return out
@@ -336,6 +348,8 @@ def evaluate_methods(
     progress: bool = False,
     matched: bool = True,
     plots: bool = True,
+    title: str | None = None,
+    notes: list[str] | None = None,
 ) -> dict:
     """Evaluate methods on sequences over seeds; write runs, tables, plots and report.
 
@@ -352,6 +366,8 @@ def evaluate_methods(
         matched: for each ``learned`` method also run ``random:P`` and ``regular:N`` at its
             measured usage (the paper's Table 3), named ``NAME@random`` / ``NAME@regular``.
         plots: draw the figures.
+        title: the report's heading (default "vsvio evaluation report").
+        notes: Markdown lines placed under the heading (how the methods were made).
 
     Returns:
         The results dict described in :mod:`vsvio.report`.
@@ -386,11 +402,13 @@ def evaluate_methods(
         "sequences": names,
         "seeds": seed_list,
         "device": str(device),
+        "title": title or "vsvio evaluation report",
+        "notes": list(notes or []),
         "methods": {},
     }
     kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the plots
     frames = sum(len(dataset.sequences[s]) for s in names)
-    queue = [(name, ckpt, sel, None) for name, (ckpt, sel) in spec.items()]
+    queue = [(name, ckpt, sel, target) for name, (ckpt, sel, target) in spec.items()]
     with _ProgressBar(
         progress, _planned_frames(queue, seed_list, frames, matched), "evaluating"
     ) as tick:

@@ -266,9 +266,10 @@ def markdown_report(results: Mapping) -> str:
     methods = results["methods"]
     deterministic = [n for n, m in methods.items() if m.get("deterministic")]
     seeds = results.get("seeds", [])
-    lines = [
-        "# vsvio evaluation report",
-        "",
+    lines = [f"# {results.get('title') or 'vsvio evaluation report'}", ""]
+    if results.get("notes"):
+        lines += [*results["notes"], ""]
+    lines += [
         f"- dataset: `{results.get('dataset', '?')}` at `{results.get('data_root', '?')}`",
         f"- sequences: {', '.join(str(s) for s in results['sequences'])}",
         f"- seeds: {len(seeds)} ({', '.join(str(s) for s in seeds)})",
