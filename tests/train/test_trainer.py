@@ -102,7 +102,7 @@ RESUME_SETS = [
     "data.val_sequences=[]",
     "train.batch_size=4",
     "train.stages.warmup.epochs=2",
-    "train.stages.joint.epochs=2",
+    "train.stages.joint.epochs=3",
     "train.stages.finetune.epochs=0",
 ]
 
@@ -122,10 +122,11 @@ def reference_run(sim_root, cache_dir, tmp_path_factory) -> Path:
 
 
 def start_and_stop(args: list[str], run: Path, sig: int) -> int:
-    """Start ``vsvio ARGS`` and send ``sig`` in the middle of epoch 3 (of 4).
+    """Start ``vsvio ARGS`` and send ``sig`` early in epoch 3 (of 5).
 
     The epoch's length is measured from the first two ``last.pt`` replacements, so the
-    signal lands mid-epoch on a fast machine and on a loaded one alike.
+    signal lands mid-epoch on a fast machine and on a loaded one alike; two more epochs
+    leave slack for a poller that the load delays.
     """
     proc = subprocess.Popen(
         vsvio_command(*args), env=run_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE
@@ -138,7 +139,7 @@ def start_and_stop(args: list[str], run: Path, sig: int) -> int:
             if last.exists() and (not seen or last.stat().st_ino != seen[-1][0]):
                 seen.append((last.stat().st_ino, time.monotonic()))
             time.sleep(0.01)
-        time.sleep(0.5 * (seen[1][1] - seen[0][1]))
+        time.sleep(0.3 * (seen[1][1] - seen[0][1]))
         proc.send_signal(sig)
         return proc.wait(timeout=120)
     finally:
@@ -160,7 +161,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(
     run = tmp_path / "killed"
     code = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGKILL)
     assert code == -signal.SIGKILL
-    assert trainer_state(run / "last.pt")["epoch"] in (2, 3)  # killed before the end
+    assert trainer_state(run / "last.pt")["epoch"] in (2, 3, 4)  # killed before the end
     assert not list(run.glob("*.tmp")), "no half-written checkpoint is left visible"
     resumed = run_cli("train", "--resume", str(run), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
@@ -175,13 +176,17 @@ def test_sigterm_saves_mid_epoch_and_resumes_exactly(reference_run, sim_root, ca
     run = tmp_path / "stopped"
     code = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGTERM)
     state = trainer_state(run / "last.pt")
-    assert code == 130
-    assert state["epoch"] in (2, 3)
+    assert code == 130, "the run was not interrupted"
+    assert state["epoch"] in (2, 3, 4)
     if state["step_in_epoch"]:  # stopped mid-epoch: the position and RNG states were saved
         assert 0 < state["step_in_epoch"] < 7 and len(state["rng"]) == 1
     resumed = run_cli("train", "--resume", str(run), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
     assert_same_weights(run / "last.pt", reference_run / "last.pt")
+    ours, theirs = (trainer_state(r / "last.pt")["history"] for r in (run, reference_run))
+    for a, b in zip(ours, theirs, strict=True):  # the resumed epoch's summary is whole
+        assert a["windows"] == b["windows"]
+        assert a["pose"] == pytest.approx(b["pose"], rel=1e-6)
 
 
 def test_ddp_two_gloo_processes_agree_and_only_rank0_writes(sim_root, cache_dir, tmp_path):

@@ -158,6 +158,18 @@ class Meter:
         self.count += windows
         self.steps += 1
 
+    def to_dict(self) -> dict:
+        """The sums as plain data (saved in a mid-epoch checkpoint)."""
+        return {"sums": dict(self.sums), "count": self.count, "steps": self.steps}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Meter:
+        """Continue the sums of :meth:`to_dict` (the timer restarts)."""
+        meter = cls()
+        meter.sums = {str(k): float(v) for k, v in data["sums"].items()}
+        meter.count, meter.steps = int(data["count"]), int(data["steps"])
+        return meter
+
     def mean(self, key: str) -> float:
         """The running mean of ``key`` (NaN before the first step)."""
         return self.sums.get(key, float("nan")) / self.count if self.count else float("nan")

@@ -81,6 +81,8 @@ class TrainerState:
         stage: name of the stage ``epoch`` belongs to ("done" after the last epoch).
         world_size: processes that wrote this state.
         rng: every rank's RNG states at a mid-epoch stop (empty at an epoch end).
+        meters: every rank's running loss sums at a mid-epoch stop, so that the resumed
+            epoch's summary covers the whole epoch.
         best_metric: name of the validation metric ``best.pt`` was chosen by.
         best_value: its best (lowest) value so far, or ``None``.
         best_epoch: the epoch that reached it, or -1.
@@ -93,6 +95,7 @@ class TrainerState:
     stage: str = ""
     world_size: int = 1
     rng: list[dict[str, Any]] = field(default_factory=list)
+    meters: list[dict[str, Any]] = field(default_factory=list)
     best_metric: str = "t_rel"
     best_value: float | None = None
     best_epoch: int = -1

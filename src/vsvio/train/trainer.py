@@ -248,7 +248,7 @@ def _init_from(
             f"{path}: its first {state.epoch} epochs differ from this run's: {problem}"
         )
     logger.info("starting from %s at epoch %d (stage %s)", path, state.epoch, state.stage)
-    state.rng, state.best_value, state.best_epoch = [], None, -1
+    state.rng, state.meters, state.best_value, state.best_epoch = [], [], None, -1
     return state
 
 
@@ -267,6 +267,7 @@ def train_epoch(
     ctx.sampler.set_start(state.step_in_epoch * bs)
     ctx.generator.manual_seed(epoch_seed(cfg.train.seed, epoch.epoch, info.rank) + 17)
     total = ctx.steps_per_epoch
+    meter = Meter()
     if state.rng and state.step_in_epoch:
         if len(state.rng) != info.world_size:
             raise TrainingError(
@@ -274,10 +275,11 @@ def train_epoch(
                 f"resume it with the same number (got {info.world_size})"
             )
         restore_rng(state.rng[info.rank])
+        if len(state.meters) == info.world_size:
+            meter = Meter.from_dict(state.meters[info.rank])
     else:
         seed_everything(epoch_seed(cfg.train.seed, epoch.epoch, info.rank))
-    state.rng = []
-    meter = Meter()
+    state.rng, state.meters = [], []
     selection = epoch.stage.selection
     ctx.progress.start(
         f"epoch {epoch.epoch + 1}/{ctx.plan.total_epochs} {epoch.stage.name}",
@@ -304,6 +306,7 @@ def train_epoch(
                 stopped = state.step_in_epoch < total
                 if stopped:
                     state.rng = [dict(s) for s in ddp.gather_objects(capture_rng(), info)]
+                    state.meters = [dict(m) for m in ddp.gather_objects(meter.to_dict(), info)]
                 break
     finally:
         ctx.progress.stop()
