@@ -239,3 +239,9 @@ def test_cli_refuses_a_folder_that_is_not_its_own(sim_root, tmp_path, capsys):
     assert main(["train", "--resume", str(foreign), "--set", "train.seed=1"]) == 2
     assert main(["train", *data_args(sim_root)]) == 2  # neither --out nor --resume
     assert (foreign / "notes.txt").read_text() == "mine" and len(list(foreign.iterdir())) == 1
+    fresh = tmp_path / "fresh"  # a run that cannot start leaves no folder behind
+    assert (
+        main(["train", *data_args(sim_root), "--out", str(fresh), "--set", "train.batch_size=999"])
+        == 2
+    )
+    assert "fewer than one batch" in capsys.readouterr().err and not fresh.exists()

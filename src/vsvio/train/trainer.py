@@ -161,8 +161,8 @@ def set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
 # the run folder
 
 
-def prepare_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
-    """Check (and on a fresh run, create) the run folder; return an error message or None.
+def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
+    """Why ``run_dir`` cannot take this run (an error message), or ``None``; writes nothing.
 
     A fresh run needs an empty or absent folder; ``resume`` needs the folder's own
     ``config.yaml`` and a config equal to it.
@@ -177,8 +177,6 @@ def prepare_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
     if run_dir.exists() and any(run_dir.iterdir()):
         hint = " (use --resume to continue it)" if config_file.is_file() else ""
         return f"{run_dir}: folder is not empty; refusing to write a new run into it{hint}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(config_file, to_yaml(cfg))
     return None
 
 
@@ -418,12 +416,16 @@ def train(
         # On a shared CPU fewer threads than cores avoids OpenMP oversubscription stalls.
         torch.set_num_threads(int(cfg.train.threads))
     try:
-        problem = prepare_run_dir(run_dir, cfg, resume) if info.is_main else None
+        problem = check_run_dir(run_dir, cfg, resume) if info.is_main else None
         problem = ddp.broadcast_object(problem, info)
         if problem:
             raise TrainingError(str(problem))
+        data = build_loaders(cfg, info)  # bad data fails here, before the folder is written
+        steps_per_epoch(cfg, data[0], data[1])
+        if info.is_main and not resume:
+            atomic_write_text(run_dir / CONFIG_FILE, to_yaml(cfg))
         with RunLog(run_dir, enabled=info.is_main) as log:
-            ctx = _build(cfg, info, log, progress)
+            ctx = _build(cfg, info, log, progress, data)
             state = _start_state(ctx, run_dir, resume, init_from)
             return _fit(ctx, state, run_dir)
     finally:
@@ -433,7 +435,22 @@ def train(
         ddp.teardown(info)
 
 
-def _build(cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool) -> _Context:
+def steps_per_epoch(cfg: DictConfig, train_set: Any, sampler: Any) -> int:
+    """Full batches per process and epoch (capped by ``train.max_steps_per_epoch``)."""
+    steps = len(sampler) // int(cfg.train.batch_size)
+    if cfg.train.max_steps_per_epoch is not None:
+        steps = min(steps, int(cfg.train.max_steps_per_epoch))
+    if steps < 1:
+        raise TrainingError(
+            f"{len(train_set)} training windows are fewer than one batch of "
+            f"{cfg.train.batch_size} per process; lower train.batch_size or data.stride"
+        )
+    return steps
+
+
+def _build(
+    cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool, data: tuple
+) -> _Context:
     from vsvio.model import build_model, load_flownet
 
     if cfg.train.deterministic:
@@ -447,15 +464,8 @@ def _build(cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool) -> 
     optimizer = build_optimizer(model, cfg)
     amp = amp_dtype(cfg.train.amp, info.device)
     scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
-    train_set, sampler, loader, generator, val_sequences = build_loaders(cfg, info)
-    steps = len(sampler) // int(cfg.train.batch_size)
-    if cfg.train.max_steps_per_epoch is not None:
-        steps = min(steps, int(cfg.train.max_steps_per_epoch))
-    if steps < 1:
-        raise TrainingError(
-            f"{len(train_set)} training windows are fewer than one batch of "
-            f"{cfg.train.batch_size} per process; lower train.batch_size or data.stride"
-        )
+    train_set, sampler, loader, generator, val_sequences = data
+    steps = steps_per_epoch(cfg, train_set, sampler)
     logger.info(
         "%d training windows, %d steps per epoch, %d process(es), device %s, amp %s",
         len(train_set), steps, info.world_size, info.device, amp,
