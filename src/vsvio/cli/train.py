@@ -84,7 +84,7 @@ def train(
     from vsvio.config import load_config
     from vsvio.errors import ConfigError
     from vsvio.train import train as run_training
-    from vsvio.train.trainer import CONFIG_FILE, load_resume_config
+    from vsvio.train.checkpoints import CONFIG_FILE, load_resume_config
 
     _setup_logging(verbose)
     overrides = _cli_overrides(data, train_seqs, val_seqs, baseline, device)

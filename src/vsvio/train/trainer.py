@@ -20,9 +20,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import signal
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,21 +29,29 @@ import torch
 from omegaconf import DictConfig
 
 from vsvio.atomic import atomic_write_text
-from vsvio.config import RunConfig, model_config, to_dict, to_yaml
+from vsvio.config import model_config, to_yaml
 from vsvio.errors import TrainingError
 from vsvio.train import distributed as ddp
+from vsvio.train.checkpoints import (
+    BEST,
+    CONFIG_FILE,
+    LAST,
+    check_run_dir,
+    init_from_checkpoint,
+    load_training_checkpoint,
+    save_training_checkpoint,
+)
 from vsvio.train.data import build_loaders
 from vsvio.train.logs import EpochProgress, Meter, RunLog
 from vsvio.train.losses import vio_loss
+from vsvio.train.runtime import StopFlag, amp_dtype, build_optimizer, set_lr, set_policy_trainable
 from vsvio.train.stages import EpochPlan, StagePlan
 from vsvio.train.state import TrainerState, capture_rng, epoch_seed, restore_rng, seed_everything
 from vsvio.train.validation import validate_model
 
 logger = logging.getLogger(__name__)
 
-CONFIG_FILE = "config.yaml"
-LAST = "last.pt"
-BEST = "best.pt"
+__all__ = ["CONFIG_FILE", "TrainResult", "amp_dtype", "train"]
 
 
 @dataclass
@@ -63,191 +69,6 @@ class TrainResult:
     state: TrainerState
     model: Any
     interrupted: bool = False
-
-
-# ---------------------------------------------------------------------------------------
-# small pieces
-
-
-def amp_dtype(mode: str, device: torch.device) -> torch.dtype | None:
-    """The autocast dtype of ``train.amp`` on ``device`` (``None``: full precision).
-
-    ``auto`` is bf16 on a CUDA device that supports it (fp16 otherwise) and bf16 on a CPU
-    with native bf16 instructions (AVX512-BF16 or AMX), full precision on other CPUs where
-    emulated bf16 would be slower than float32.
-    """
-    mode = getattr(mode, "value", mode)
-    if mode == "off":
-        return None
-    if mode == "bf16":
-        return torch.bfloat16
-    if mode == "fp16":
-        if device.type != "cuda":
-            raise TrainingError("train.amp=fp16 needs a CUDA device; use bf16 on CPU")
-        return torch.float16
-    if device.type == "cuda":
-        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-    # torch exposes the CPU feature probes only as private helpers; absent means "no".
-    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
-    native = any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
-    return torch.bfloat16 if native else None
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop stops after the current step and checkpoints."""
-
-    def __init__(self) -> None:
-        self.raised: int | None = None
-
-    def __bool__(self) -> bool:
-        return self.raised is not None
-
-    @contextlib.contextmanager
-    def installed(self) -> Iterator[StopFlag]:
-        """Catch SIGINT and SIGTERM while the block runs (main thread only)."""
-
-        def handler(signum: int, _frame: Any) -> None:
-            if self.raised is not None and signum == signal.SIGINT:
-                raise KeyboardInterrupt  # a second Ctrl-C: stop now, last.pt is older
-            self.raised = signum
-            logger.warning("%s: stopping after this step", signal.Signals(signum).name)
-
-        previous = {}
-        try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, handler)
-        except ValueError:  # not the main thread (e.g. a notebook worker): no handlers
-            logger.debug("signal handlers not installed outside the main thread")
-        try:
-            yield self
-        finally:
-            for sig, old in previous.items():
-                signal.signal(sig, old)
-
-
-def set_policy_trainable(model: Any, trainable: bool) -> None:
-    """Freeze or unfreeze the policy's parameters (frozen ones get no Adam update)."""
-    for param in model.policy.parameters():
-        param.requires_grad_(trainable)
-
-
-def build_optimizer(model: Any, cfg: DictConfig) -> torch.optim.Adam:
-    """Adam with two parameter groups: the policy (lr × ``policy_lr_scale``) and the rest."""
-    oc = cfg.train.optimizer
-    policy = list(model.policy.parameters())
-    policy_ids = {id(p) for p in policy}
-    rest = [p for p in model.parameters() if id(p) not in policy_ids]
-    lr = float(cfg.train.stages[0].lr)
-    groups = [
-        {"params": rest, "lr_scale": 1.0},
-        {"params": policy, "lr_scale": float(oc.policy_lr_scale)},
-    ]
-    return torch.optim.Adam(
-        groups,
-        lr=lr,
-        betas=tuple(float(b) for b in oc.betas),
-        eps=float(oc.eps),
-        weight_decay=float(oc.weight_decay),
-    )
-
-
-def set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
-    """The stage's constant learning rate on every parameter group (times its scale)."""
-    for group in optimizer.param_groups:
-        group["lr"] = lr * float(group.get("lr_scale", 1.0))
-
-
-# ---------------------------------------------------------------------------------------
-# the run folder
-
-
-def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
-    """Why ``run_dir`` cannot take this run (an error message), or ``None``; writes nothing.
-
-    A fresh run needs an empty or absent folder; ``resume`` needs the folder's own
-    ``config.yaml`` and a config equal to it.
-    """
-    config_file = run_dir / CONFIG_FILE
-    if resume:
-        if not config_file.is_file():
-            return f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
-        if config_file.read_text(encoding="utf-8") != to_yaml(cfg):
-            return f"{config_file}: differs from the config given to resume; resume as saved"
-        return None
-    if run_dir.exists() and any(run_dir.iterdir()):
-        hint = " (use --resume to continue it)" if config_file.is_file() else ""
-        return f"{run_dir}: folder is not empty; refusing to write a new run into it{hint}"
-    return None
-
-
-def load_resume_config(run_dir: str | Path) -> DictConfig:
-    """The config of the run in ``run_dir`` (its ``config.yaml``), for ``--resume``."""
-    from vsvio.config import load_run_config
-
-    config_file = Path(run_dir) / CONFIG_FILE
-    if not config_file.is_file():
-        raise TrainingError(
-            f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
-        )
-    return load_run_config(config_file)
-
-
-def _save(path: Path, model: Any, optimizer: Any, scaler: Any, state: TrainerState,
-          cfg: DictConfig) -> None:  # fmt: skip
-    from vsvio.model import save_checkpoint
-
-    extra = {
-        "optimizer": optimizer.state_dict(),
-        "scaler": scaler.state_dict() if scaler.is_enabled() else {},
-        "trainer": state.to_dict(),
-        "run_config": to_dict(cfg),
-    }
-    save_checkpoint(path, model, extra=extra, meta={"epoch": state.epoch, "stage": state.stage})
-
-
-def _load(path: Path, model: Any, optimizer: Any, scaler: Any) -> TrainerState:
-    from vsvio.model.checkpoint import read_checkpoint
-
-    ckpt = read_checkpoint(path)
-    if ckpt["model_config"] != model.config.to_dict():
-        raise TrainingError(f"{path}: its model config differs from this run's model section")
-    if "trainer" not in ckpt or "optimizer" not in ckpt:
-        raise TrainingError(f"{path}: not a training checkpoint (no trainer/optimizer state)")
-    model.load_state_dict(ckpt["state_dict"])
-    # The moments come from the checkpoint, the hyper-parameters from this run's config
-    # (they are equal on --resume; --init-from may change e.g. policy_lr_scale).
-    hyper = [{k: v for k, v in g.items() if k != "params"} for g in optimizer.param_groups]
-    try:
-        optimizer.load_state_dict(ckpt["optimizer"])
-    except (ValueError, KeyError) as exc:
-        raise TrainingError(f"{path}: its optimiser state does not fit this run ({exc})") from None
-    for group, values in zip(optimizer.param_groups, hyper, strict=True):
-        group.update(values)
-    if ckpt.get("scaler") and scaler.is_enabled():
-        scaler.load_state_dict(ckpt["scaler"])
-    state = TrainerState.from_dict(ckpt["trainer"])
-    state.run_config = ckpt.get("run_config", {})  # type: ignore[attr-defined]
-    return state
-
-
-def _init_from(
-    path: Path, model: Any, optimizer: Any, scaler: Any, plan: StagePlan
-) -> TrainerState:
-    """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up)."""
-    from omegaconf import OmegaConf
-
-    state = _load(path, model, optimizer, scaler)
-    if state.step_in_epoch:
-        raise TrainingError(f"{path}: stopped mid-epoch; --init-from needs an epoch-end checkpoint")
-    theirs = OmegaConf.merge(OmegaConf.structured(RunConfig().train), state.run_config["train"])
-    problem = plan.same_history(StagePlan.from_config(theirs), state.epoch)
-    if problem:
-        raise TrainingError(
-            f"{path}: its first {state.epoch} epochs differ from this run's: {problem}"
-        )
-    logger.info("starting from %s at epoch %d (stage %s)", path, state.epoch, state.stage)
-    state.rng, state.meters, state.best_value, state.best_epoch = [], [], None, -1
-    return state
 
 
 # ---------------------------------------------------------------------------------------
@@ -481,11 +302,11 @@ def _build(
 def _start_state(ctx: _Context, run_dir: Path, resume: bool, init_from: str | Path | None):
     last = run_dir / LAST
     if resume and last.is_file():
-        state = _load(last, ctx.model, ctx.optimizer, ctx.scaler)
+        state = load_training_checkpoint(last, ctx.model, ctx.optimizer, ctx.scaler)
         logger.info("resuming %s at epoch %d step %d", run_dir, state.epoch, state.step_in_epoch)
         return state
     if init_from is not None:
-        return _init_from(Path(init_from), ctx.model, ctx.optimizer, ctx.scaler, ctx.plan)
+        return init_from_checkpoint(Path(init_from), ctx.model, ctx.optimizer, ctx.scaler, ctx.plan)
     return TrainerState(world_size=ctx.info.world_size)
 
 
@@ -504,7 +325,8 @@ def _fit(ctx: _Context, state: TrainerState, run_dir: Path) -> TrainResult:
             meter, stopped = train_epoch(ctx, epoch, state, stop)
             if stopped:
                 if ctx.info.is_main:
-                    _save(run_dir / LAST, ctx.model, ctx.optimizer, ctx.scaler, state, ctx.cfg)
+                    save = (ctx.model, ctx.optimizer, ctx.scaler, state, ctx.cfg)
+                    save_training_checkpoint(run_dir / LAST, *save)
                     logger.warning(
                         "interrupted at epoch %d step %d; continue with --resume %s",
                         epoch.epoch + 1, state.step_in_epoch, run_dir,
@@ -582,9 +404,9 @@ def _checkpoints(ctx: _Context, epoch: EpochPlan, state: TrainerState, s: dict, 
     if improved:
         state.best_value, state.best_epoch = float(value), epoch.epoch + 1
     save = (ctx.model, ctx.optimizer, ctx.scaler, state, ctx.cfg)
-    _save(run_dir / LAST, *save)
+    save_training_checkpoint(run_dir / LAST, *save)
     if improved:
-        _save(run_dir / BEST, *save)
+        save_training_checkpoint(run_dir / BEST, *save)
     if epoch.last_of_stage:
-        _save(run_dir / f"{epoch.stage.name}.pt", *save)
+        save_training_checkpoint(run_dir / f"{epoch.stage.name}.pt", *save)
     ctx.log.flush()

@@ -1,0 +1,117 @@
+"""The run folder and training checkpoints: what ``--resume`` and ``--init-from`` read.
+
+A training checkpoint is the model checkpoint of :mod:`vsvio.model.checkpoint` plus
+``"optimizer"``, ``"scaler"``, ``"trainer"`` (:class:`~vsvio.train.state.TrainerState`) and
+``"run_config"``; every value is plain data, so ``torch.load(weights_only=True)`` reads it.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from vsvio.config import RunConfig, to_dict, to_yaml
+from vsvio.errors import TrainingError
+from vsvio.train.stages import StagePlan
+from vsvio.train.state import TrainerState
+
+logger = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.yaml"
+LAST = "last.pt"
+BEST = "best.pt"
+
+
+def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
+    """Why ``run_dir`` cannot take this run (an error message), or ``None``; writes nothing.
+
+    A fresh run needs an empty or absent folder; ``resume`` needs the folder's own
+    ``config.yaml`` and a config equal to it.
+    """
+    config_file = run_dir / CONFIG_FILE
+    if resume:
+        if not config_file.is_file():
+            return f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
+        if config_file.read_text(encoding="utf-8") != to_yaml(cfg):
+            return f"{config_file}: differs from the config given to resume; resume as saved"
+        return None
+    if run_dir.exists() and any(run_dir.iterdir()):
+        hint = " (use --resume to continue it)" if config_file.is_file() else ""
+        return f"{run_dir}: folder is not empty; refusing to write a new run into it{hint}"
+    return None
+
+
+def load_resume_config(run_dir: str | Path) -> DictConfig:
+    """The config of the run in ``run_dir`` (its ``config.yaml``), for ``--resume``."""
+    from vsvio.config import load_run_config
+
+    config_file = Path(run_dir) / CONFIG_FILE
+    if not config_file.is_file():
+        raise TrainingError(
+            f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
+        )
+    return load_run_config(config_file)
+
+
+def save_training_checkpoint(
+    path: Path, model: Any, optimizer: Any, scaler: Any, state: TrainerState, cfg: DictConfig
+) -> None:
+    """Write the model, optimiser, scaler, trainer state and run config to ``path``."""
+    from vsvio.model import save_checkpoint
+
+    extra = {
+        "optimizer": optimizer.state_dict(),
+        "scaler": scaler.state_dict() if scaler.is_enabled() else {},
+        "trainer": state.to_dict(),
+        "run_config": to_dict(cfg),
+    }
+    save_checkpoint(path, model, extra=extra, meta={"epoch": state.epoch, "stage": state.stage})
+
+
+def load_training_checkpoint(path: Path, model: Any, optimizer: Any, scaler: Any) -> TrainerState:
+    """Load ``path`` into ``model``/``optimizer``/``scaler``; return its trainer state."""
+    from vsvio.model.checkpoint import read_checkpoint
+
+    ckpt = read_checkpoint(path)
+    if ckpt["model_config"] != model.config.to_dict():
+        raise TrainingError(f"{path}: its model config differs from this run's model section")
+    if "trainer" not in ckpt or "optimizer" not in ckpt:
+        raise TrainingError(f"{path}: not a training checkpoint (no trainer/optimizer state)")
+    model.load_state_dict(ckpt["state_dict"])
+    # The moments come from the checkpoint, the hyper-parameters from this run's config
+    # (they are equal on --resume; --init-from may change e.g. policy_lr_scale).
+    hyper = [{k: v for k, v in g.items() if k != "params"} for g in optimizer.param_groups]
+    try:
+        optimizer.load_state_dict(ckpt["optimizer"])
+    except (ValueError, KeyError) as exc:
+        raise TrainingError(f"{path}: its optimiser state does not fit this run ({exc})") from None
+    for group, values in zip(optimizer.param_groups, hyper, strict=True):
+        group.update(values)
+    if ckpt.get("scaler") and scaler.is_enabled():
+        scaler.load_state_dict(ckpt["scaler"])
+    state = TrainerState.from_dict(ckpt["trainer"])
+    state.run_config = ckpt.get("run_config", {})  # type: ignore[attr-defined]
+    return state
+
+
+def init_from_checkpoint(
+    path: Path, model: Any, optimizer: Any, scaler: Any, plan: StagePlan
+) -> TrainerState:
+    """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up)."""
+    from omegaconf import OmegaConf
+
+    state = load_training_checkpoint(path, model, optimizer, scaler)
+    if state.step_in_epoch:
+        raise TrainingError(f"{path}: stopped mid-epoch; --init-from needs an epoch-end checkpoint")
+    theirs = OmegaConf.merge(OmegaConf.structured(RunConfig().train), state.run_config["train"])
+    problem = plan.same_history(StagePlan.from_config(theirs), state.epoch)
+    if problem:
+        raise TrainingError(
+            f"{path}: its first {state.epoch} epochs differ from this run's: {problem}"
+        )
+    logger.info("starting from %s at epoch %d (stage %s)", path, state.epoch, state.stage)
+    state.rng, state.meters, state.best_value, state.best_epoch = [], [], None, -1
+    return state
