@@ -20,6 +20,7 @@ mixed precision), e.g.::
 Usage::
 
     .venv/bin/python bench/bench_train.py [--epochs 3] [--paper-batch 2] [--repeats 3]
+        [--threads N]
 """
 
 from __future__ import annotations
@@ -107,9 +108,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--device", default="cpu", help="device of the paper step")
     parser.add_argument("--amp", choices=["off", "bf16", "fp16"], default="off")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--skip-tiny", action="store_true")
     parser.add_argument("--skip-paper", action="store_true")
     args = parser.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     console = Console()
     console.print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     if not args.skip_tiny:
