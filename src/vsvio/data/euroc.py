@@ -26,12 +26,11 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME, Sequence
+from vsvio.data.sequence import IMU_PER_FRAME, Sequence, SequenceSet
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -228,7 +227,7 @@ def load_euroc_sequence(seq_dir: Path, name: str, require_poses: bool = False) -
     return Sequence(name, image_paths, imu, frame_ns * NS, poses, calib)
 
 
-class EuRoC:
+class EuRoC(SequenceSet):
     """EuRoC MAV data: ``root`` is one sequence (holding ``mav0``) or a folder of them.
 
     Args:
@@ -261,26 +260,6 @@ class EuRoC:
         self.sequences: dict[str, Sequence] = {
             n: load_euroc_sequence(found[n], n, require_poses) for n in names
         }
-
-    def __getitem__(self, name: str) -> Sequence:
-        try:
-            return self.sequences[name]
-        except KeyError:
-            raise DataError(
-                f"{self.root}: no sequence {name!r} (have {list(self.sequences)})"
-            ) from None
-
-    def __iter__(self) -> Iterator[Sequence]:
-        return iter(self.sequences.values())
-
-    def __len__(self) -> int:
-        return len(self.sequences)
-
-    def verify_images(self) -> None:
-        """Decode every image; raise :class:`DataError` on the first bad one."""
-        from vsvio.data.kitti import verify_images
-
-        verify_images(self.sequences.values())
 
 
 def _yaml_matrix(mat: np.ndarray) -> str:

@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME, Sequence
+from vsvio.data.sequence import IMU_PER_FRAME, Sequence, SequenceSet
 from vsvio.errors import DataError, TrajectoryFormatError
 
 logger = logging.getLogger(__name__)
@@ -203,7 +202,7 @@ def discover_sequences(root: Path) -> list[str]:
     return names
 
 
-class KITTIOdometry:
+class KITTIOdometry(SequenceSet):
     """A KITTI-layout dataset: ``.sequences`` maps names to validated :class:`Sequence` s.
 
     Args:
@@ -236,30 +235,3 @@ class KITTIOdometry:
         if verify_images:
             self.verify_images()
         logger.info("loaded %d KITTI sequence(s) from %s", len(self.sequences), self.root)
-
-    def __getitem__(self, name: str) -> Sequence:
-        try:
-            return self.sequences[name]
-        except KeyError:
-            raise DataError(
-                f"{self.root}: no sequence {name!r} (have {list(self.sequences)})"
-            ) from None
-
-    def __iter__(self) -> Iterator[Sequence]:
-        return iter(self.sequences.values())
-
-    def __len__(self) -> int:
-        return len(self.sequences)
-
-    def verify_images(self) -> None:
-        """Decode every image of every sequence; raise :class:`DataError` on the first bad one."""
-        verify_images(self.sequences.values())
-
-
-def verify_images(sequences: Iterable[Sequence]) -> None:
-    """Decode every image completely, so truncated or corrupt files surface now."""
-    from vsvio.data.sequence import read_image
-
-    for seq in sequences:
-        for path in seq.image_paths:
-            read_image(path)

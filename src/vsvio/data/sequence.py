@@ -182,3 +182,33 @@ class Sequence:
         from vsvio.geometry import path_length
 
         return None if self.poses is None else float(path_length(self.poses)[-1])
+
+
+class SequenceSet:
+    """What every dataset class shares: named :class:`Sequence` objects under one root.
+
+    Subclasses fill ``self.root`` and ``self.sequences`` (ordered by name as given).
+    """
+
+    root: Path
+    sequences: dict[str, Sequence]
+
+    def __getitem__(self, name: str) -> Sequence:
+        try:
+            return self.sequences[name]
+        except KeyError:
+            raise DataError(
+                f"{self.root}: no sequence {name!r} (have {list(self.sequences)})"
+            ) from None
+
+    def __iter__(self) -> Iterator[Sequence]:
+        return iter(self.sequences.values())
+
+    def __len__(self) -> int:
+        return len(self.sequences)
+
+    def verify_images(self) -> None:
+        """Decode every image of every sequence; raise :class:`DataError` on the first bad one."""
+        for seq in self.sequences.values():
+            for path in seq.image_paths:
+                read_image(path)
