@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test test-fast lint format clean
+.PHONY: setup test test-fast demo demo-quick lint format clean
 
 setup: $(STAMP)
 
@@ -23,6 +23,13 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
+# The main job: simulate, train the adaptive policy and its baselines, evaluate, report.
+demo: $(STAMP)
+	$(BIN)/vsvio demo --out demo_out
+
+demo-quick: $(STAMP)
+	$(BIN)/vsvio demo --quick --out demo_quick --force
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/ruff format --check src tests bench
@@ -32,4 +39,4 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix src tests bench
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache
+	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache demo_out demo_quick

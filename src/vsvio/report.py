@@ -213,6 +213,7 @@ def table3_markdown(results: Mapping) -> str | None:
         "Adaptive method",
         "Strategy",
         "Selection",
+        "Checkpoint",
         "Usage (%)",
         "t_rel (%)",
         "r_rel (°/100m)",
@@ -225,11 +226,23 @@ def table3_markdown(results: Mapping) -> str | None:
         for name in [target] + names:
             m = results["methods"][name]
             strategy = "adaptive" if name == target else m["selection"].split(":")[0]
+            same = name != target and m.get("checkpoint") == results["methods"][target].get(
+                "checkpoint"
+            )
+            checkpoint = "the adaptive one" if same else f"`{_short_path(m.get('checkpoint'))}`"
             rows.append(
-                [target, strategy, f"`{m['selection']}`"]
+                [target, strategy, f"`{m['selection']}`", checkpoint]
                 + [_cell(m, k) for k in ("usage", "t_rel", "r_rel", "t_rmse", "r_rmse", "gflops")]
             )
-    return _table(header, rows, text_columns=3)
+    return _table(header, rows, text_columns=4)
+
+
+def _short_path(path: str | None) -> str:
+    """``…/RUN/last.pt`` → ``RUN/last.pt``: enough to tell checkpoints apart in a table."""
+    if not path:
+        return "?"
+    parts = Path(path).parts
+    return "/".join(parts[-2:])
 
 
 def _plot_lines(plots: Mapping) -> list[str]:
@@ -303,9 +316,11 @@ def markdown_report(results: Mapping) -> str:
         lines += ["No adaptive (`learned`) method was evaluated, so there is no comparison.", ""]
     else:
         lines += [
-            "Random sampling (`random:P`, P = the adaptive usage) and regular skipping "
-            "(`regular:N`, vision every N-th frame gap, N = round(100 / usage)) with the "
-            "same checkpoint.",
+            "Each adaptive method against random sampling (`random:P`, P = the adaptive "
+            "usage) and regular skipping (`regular:N`, vision every N-th frame gap, "
+            "N = round(100 / usage)) at its measured visual usage. The Checkpoint column "
+            "says whether a row reuses the adaptive checkpoint with that selection at "
+            "inference, or is a model trained with that selection.",
             "",
             table3,
             "",

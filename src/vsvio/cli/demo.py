@@ -1,1 +1,35 @@
-"""vsvio demo commands (being written)."""
+"""``vsvio demo``: simulate, train, evaluate and report, end to end on the simulator."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import app, console
+
+
+@app.command()
+def demo(
+    out: Path = typer.Option(Path("demo_out"), "--out", help="Demo folder (report.md inside)."),
+    quick: bool = typer.Option(False, "--quick", help="Toy scale: same path in about a minute."),
+    force: bool = typer.Option(False, "--force", help="Replace a previous demo in --out."),
+    device: str = typer.Option("cpu", "--device", help="Torch device, e.g. cpu or cuda:0."),
+) -> None:
+    """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
+    from rich.logging import RichHandler
+
+    from vsvio.demo import run_demo
+
+    handler = RichHandler(console=console, show_path=False, show_time=False)
+    logging.basicConfig(level=logging.INFO, format="%(message)s", handlers=[handler], force=True)
+    result = run_demo(out, quick=quick, force=force, device=device, progress=True)
+    total = result.timings["total"]
+    console.print(
+        f"\n[bold green]Demo finished[/] in {total / 60:.1f} min. Report: "
+        f"[bold]{result.report}[/]\nOpen it in a Markdown viewer (e.g. VS Code's preview, or "
+        f"`python -m rich.markdown {result.report}` in a terminal); the plots are in "
+        f"{result.out_dir / 'plots'}.",
+        highlight=False,
+    )

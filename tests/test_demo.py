@@ -1,0 +1,69 @@
+"""`vsvio demo --quick`: the main job end to end at toy scale (simulate, train four ways,
+evaluate five methods, report)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from vsvio.cli import main
+from vsvio.demo import MARKER, SCALES
+
+
+@pytest.fixture(scope="module")
+def quick_demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "demo_quick"
+    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.slow
+def test_quick_demo_writes_the_whole_report(quick_demo):
+    report = (quick_demo / "report.md").read_text()
+    for heading in ("Table 1", "Table 2", "Table 3"):
+        assert heading in report
+    for method in ("full", "adaptive", "random", "regular", "imu-only"):
+        assert f"| {method}" in report or f"`{method}`" in report or method in report
+    results = json.loads((quick_demo / "results.json").read_text())
+    assert list(results["methods"]) == ["full", "adaptive", "random", "regular", "imu-only"]
+    assert results["seeds"] == list(range(SCALES["quick"].seeds))
+    for rel in results["plots"].values():
+        for path in rel if isinstance(rel, list) else [rel]:
+            assert (quick_demo / path).stat().st_size > 0
+            assert path in report
+    marker = json.loads((quick_demo / MARKER).read_text())
+    assert marker["done"] and marker["timings"]["total"] > 0
+
+
+@pytest.mark.slow
+def test_quick_demo_numbers_are_consistent(quick_demo):
+    results = json.loads((quick_demo / "results.json").read_text())
+    methods = results["methods"]
+    assert methods["full"]["mean"]["usage"] == pytest.approx(100.0)
+    # the baselines were trained at the adaptive run's usage and join its Table 3 group
+    for name in ("random", "regular"):
+        assert methods[name]["matched_to"]["method"] == "adaptive"
+    # a reported usage is the mean of the decisions the runs wrote
+    for name, entry in methods.items():
+        used = []
+        for seed in entry["seeds"]:
+            for seq in results["sequences"]:
+                path = quick_demo / "runs" / name / f"seed{seed}" / f"{seq}_decisions.csv"
+                with path.open() as handle:
+                    used += [int(row["used_visual"]) for row in csv.DictReader(handle)]
+        assert entry["mean"]["usage"] == pytest.approx(100.0 * sum(used) / len(used), abs=1e-6)
+    # GFLOPs grow with usage
+    by_usage = sorted(methods.values(), key=lambda m: m["mean"]["usage"])
+    gflops = [m["mean"]["gflops"] for m in by_usage]
+    assert gflops == sorted(gflops)
+
+
+def test_demo_refuses_a_foreign_folder(tmp_path, capsys):
+    (tmp_path / "mine.txt").write_text("keep me")
+    assert main(["demo", "--quick", "--out", str(tmp_path)]) == 2
+    assert main(["demo", "--quick", "--out", str(tmp_path), "--force"]) == 2
+    assert (tmp_path / "mine.txt").read_text() == "keep me"
+    err = capsys.readouterr().err
+    assert "not empty" in err and "not a vsvio demo folder" in err
