@@ -57,7 +57,7 @@ def test_pickled_code_is_refused(model, tmp_path):
 def test_foreign_files_are_named(model, tmp_path):
     text = tmp_path / "notes.pt"
     text.write_text("hello")
-    with pytest.raises(CheckpointError, match=r"notes\.pt: not a readable torch checkpoint"):
+    with pytest.raises(CheckpointError, match=r"notes\.pt: not a PyTorch checkpoint"):
         load_checkpoint(text)
     plain = tmp_path / "plain.pt"
     torch.save(collections.OrderedDict(w=torch.zeros(2)), plain)

@@ -108,13 +108,26 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
 def safe_torch_load(source: Path) -> Any:
     """``torch.load(weights_only=True)`` with clear errors for unsafe or foreign files."""
     try:
+        with open(source, "rb") as handle:
+            magic = handle.read(2)
+    except OSError as exc:
+        raise CheckpointError(f"{source}: cannot read checkpoint ({exc.strerror})") from None
+    # torch.save writes a zip archive ("PK"); the legacy format is a pickle (protocol byte 0x80)
+    if magic != b"PK" and not magic.startswith(b"\x80"):
+        raise CheckpointError(f"{source}: not a PyTorch checkpoint (not a torch.save file)")
+    try:
         return torch.load(source, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        # weights_only refuses globals (classes, functions): the file carries code.
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        globals_ = [line for line in lines if "global" in line.lower()]
+        if globals_:
+            # weights_only refuses globals (classes, functions): the file carries code.
+            raise CheckpointError(
+                f"{source}: refused to load: the file carries pickled Python objects or code, "
+                f"which weights_only=True does not execute ({globals_[0]})"
+            ) from None
         raise CheckpointError(
-            f"{source}: refused to load: the file carries pickled Python objects or code, "
-            f"which weights_only=True does not execute ({first})"
+            f"{source}: not a readable torch checkpoint ({lines[-1] if lines else exc!r})"
         ) from None
     except Exception as exc:  # torch raises assorted types (KeyError, EOFError, …) on junk
         raise CheckpointError(
