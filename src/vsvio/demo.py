@@ -46,13 +46,23 @@ class DemoScale:
 
 
 SCALES: dict[str, DemoScale] = {
+    # Many short drives rather than a few long ones: each drive has its own procedural
+    # world, and the visual encoder generalises with the number of worlds it has seen
+    # (measured: 16 drives of 250 frames gave a validation t_rel of about 30 %, against
+    # about 40 % for 8 drives of 400 frames).
     "standard": DemoScale(
-        train=("00", "01", "02", "04"),
-        val=("06",),
-        test=("05", "07"),
-        frames=500,
+        train=tuple(f"{i:02d}" for i in range(16)),
+        val=("16",),
+        test=("17", "18"),
+        frames=250,
         resolution=(64, 208),
         seeds=3,
+        train_overrides=(
+            "data.augment=true",
+            "train.stages.warmup.epochs=8",
+            "train.stages.joint.epochs=6",
+            "train.stages.finetune.epochs=2",
+        ),
     ),
     "quick": DemoScale(
         train=("00", "01"),
@@ -62,6 +72,7 @@ SCALES: dict[str, DemoScale] = {
         resolution=(64, 208),
         seeds=2,
         train_overrides=(
+            "data.augment=true",
             "train.stages.warmup.epochs=1",
             "train.stages.joint.epochs=1",
             "train.stages.finetune.epochs=1",
@@ -164,9 +175,10 @@ def run_demo(
 
     start = time.perf_counter()
     names = [*scale.train, *scale.val, *scale.test]
+    # workers=None renders in one process per core; the files do not depend on it
     simulate(
         data_root, names=names, frames=scale.frames, resolution=scale.resolution, seed=0,
-        progress=progress,
+        progress=progress, workers=None,
     )  # fmt: skip
     timings["simulate"] = time.perf_counter() - start
 
@@ -230,6 +242,9 @@ def _notes(scale, usage, random_sel, regular_sel, timings) -> list[str]:
         "adaptive run's validation usage; they share its warm-up, then train the joint and "
         "fine-tune epochs with that fixed selection.",
         "- **imu-only**: the adaptive checkpoint with vision only on the first frame.",
+        "- training: the `tiny` preset"
+        + (f" with `{' '.join(scale.train_overrides)}`" if scale.train_overrides else "")
+        + "; every run folder under `train/` holds its `config.yaml` and `train.log`.",
         f"- time: simulation {timings.get('simulate', 0):.0f} s, training "
         f"{train_time:.0f} s in all.",
     ]

@@ -14,10 +14,11 @@ train:
     - {name: joint, epochs: 3, lr: 3.0e-4, selection: learned, policy_trainable: true}
     - {name: finetune, epochs: 1, lr: 1.0e-5, selection: learned, policy_trainable: true}
   batch_size: 8
-  # A tiny run has tens of joint steps, not the paper's ~56k: the policy gets 100x the
-  # stage lr, and λ is sized to this run's pose loss (~0.05), so that usage moves at all.
+  # A tiny run has hundreds of joint steps, not the paper's ~56k: the policy gets 100x the
+  # stage lr. λ is sized to the pose loss such a run reaches on simulated drives (~0.01):
+  # at 0.1 the penalty outweighs the whole pose loss and usage collapses to the first frame.
   optimizer: {betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 0.0, policy_lr_scale: 100.0}
-  loss: {angle_weight: 100.0, usage_weight: 0.1}
+  loss: {angle_weight: 100.0, usage_weight: 3.0e-3}
   temperature: {initial: 5.0, decay: 0.05}
   grad_clip: 5.0
   amp: "off"
