@@ -39,7 +39,8 @@ class DemoScale:
     train: tuple[str, ...]
     val: tuple[str, ...]
     test: tuple[str, ...]
-    frames: int  # per sequence, 10 Hz
+    frames: int  # per training and validation drive, 10 Hz
+    test_frames: int  # per test drive: long enough for KITTI's 100 m segments
     resolution: tuple[int, int]
     seeds: int
     train_overrides: tuple[str, ...] = field(default_factory=tuple)
@@ -55,6 +56,7 @@ SCALES: dict[str, DemoScale] = {
         val=("16",),
         test=("17", "18"),
         frames=250,
+        test_frames=500,
         resolution=(64, 208),
         seeds=3,
         train_overrides=(
@@ -69,6 +71,7 @@ SCALES: dict[str, DemoScale] = {
         val=("06",),
         test=("05",),
         frames=130,
+        test_frames=130,
         resolution=(64, 208),
         seeds=2,
         train_overrides=(
@@ -174,12 +177,17 @@ def run_demo(
     data_root, cache, runs = out_dir / "data", out_dir / "cache", out_dir / "train"
 
     start = time.perf_counter()
-    names = [*scale.train, *scale.val, *scale.test]
-    # workers=None renders in one process per core; the files do not depend on it
-    simulate(
-        data_root, names=names, frames=scale.frames, resolution=scale.resolution, seed=0,
-        progress=progress, workers=None,
-    )  # fmt: skip
+    # Drive i of a simulate() call draws its route and world from (seed, i), so the test
+    # drives use another seed: they must not repeat a training world. workers=None renders
+    # in one process per core (the files do not depend on it).
+    for names, frames, seed in (
+        ([*scale.train, *scale.val], scale.frames, 0),
+        (list(scale.test), scale.test_frames, 1),
+    ):
+        simulate(
+            data_root, names=names, frames=frames, resolution=scale.resolution, seed=seed,
+            progress=progress, workers=None,
+        )  # fmt: skip
     timings["simulate"] = time.perf_counter() - start
 
     def timed_train(name: str, cfg, init_from: Path | None = None):
