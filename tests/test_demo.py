@@ -12,6 +12,18 @@ from vsvio.cli import main
 from vsvio.demo import MARKER, SCALES
 
 
+def _leaves(tree):
+    """Every string in a nested dict/list (the plot paths of results.json)."""
+    if isinstance(tree, str):
+        yield tree
+    elif isinstance(tree, dict):
+        for value in tree.values():
+            yield from _leaves(value)
+    elif isinstance(tree, list):
+        for value in tree:
+            yield from _leaves(value)
+
+
 @pytest.fixture(scope="module")
 def quick_demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "demo_quick"
@@ -29,10 +41,11 @@ def test_quick_demo_writes_the_whole_report(quick_demo):
     results = json.loads((quick_demo / "results.json").read_text())
     assert list(results["methods"]) == ["full", "adaptive", "random", "regular", "imu-only"]
     assert results["seeds"] == list(range(SCALES["quick"].seeds))
-    for rel in results["plots"].values():
-        for path in rel if isinstance(rel, list) else [rel]:
-            assert (quick_demo / path).stat().st_size > 0
-            assert path in report
+    plots = list(_leaves(results["plots"]))
+    assert plots
+    for path in plots:
+        assert (quick_demo / path).stat().st_size > 0
+        assert path in report
     marker = json.loads((quick_demo / MARKER).read_text())
     assert marker["done"] and marker["timings"]["total"] > 0
 
@@ -54,10 +67,10 @@ def test_quick_demo_numbers_are_consistent(quick_demo):
                 with path.open() as handle:
                     used += [int(row["used_visual"]) for row in csv.DictReader(handle)]
         assert entry["mean"]["usage"] == pytest.approx(100.0 * sum(used) / len(used), abs=1e-6)
-    # GFLOPs grow with usage
-    by_usage = sorted(methods.values(), key=lambda m: m["mean"]["usage"])
-    gflops = [m["mean"]["gflops"] for m in by_usage]
-    assert gflops == sorted(gflops)
+    # every frame costs the rest of the model; vision adds the encoder on the frames that use it
+    gflops = {name: m["mean"]["gflops"] for name, m in methods.items()}
+    assert gflops["full"] == max(gflops.values())
+    assert gflops["imu-only"] == min(gflops.values())
 
 
 def test_demo_refuses_a_foreign_folder(tmp_path, capsys):

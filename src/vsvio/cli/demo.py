@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import typer
 
-from vsvio.cli._app import app, console
+from vsvio.cli._app import app, console, setup_logging
 
 
 @app.command()
@@ -18,12 +17,9 @@ def demo(
     device: str = typer.Option("cpu", "--device", help="Torch device, e.g. cpu or cuda:0."),
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
-    from rich.logging import RichHandler
-
     from vsvio.demo import run_demo
 
-    handler = RichHandler(console=console, show_path=False, show_time=False)
-    logging.basicConfig(level=logging.INFO, format="%(message)s", handlers=[handler], force=True)
+    setup_logging()
     result = run_demo(out, quick=quick, force=force, device=device, progress=True)
     total = result.timings["total"]
     console.print(

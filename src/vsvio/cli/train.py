@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import logging
 import os
 from pathlib import Path
 
 import typer
 
-from vsvio.cli._app import app, console, err_console, parse_list
+from vsvio.cli._app import app, console, err_console, parse_list, setup_logging
 
 config_app = typer.Typer(help="Run configs: presets and --set overrides.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
@@ -35,20 +34,6 @@ def _cli_overrides(
     if device is not None:
         items.append(f"train.device={json.dumps(device)}")
     return items
-
-
-def _setup_logging(verbose: bool) -> None:
-    from rich.logging import RichHandler
-
-    # Under torchrun every rank would print the same lines; only rank 0 talks.
-    rank = int(os.environ.get("RANK", "0"))
-    level = logging.DEBUG if verbose else (logging.INFO if rank == 0 else logging.WARNING)
-    package_logger = logging.getLogger("vsvio")
-    package_logger.setLevel(level)
-    if not any(isinstance(h, RichHandler) for h in package_logger.handlers):
-        handler = RichHandler(console=err_console, show_path=False, markup=False)
-        handler.setLevel(level)
-        package_logger.addHandler(handler)
 
 
 @app.command()
@@ -86,7 +71,7 @@ def train(
     from vsvio.train import train as run_training
     from vsvio.train.checkpoints import CONFIG_FILE, load_resume_config
 
-    _setup_logging(verbose)
+    setup_logging(verbose)
     overrides = _cli_overrides(data, train_seqs, val_seqs, baseline, device)
     if resume is not None:
         if out is not None and out.resolve() != resume.resolve():
