@@ -18,10 +18,7 @@ import torch
 from vsvio.cli import main
 from vsvio.errors import EvaluationError
 from vsvio.evaluate import (
-    choose_segments,
     evaluate_methods,
-    gap_angular_velocity,
-    gap_speed,
     gflops_per_frame,
     is_deterministic,
     load_dataset,
@@ -29,6 +26,7 @@ from vsvio.evaluate import (
     parse_method,
     run_sequence,
 )
+from vsvio.figures import choose_segments, gap_angular_velocity, gap_speed
 from vsvio.geometry import accumulate
 
 FRAMES = {"00": 80, "01": 30}

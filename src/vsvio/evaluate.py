@@ -33,7 +33,6 @@ from vsvio.metrics import json_ready, trajectory_metrics, visual_usage
 logger = logging.getLogger(__name__)
 
 DEFAULT_SELECTION = "learned"
-SEGMENT_LENGTH = 100  # frame gaps per panel of the decision plot
 
 
 @dataclass
@@ -423,7 +422,7 @@ def evaluate_methods(
                     run = run_sequence(
                         model, dataset.sequences[seq], selection, seed, device, on_frame=tick
                     )
-                    write_run_files(run, out_dir / "runs" / _slug(name) / f"seed{seed}")
+                    write_run_files(run, out_dir / "runs" / method_slug(name) / f"seed{seed}")
                     rows.append(run_row(run, model))
                     if seed == run_seeds[0]:
                         kept.setdefault(name, {})[seq] = run
@@ -441,6 +440,8 @@ def evaluate_methods(
             if matched and matched_to is None and _is_adaptive(selection):
                 queue += _matched_methods(name, ckpt, entry["mean"]["usage"])
     if plots:
+        from vsvio.figures import make_plots
+
         results["plots"] = make_plots(results, dataset, kept, out_dir)
     write_report(results, out_dir)
     return results
@@ -476,137 +477,11 @@ def _matched_methods(name: str, ckpt: Path, usage: float | None) -> list[tuple]:
     ]
 
 
-def _label(name: str, selection: str) -> str:
+def method_label(name: str, selection: str) -> str:
     """``"fast (learned:0.5)"``, or just the name when it is the selection."""
     return name if name == selection else f"{name} ({selection})"
 
 
-def _slug(name: str) -> str:
+def method_slug(name: str) -> str:
     """A file-name-safe version of a method name."""
     return re.sub(r"[^A-Za-z0-9_.@-]+", "_", name).strip("_") or "method"
-
-
-# --- quantities for the plots ------------------------------------------------------------
-
-
-def gap_angular_velocity(imu: np.ndarray) -> np.ndarray:
-    """Mean gyro norm (rad/s) of each frame gap's 11 IMU samples: ``(10(N-1)+1, 6)`` →
-    ``(N-1,)``."""
-    omega = np.linalg.norm(np.asarray(imu, dtype=np.float64)[:, 3:6], axis=1)
-    return np.lib.stride_tricks.sliding_window_view(omega, 11)[::10].mean(axis=1)
-
-
-def gap_speed(poses: np.ndarray, timestamps: np.ndarray) -> np.ndarray:
-    """Speed (m/s) over each frame gap from ``(N, 4, 4)`` poses and ``(N,)`` seconds."""
-    steps = np.linalg.norm(np.diff(np.asarray(poses)[:, :3, 3], axis=0), axis=1)
-    dt = np.diff(np.asarray(timestamps, dtype=np.float64))
-    return steps / np.where(dt > 0, dt, np.nan)
-
-
-def choose_segments(
-    angular_velocity: np.ndarray, length: int = SEGMENT_LENGTH
-) -> list[tuple[tuple[int, int], str]]:
-    """The sharpest-turning and the straightest window of ``length`` gaps (Fig. 5 panels).
-
-    Returns ``[((start, stop), caption), …]``; the whole sequence when it is shorter than
-    two windows.
-    """
-    w = np.nan_to_num(np.asarray(angular_velocity, dtype=np.float64))
-    if len(w) < 2 * length:
-        return [((0, len(w)), "whole sequence")]
-    means = np.convolve(w, np.ones(length) / length, mode="valid")
-    turn = int(np.argmax(means))
-    far = np.abs(np.arange(len(means)) - turn) >= length  # no overlap with the turn window
-    straight = int(np.argmin(np.where(far, means, np.inf)))
-    segments = [
-        ((turn, turn + length), "sharpest turn"),
-        ((straight, straight + length), "straightest"),
-    ]
-    return sorted(segments)
-
-
-def make_plots(
-    results: Mapping, dataset, runs: Mapping[str, Mapping[str, SequenceRun]], out_dir: Path
-) -> dict:
-    """Draw every figure into ``out_dir/plots``; return kind → paths relative to ``out_dir``.
-
-    Per sequence: the trajectories of all methods and the speed heatmap. Per method whose
-    decisions vary (``learned``, ``random``; not the matched baselines): the usage heatmap
-    and the decision plot per sequence, and one usage-by-motion figure pooled over sequences.
-    """
-    from vsvio import plots
-    from vsvio.model.selection import Learned, Random, parse_selection
-
-    plot_dir = out_dir / "plots"
-    plane = ("x", "y") if results.get("dataset") == "euroc" else ("x", "z")
-    out: dict = {"trajectory": {}, "speed": {}, "usage_heatmap": {}, "decisions": {}}
-    varying = [
-        n
-        for n, m in results["methods"].items()
-        if isinstance(parse_selection(m["selection"]), (Learned, Random))
-        and m.get("matched_to") is None  # Table 3's baselines only add clutter here
-    ]
-    motion: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {n: [] for n in varying}
-
-    def rel(path: Path) -> str:
-        return path.relative_to(out_dir).as_posix()
-
-    for seq in results["sequences"]:
-        sequence = dataset.sequences[seq]
-        gt = sequence.poses
-        estimates = {name: by_seq[seq].poses for name, by_seq in runs.items()}
-        reference = gt if gt is not None else next(iter(estimates.values()))
-        out["trajectory"][seq] = rel(
-            plots.plot_trajectories(
-                plot_dir / f"trajectory_{seq}.png", estimates, gt, plane, f"sequence {seq}"
-            )
-        )
-        speed = gap_speed(reference, sequence.timestamps)
-        source = "ground truth" if gt is not None else "first method's estimate"
-        out["speed"][seq] = rel(
-            plots.plot_speed_heatmap(
-                plot_dir / f"speed_{seq}.png",
-                reference,
-                speed,
-                plane,
-                f"sequence {seq}: speed ({source})",
-            )
-        )
-        omega = gap_angular_velocity(sequence.imu)
-        segments = choose_segments(omega)
-        for name in varying:
-            run = runs[name][seq]
-            slug = _slug(name)
-            out["usage_heatmap"].setdefault(name, {})[seq] = rel(
-                plots.plot_usage_heatmap(
-                    plot_dir / f"usage_{slug}_{seq}.png",
-                    reference,
-                    run.decisions,
-                    plane=plane,
-                    title=f"{name} on {seq}: usage {run.usage:.1f} %",
-                )
-            )
-            out["decisions"].setdefault(name, {})[seq] = rel(
-                plots.plot_decisions(
-                    plot_dir / f"decisions_{slug}_{seq}.png",
-                    run.decisions,
-                    run.probs,
-                    [s for s, _ in segments],
-                    [c for _, c in segments],
-                    title=f"{_label(name, run.selection)} on sequence {seq}",
-                )
-            )
-            motion[name].append((run.decisions, omega, speed))
-    if varying:
-        pooled = {
-            n: tuple(np.concatenate(parts) for parts in zip(*motion[n], strict=True))
-            for n in varying
-        }
-        out["usage_by_motion"] = rel(
-            plots.plot_usage_by_motion(
-                plot_dir / "usage_by_motion.png",
-                pooled,
-                title="visual usage by motion, pooled over " + ", ".join(results["sequences"]),
-            )
-        )
-    return {k: v for k, v in out.items() if v}
