@@ -237,8 +237,9 @@ def _notes(scale, usage, random_sel, regular_sel, timings) -> list[str]:
     train_time = sum(v for k, v in timings.items() if k.startswith("train "))
     return [
         "This report was made by `vsvio demo` on the built-in simulator "
-        f"({len(scale.train)} training, {len(scale.val)} validation and {len(scale.test)} "
-        f"test drives of {scale.frames} frames at {scale.resolution[0]}×{scale.resolution[1]}),"
+        f"({len(scale.train)} training and {len(scale.val)} validation drives of "
+        f"{scale.frames} frames, {len(scale.test)} test drives of {scale.test_frames} frames "
+        f"in worlds of their own, at {scale.resolution[0]}×{scale.resolution[1]}),"
         " with the `tiny` preset on this machine's CPU. It shows the method working end to "
         "end; the absolute numbers are those of a 0.5 M-parameter model trained for minutes, "
         "not the paper's.",
