@@ -111,7 +111,7 @@ def _prepare_out_dir(out_dir: Path, force: bool) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
 
 
-def _run_config(scale: DemoScale, data_root: Path, cache: Path, extra: list[str]):
+def _run_config(scale: DemoScale, data_root: Path, cache: Path, device: str, extra=()):
     from vsvio.config import load_config
 
     overrides = [
@@ -119,6 +119,7 @@ def _run_config(scale: DemoScale, data_root: Path, cache: Path, extra: list[str]
         f"data.train_sequences=[{','.join(scale.train)}]",
         f"data.val_sequences=[{','.join(scale.val)}]",
         f"data.cache_dir={cache}",
+        f"train.device={device}",
         *scale.train_overrides,
         *extra,
     ]
@@ -197,18 +198,17 @@ def run_demo(
         timings[f"train {name}"] = time.perf_counter() - t0
         return result
 
-    base = _run_config(scale, data_root, cache, [f"train.device={device}"])
+    base = _run_config(scale, data_root, cache, device)
     adaptive = timed_train("adaptive", base)
     usage = _last_val_usage(adaptive)
     fraction = min(1.0, max(0.01, usage / 100.0))
     random_sel = f"random:{fraction:.3f}"
     regular_sel = f"regular:{max(1, round(1.0 / fraction))}"
     warmup = runs / "adaptive" / f"{base.train.stages[0].name}.pt"
-    extra = [f"train.device={device}"]
-    full_cfg = _run_config(scale, data_root, cache, [*extra, "train.selection_override=full"])
+    full_cfg = _run_config(scale, data_root, cache, device, ["train.selection_override=full"])
     timed_train("full", full_cfg)
     for name, selection in (("random", random_sel), ("regular", regular_sel)):
-        cfg = _run_config(scale, data_root, cache, [*extra, *_fixed_after_warmup(base, selection)])
+        cfg = _run_config(scale, data_root, cache, device, _fixed_after_warmup(base, selection))
         timed_train(name, cfg, init_from=warmup)
 
     t0 = time.perf_counter()
