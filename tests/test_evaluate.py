@@ -157,7 +157,7 @@ def test_normalize_methods_checks_files_and_selections(tmp_path):
     assert normalize_methods({"c": ckpt}) == {"c": (ckpt, "learned", None)}
     target = {"method": "a", "usage": 20.0}
     assert normalize_methods([("d", ckpt, "regular:5", target)])["d"] == (ckpt, "regular:5", target)
-    with pytest.raises(EvaluationError, match="does not exist"):
+    with pytest.raises(EvaluationError, match="checkpoint file not found"):
         normalize_methods([f"a={tmp_path / 'missing.pt'}"])
     with pytest.raises(EvaluationError, match="unknown selection"):
         normalize_methods({"a": (ckpt, "sometimes")})
@@ -321,9 +321,9 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
     "change, message",
     [
         ({"--method": "oops"}, "NAME=CHECKPOINT"),
-        ({"--method": "a=/nonexistent/x.pt"}, "does not exist"),
+        ({"--method": "a=/nonexistent/x.pt"}, "checkpoint file not found"),
         ({"--sequences": "00,42"}, "42"),
-        ({"--method": "a=CKPT:sometimes"}, "does not exist"),
+        ({"--method": "a=CKPT:sometimes"}, "checkpoint file not found"),
     ],
 )
 def test_cli_evaluate_errors_are_one_line_exit_2(

@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.atomic import atomic_write_text
-from vsvio.errors import EvaluationError, ModelError, VSVIOError
+from vsvio.errors import CheckpointError, EvaluationError, ModelError, VSVIOError
 from vsvio.metrics import json_ready, trajectory_metrics, visual_usage
+from vsvio.model.zoo import resolve_checkpoint
 
 logger = logging.getLogger(__name__)
 
@@ -315,9 +316,10 @@ def normalize_methods(methods) -> dict[str, tuple[Path, str, dict | None]]:
             raise EvaluationError(
                 f"method {name!r}: unknown selection {selection!r} ({SELECTION_CHOICES})"
             )
-        checkpoint = Path(checkpoint)
-        if not checkpoint.is_file():
-            raise EvaluationError(f"method {name!r}: checkpoint {checkpoint} does not exist")
+        try:
+            checkpoint = resolve_checkpoint(checkpoint)
+        except CheckpointError as exc:
+            raise EvaluationError(f"method {name!r}: {exc}") from None
         out[str(name)] = (checkpoint, str(selection), matched_to)
     if not out:
         raise EvaluationError("no methods to evaluate: give at least one --method")

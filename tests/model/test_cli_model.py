@@ -39,7 +39,7 @@ def test_info_json_from_checkpoint(make_model, tmp_path, capsys):
         (["info"], "exactly one of --preset"),
         (["info", "--preset", "huge"], "unknown model preset 'huge'"),
         (["info", "--checkpoint", "nowhere.pt"], "nowhere.pt: checkpoint file not found"),
-        (["import-original", "nowhere.model", "--out", "x.pt"], "nowhere.model: file not found"),
+        (["import-original", "nowhere.model", "--out", "x.pt"], "nowhere.model: checkpoint file not found"),
     ],
 )
 def test_info_errors_are_one_line(argv, message, capsys):

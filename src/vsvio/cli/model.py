@@ -1,4 +1,4 @@
-"""``vsvio info``, ``vsvio import-original``, ``vsvio import-flownet``: model commands."""
+"""``vsvio info``, ``import-original``, ``import-flownet``, ``models``: model commands."""
 
 from __future__ import annotations
 
@@ -120,3 +120,52 @@ def import_flownet_cmd(
         highlight=False,
     )
     console.print(f"wrote {out} ({preset} preset)", highlight=False)
+
+
+@app.command("models")
+def models_cmd(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+) -> None:
+    """The shipped pretrained models: use a name wherever a checkpoint path goes."""
+    from vsvio.model.zoo import shipped_models
+
+    models = shipped_models()
+    if as_json:
+        typer.echo(json.dumps({n: {"kind": m.kind, **m.info} for n, m in models.items()}, indent=2))
+        return
+    if not models:
+        console.print("this install ships no pretrained models", highlight=False)
+        return
+    table = Table(title="shipped models", caption="t_rel: the reference test drives (see notes)")
+    for column in (
+        "name",
+        "kind",
+        "preset",
+        "image",
+        "selection",
+        "usage %",
+        "t_rel %",
+        "trained on",
+    ):
+        table.add_column(column, justify="right" if column.endswith("%") else "left")
+    for name, model in models.items():
+        info = model.info
+        size = info.get("image_size")
+        table.add_row(
+            name,
+            model.kind,
+            str(info.get("preset", "")),
+            f"{size[0]}x{size[1]}" if size else "",
+            str(info.get("selection", "")),
+            _number(info.get("usage")),
+            _number(info.get("t_rel")),
+            str(info.get("trained_on", "")),
+        )
+    console.print(table)
+    notes = {m.info.get("notes") for m in models.values()} - {None, ""}
+    for note in sorted(notes):
+        console.print(note, highlight=False)
+
+
+def _number(value) -> str:
+    return "" if value is None else f"{float(value):.1f}"

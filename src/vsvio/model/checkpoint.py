@@ -24,6 +24,7 @@ from vsvio import __version__
 from vsvio.atomic import atomic_path
 from vsvio.errors import CheckpointError, ModelError
 from vsvio.model.config import ModelConfig
+from vsvio.model.zoo import resolve_checkpoint
 
 logger = logging.getLogger(__name__)
 
@@ -85,9 +86,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         CheckpointError: missing, not a torch file, carrying pickled code, or not a vsvio
             checkpoint; the message names the file.
     """
-    source = Path(path)
-    if not source.is_file():
-        raise CheckpointError(f"{source}: checkpoint file not found")
+    source = resolve_checkpoint(path)
     ckpt = safe_torch_load(source)
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
@@ -138,7 +137,7 @@ def safe_torch_load(source: Path) -> Any:
 def load_checkpoint(
     path: str | os.PathLike, device: torch.device | str = "cpu"
 ) -> tuple[Any, dict[str, Any]]:
-    """Build the model stored in ``path``.
+    """Build the model stored in ``path`` (a file, or a shipped model's name).
 
     Returns:
         ``(model, ckpt)``: the :class:`~vsvio.model.vio.VIO` in eval mode on ``device``,
@@ -149,7 +148,7 @@ def load_checkpoint(
     """
     from vsvio.model.vio import VIO
 
-    source = Path(path)
+    source = resolve_checkpoint(path)
     ckpt = read_checkpoint(source)
     try:
         config = ModelConfig.from_dict(ckpt["model_config"])

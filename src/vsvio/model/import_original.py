@@ -37,6 +37,7 @@ import torch
 from vsvio.errors import CheckpointError
 from vsvio.model.checkpoint import safe_torch_load, save_checkpoint
 from vsvio.model.visual import FLOWNET_LAYERS, VisualEncoder
+from vsvio.model.zoo import resolve_checkpoint
 
 logger = logging.getLogger(__name__)
 
@@ -83,9 +84,7 @@ def _as_state_dict(obj: Any, source: Path) -> dict[str, torch.Tensor]:
 
 
 def _load_foreign(path: str | os.PathLike) -> tuple[Path, dict[str, torch.Tensor]]:
-    source = Path(path)
-    if not source.is_file():
-        raise CheckpointError(f"{source}: file not found")
+    source = resolve_checkpoint(path)
     try:
         obj = safe_torch_load(source)
     except CheckpointError as exc:
