@@ -15,12 +15,19 @@ def demo(
     quick: bool = typer.Option(False, "--quick", help="Toy scale: same path in about a minute."),
     force: bool = typer.Option(False, "--force", help="Replace a previous demo in --out."),
     device: str = typer.Option("cpu", "--device", help="Torch device, e.g. cpu or cuda:0."),
+    from_scratch: bool = typer.Option(
+        False,
+        "--from-scratch",
+        help="Random encoder weights, not the shipped flow-pretrained ones.",
+    ),
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
     from vsvio.demo import run_demo
 
     setup_logging()
-    result = run_demo(out, quick=quick, force=force, device=device, progress=True)
+    result = run_demo(
+        out, quick=quick, force=force, device=device, progress=True, from_scratch=from_scratch
+    )
     total = result.timings["total"]
     console.print(
         f"\n[bold green]Demo finished[/] in {total / 60:.1f} min. Report: "

@@ -1,0 +1,217 @@
+"""Regenerate the shipped ``sim-tiny-*`` models: simulate, pretrain flow, train, evaluate, ship.
+
+Run from the repository root (see bench/sim_models/README.md for the time it takes)::
+
+    python bench/sim_models/make_models.py --work /tmp/sim_models
+
+Every step writes into ``--work`` and is skipped when its output is complete, and every
+training run resumes where it stopped, so an interrupted recipe is continued by running the
+same command again. ``--ship`` (the default) then copies the model weights into
+``src/vsvio/pretrained/`` with ``manifest.json``, and each run's ``config.yaml`` and
+``train.log`` plus the results into ``bench/sim_models/``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import time
+from pathlib import Path
+
+import typer
+
+from vsvio.demo import DemoScale, Variant, method_list, train_variants
+
+HERE = Path(__file__).resolve().parent
+PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
+
+#: The training worlds: many short drives (each its own world), with exact flow for
+#: pretraining. Seeds 100/101 are used by nothing else; the reference test drives are
+#: REFERENCE_TEST below.
+SCALE = DemoScale(
+    train=tuple(f"{i:02d}" for i in range(40)),
+    val=("40",),
+    test=(),
+    frames=250,
+    test_frames=0,
+    resolution=(64, 208),
+    seeds=10,
+    train_overrides=(
+        "data.augment=true",
+        "data.stride=5",
+        "train.stages.warmup.epochs=8",
+        "train.stages.joint.epochs=6",
+        "train.stages.finetune.epochs=2",
+        "train.threads=2",
+    ),
+    lambdas=(3e-3, 1e-2),
+    train_seed=100,
+)
+FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
+#: `vsvio simulate D --count 3 --frames 600 --seed 2026` at the models' resolution.
+REFERENCE_TEST = {"count": 3, "frames": 600, "seed": 2026}
+FLOW_OVERRIDES = ["train.epochs=12", "train.lr_decay_epochs=[8,10]", "train.threads=2"]
+
+logger = logging.getLogger("sim_models")
+
+
+def _simulate(work: Path) -> dict[str, Path]:
+    from vsvio.data.sim import simulate
+
+    roots = {"train": work / "train_data", "flow_val": work / "flow_val", "test": work / "test"}
+    jobs = (
+        (roots["train"], [*SCALE.train, *SCALE.val], SCALE.frames, SCALE.train_seed, True),
+        (roots["flow_val"], [f"{i:02d}" for i in range(FLOW_VAL["count"])], FLOW_VAL["frames"],
+         FLOW_VAL["seed"], True),
+        (roots["test"], [f"{i:02d}" for i in range(REFERENCE_TEST["count"])],
+         REFERENCE_TEST["frames"], REFERENCE_TEST["seed"], False),
+    )  # fmt: skip
+    for root, names, frames, seed, flow in jobs:
+        if (root / "sim.yaml").is_file():
+            continue  # sim.yaml is written last: the set is complete
+        logger.info("simulating %s (%d drives, seed %d)", root, len(names), seed)
+        simulate(root, names=names, frames=frames, resolution=SCALE.resolution, seed=seed,
+                 flow=flow, workers=None, force=True)  # fmt: skip
+    return roots
+
+
+def _pretrain(work: Path, roots: dict[str, Path]) -> Path:
+    from vsvio.flow.config import load_flow_config, load_flow_run_config
+    from vsvio.flow.trainer import FLOWNET_FILE, pretrain_flow
+
+    run = work / "flow"
+    if (run / "config.yaml").is_file() and (run / "last.pt").is_file():
+        cfg, resume = load_flow_run_config(run / "config.yaml"), True
+    else:
+        shutil.rmtree(run, ignore_errors=True)
+        cfg = load_flow_config("tiny", [
+            f"data.root={roots['train']}",
+            f"data.train_sequences=[{','.join(SCALE.train)}]",
+            f"data.val_root={roots['flow_val']}",
+            f"data.val_sequences=[{','.join(f'{i:02d}' for i in range(FLOW_VAL['count']))}]",
+            f"data.cache_dir={work / 'cache'}",
+            *FLOW_OVERRIDES,
+        ])  # fmt: skip
+        resume = False
+    result = pretrain_flow(cfg, run, resume=resume)
+    if result.interrupted:
+        raise typer.Exit(130)
+    return run / FLOWNET_FILE
+
+
+def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) -> dict:
+    from vsvio.data.registry import build_dataset
+    from vsvio.evaluate import evaluate_methods
+
+    out = work / "eval"
+    if (out / "results.json").is_file():
+        return json.loads((out / "results.json").read_text())
+    shutil.rmtree(out, ignore_errors=True)
+    methods = method_list(variants)
+    methods.append(("full-scratch", variants["full-scratch"].checkpoint, "full", None))
+    sequences = [f"{i:02d}" for i in range(REFERENCE_TEST["count"])]
+    dataset = build_dataset("kitti", roots["test"], sequences)
+    return evaluate_methods(
+        methods, dataset, sequences, SCALE.seeds, out, matched=False,
+        title="shipped sim-tiny models on the reference test drives",
+    )  # fmt: skip
+
+
+def _ship(work: Path, variants: dict[str, Variant], flownet: Path, results: dict) -> None:
+    import torch
+
+    from vsvio.model import load_checkpoint, save_checkpoint
+
+    PACKAGE_MODELS.mkdir(parents=True, exist_ok=True)
+    trained_on = (
+        f"{len(SCALE.train)} simulated drives of {SCALE.frames} frames "
+        f"(vsvio simulate --count {len(SCALE.train) + len(SCALE.val)} --frames {SCALE.frames} "
+        f"--seed {SCALE.train_seed} --flow)"
+    )
+    test = REFERENCE_TEST
+    reference = f"--count {test['count']} --frames {test['frames']} --seed {test['seed']}"
+    manifest: dict = {"models": {}}
+    encoder = torch.load(flownet, map_location="cpu", weights_only=True)
+    keep = {k: v for k, v in encoder["state_dict"].items() if not k.startswith(("deconv", "pre", "up"))}
+    torch.save({**encoder, "state_dict": keep}, PACKAGE_MODELS / "sim-tiny-flownet.pt")
+    flow_metrics = json.loads((work / "flow" / "metrics.json").read_text())
+    manifest["models"]["sim-tiny-flownet"] = {
+        "file": "sim-tiny-flownet.pt", "kind": "flownet", "preset": "tiny",
+        "image_size": list(SCALE.resolution), "trained_on": trained_on,
+        "selection": "", "usage": None, "t_rel": None,
+        "val_epe_px": flow_metrics.get("val_epe"), "val_zero_flow_epe_px": flow_metrics.get("val_zero_epe"),
+    }  # fmt: skip
+    rows = results["methods"]
+    for short in ("adaptive", "full", "random", "regular"):
+        variant = variants[short]
+        model, ckpt = load_checkpoint(variant.checkpoint)
+        name = f"sim-tiny-{short}"
+        save_checkpoint(PACKAGE_MODELS / f"{name}.pt", model, meta={
+            "recipe": "bench/sim_models/make_models.py", "trained_on": trained_on,
+            "usage_weight": variant.usage_weight})  # fmt: skip
+        selection = "learned" if short == "adaptive" else variant.selection
+        manifest["models"][name] = {
+            "file": f"{name}.pt", "kind": "vio", "preset": "tiny",
+            "image_size": list(model.config.image_size), "trained_on": trained_on,
+            "selection": selection, "usage": rows[short]["mean"]["usage"],
+            "t_rel": rows[short]["mean"]["t_rel"], "r_rel": rows[short]["mean"]["r_rel"],
+            "usage_weight": variant.usage_weight,
+            "notes": f"t_rel/usage: mean over the reference test drives (vsvio simulate D "
+                     f"{reference}), {SCALE.seeds} seeds",
+        }  # fmt: skip
+        runs = HERE / "runs" / short
+        runs.mkdir(parents=True, exist_ok=True)
+        for file in ("config.yaml", "train.log"):
+            shutil.copy(variant.checkpoint.parent / file, runs / file)
+    for file in ("config.yaml", "train.log", "metrics.json"):
+        if (work / "flow" / file).is_file():
+            (HERE / "runs" / "flow").mkdir(parents=True, exist_ok=True)
+            shutil.copy(work / "flow" / file, HERE / "runs" / "flow" / file)
+    (PACKAGE_MODELS / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    (HERE / "results").mkdir(exist_ok=True)
+    for file in ("results.json", "results.csv", "report.md"):
+        if (work / "eval" / file).is_file():
+            shutil.copy(work / "eval" / file, HERE / "results" / file)
+
+
+def main(
+    work: Path = typer.Option(Path("sim_models_work"), "--work", help="Working folder."),
+    ship: bool = typer.Option(True, "--ship/--no-ship", help="Copy the models into the package."),
+) -> None:
+    """Simulate, pretrain, train, evaluate and ship the sim-tiny models."""
+    from vsvio.cli._app import setup_logging
+
+    setup_logging()
+    logging.getLogger("sim_models").setLevel(logging.INFO)
+    work.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    roots = _simulate(work)
+    timings["simulate"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    flownet = _pretrain(work, roots)
+    timings["pretrain-flow"] = time.perf_counter() - t1
+    runs = work / "runs"
+    variants = train_variants(SCALE, roots["train"], work / "cache", runs, flownet=str(flownet),
+                              timings=timings)  # fmt: skip
+    # The same full-modality run without flow pretraining: the pretraining's effect.
+    scratch = SCALE.__class__(**{**SCALE.__dict__, "lambdas": ()})
+    from vsvio.demo import run_config, train_or_resume
+
+    t2 = time.perf_counter()
+    cfg = run_config(scratch, roots["train"], work / "cache", "cpu", ["train.selection_override=full"])
+    train_or_resume(cfg, runs / "full-scratch")
+    timings["train full-scratch"] = time.perf_counter() - t2
+    variants["full-scratch"] = Variant(runs / "full-scratch" / "last.pt", "full")
+    t3 = time.perf_counter()
+    results = _evaluate(work, roots, variants)
+    timings["evaluate"] = time.perf_counter() - t3
+    (work / "timings.json").write_text(json.dumps(timings, indent=2))
+    if ship:
+        _ship(work, variants, flownet, results)
+    logger.info("done: %s", json.dumps(timings))
+
+
+if __name__ == "__main__":
+    typer.run(main)
