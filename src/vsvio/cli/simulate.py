@@ -63,6 +63,11 @@ def simulate(
         None, "--imu", help="Real IMU .mat (imu_data_interp) to use as is; needs --trajectory."
     ),
     depth: bool = typer.Option(False, "--depth", help="Also write depth_2 (KITTI uint16 PNG)."),
+    flow: bool = typer.Option(
+        False,
+        "--flow",
+        help="Also write flow_2: exact optical flow t→t+1 (KITTI flow PNG, N-1 per sequence).",
+    ),
     noise: bool = typer.Option(
         True, "--noise/--no-noise", help="IMU noise, sensor noise and exposure drift."
     ),
@@ -88,6 +93,7 @@ def simulate(
         seed=seed,
         noise=noise,
         depth=depth,
+        flow=flow,
         force=force,
         trajectory=trajectory,
         imu=imu,

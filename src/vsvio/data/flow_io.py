@@ -65,8 +65,11 @@ def write_flow(path: str | os.PathLike, flow: np.ndarray, valid: np.ndarray) -> 
     packed = encode_flow(flow, valid)
     h, w = packed.shape[:2]
     writer = png.Writer(width=w, height=h, greyscale=False, bitdepth=16, compression=1)
+    # Rows handed over as big-endian bytes (PNG's order): pypng then skips its per-value
+    # Python packing, which halves the time of a 256×512 file. The bytes are the same.
+    rows = packed.astype(">u2").view(np.uint8).reshape(h, w * 6)
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-        writer.write(handle, packed.reshape(h, w * 3))
+        writer.write_packed(handle, (row.tobytes() for row in rows))
 
 
 def read_flow(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:

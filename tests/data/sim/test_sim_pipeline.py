@@ -35,7 +35,7 @@ def test_layout_loads_with_the_kitti_reader(exact_root):
 
 
 def test_same_seed_gives_byte_identical_files(tmp_path):
-    kwargs = dict(names=["00", "01"], frames=12, resolution=(24, 64), seed=5, depth=True)
+    kwargs = dict(names=["00", "01"], frames=12, resolution=(24, 64), seed=5, depth=True, flow=True)
     simulate(tmp_path / "a", **kwargs)
     simulate(tmp_path / "b", **kwargs)
     a, b = _files(tmp_path / "a"), _files(tmp_path / "b")
@@ -53,7 +53,7 @@ def test_same_seed_gives_byte_identical_files(tmp_path):
 
 
 def test_parallel_rendering_gives_the_same_files(tmp_path):
-    kwargs = dict(frames=60, resolution=(16, 40), seed=2, depth=True)
+    kwargs = dict(frames=60, resolution=(16, 40), seed=2, depth=True, flow=True)
     simulate(tmp_path / "one", workers=1, **kwargs)
     simulate(tmp_path / "two", workers=2, **kwargs)  # 3 chunks over 2 processes
     assert _files(tmp_path / "one") == _files(tmp_path / "two")

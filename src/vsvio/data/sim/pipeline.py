@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -16,6 +16,7 @@ import yaml
 
 from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
 from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
+from vsvio.data.sim.flow import OCCLUSION_TOLERANCE, flow_from_depth
 from vsvio.data.sim.imu import ImuNoise, add_noise, imu_times, synthesize_imu
 from vsvio.data.sim.render import Renderer, RenderOptions
 from vsvio.data.sim.world import World, build_world
@@ -49,6 +50,7 @@ def simulate(
     progress: bool = False,
     imu_noise: ImuNoise | None = None,
     workers: int | None = 1,
+    flow: bool = False,
 ) -> list[Path]:
     """Simulate sequences and write them under ``root`` in the KITTI odometry layout.
 
@@ -72,6 +74,9 @@ def simulate(
             one per CPU core (at most :data:`MAX_WORKERS`) for sequences of
             :data:`PARALLEL_MIN_PIXELS` pixels or more, and 1 below that, where starting
             processes costs more than it saves. The files do not depend on it.
+        flow: also write ``flow_2``: the exact forward optical flow from frame t to t+1
+            (KITTI flow PNGs, N-1 per sequence, named by t), computed from the rendered
+            depth and the poses (see :func:`vsvio.data.sim.flow.flow_from_depth`).
 
     Returns:
         The sequence folders written, in the order of ``names``.
@@ -115,7 +120,7 @@ def simulate(
                 poses = given_poses
             world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)))
             imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
-            job = _RenderJob(world, camera_matrix, (height, width), options, depth)
+            job = _RenderJob(world, camera_matrix, (height, width), options, depth or flow)
             images, depths = _render(
                 job,
                 world_poses,
@@ -125,8 +130,20 @@ def simulate(
                 f"sequence {name}",
             )
             times = np.arange(n_frames) / FRAME_RATE
+            flows = _flows(depths, world_poses, camera_matrix) if flow else None
             written.append(
-                write_sequence(root, name, images, poses, imu_data, times, calib, depths, force)
+                write_sequence(
+                    root,
+                    name,
+                    images,
+                    poses,
+                    imu_data,
+                    times,
+                    calib,
+                    depths if depth else None,
+                    force,
+                    flow=flows,
+                )
             )
             records[name] = _record(name, index, n_frames, world, ground, poses, trajectory, imu)
     _write_sim_yaml(
@@ -138,6 +155,7 @@ def simulate(
             "frame_rate_hz": FRAME_RATE,
             "noise": bool(noise),
             "depth": bool(depth),
+            "flow": bool(flow),
             "trajectory": None if trajectory is None else str(trajectory),
             "imu": None if imu is None else str(imu),
             "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
@@ -148,6 +166,7 @@ def simulate(
                 "cull_radius_m": options.cull_radius,
                 "haze_distance_m": options.haze_distance,
             },
+            "flow_occlusion_tolerance": OCCLUSION_TOLERANCE if flow else None,
             "camera_matrix": camera_matrix.round(9).tolist(),
             "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
             "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
@@ -271,6 +290,14 @@ def _frame_settings(frames: int, noise: bool, rng: np.random.Generator) -> list[
             (float(np.exp(log_exposure)), SENSOR_NOISE if noise else 0.0, int(seeds[k]))
         )
     return settings
+
+
+def _flows(
+    depths: list[np.ndarray], poses: np.ndarray, camera_matrix: np.ndarray
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Flow ``t → t+1`` for every frame gap, computed as the writer asks for it."""
+    for t in range(len(depths) - 1):
+        yield flow_from_depth(depths[t], poses[t], poses[t + 1], camera_matrix, depths[t + 1])
 
 
 def _worker_count(workers: int | None, pixels: int) -> int:

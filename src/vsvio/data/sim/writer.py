@@ -1,6 +1,6 @@
 """Write one simulated sequence in the KITTI odometry layout (see docs/architecture.md).
 
-``ROOT/sequences/NN/{image_2,depth_2,times.txt,calib.txt}``, ``ROOT/poses/NN.txt`` and
+``ROOT/sequences/NN/{image_2,depth_2,flow_2,times.txt,calib.txt}``, ``ROOT/poses/NN.txt`` and
 ``ROOT/imus/NN.mat``. The sequence folder is assembled under a hidden temporary name and
 renamed last, so an interrupted run never leaves a sequence that looks finished.
 """
@@ -11,6 +11,7 @@ import io
 import logging
 import os
 import shutil
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import scipy.io
 from PIL import Image
 
 from vsvio.atomic import atomic_directory, atomic_path, atomic_write_text
+from vsvio.data.flow_io import write_flow
 from vsvio.errors import SimulationError
 from vsvio.trajectory_io import write_kitti
 
@@ -64,6 +66,7 @@ def write_sequence(
     calib: dict[str, np.ndarray],
     depth: list[np.ndarray] | None = None,
     force: bool = False,
+    flow: Iterable[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> Path:
     """Write one sequence atomically.
 
@@ -77,6 +80,10 @@ def write_sequence(
         calib: name → ``(3, 4)``; written in the order P0, P1, P2, P3, Tr, then the rest.
         depth: optional N ``(H, W)`` float32 z-depths in metres (non-finite or ≤ 0 = none).
         force: replace an existing sequence of that name.
+        flow: optional N-1 ``(flow (H, W, 2) px, valid (H, W) bool)`` pairs, the flow from
+            frame t to t+1, written as ``flow_2/%06d.png`` (KITTI flow format, named by t).
+            An iterable, so that the flow of a long sequence can be computed as it is
+            written rather than held in memory.
 
     Returns:
         The sequence folder ``root/sequences/name``.
@@ -107,6 +114,8 @@ def write_sequence(
                 Image.fromarray(encode_depth(d)).save(
                     depth_dir / f"{i:06d}.png", compress_level=PNG_LEVEL
                 )
+        if flow is not None:
+            _write_flows(tmp / "flow_2", flow, name, len(images), np.asarray(images[0]).shape[:2])
         (tmp / "times.txt").write_text("".join(f"{t:.6e}\n" for t in times))
         (tmp / "calib.txt").write_text(format_calib(calib))
         # The old sequence goes before the new poses/IMU land, so that an interruption from
@@ -117,6 +126,27 @@ def write_sequence(
         write_imu(paths["imu"], imu)
     logger.info("wrote sequence %s (%d frames) under %s", name, len(images), root)
     return paths["sequence"]
+
+
+def _write_flows(
+    folder: Path,
+    flows: Iterable[tuple[np.ndarray, np.ndarray]],
+    name: str,
+    frames: int,
+    size: tuple[int, int],
+) -> None:
+    folder.mkdir()
+    count = 0
+    for t, (uv, valid) in enumerate(flows):
+        if np.shape(uv) != (*size, 2) or np.shape(valid) != size:
+            raise SimulationError(
+                f"sequence {name}: flow {t} is {np.shape(uv)} with valid {np.shape(valid)}, "
+                f"images {size}"
+            )
+        write_flow(folder / f"{t:06d}.png", uv, valid)
+        count += 1
+    if count != frames - 1:
+        raise SimulationError(f"sequence {name}: {count} flow fields for {frames} images")
 
 
 def encode_depth(depth: np.ndarray) -> np.ndarray:
