@@ -140,24 +140,51 @@ class RunConfig:
 # presets and overrides
 
 
-def preset_names() -> list[str]:
-    """Names of the run presets shipped in ``vsvio/presets/``."""
-    folder = resources.files("vsvio") / "presets"
-    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+#: The package folder of the ``vsvio train`` presets; other commands keep theirs beside it.
+RUN_PRESETS = "presets"
 
 
-def _preset_text(name: str) -> tuple[str, str]:
+def preset_names(folder: str = RUN_PRESETS) -> list[str]:
+    """Names of the presets shipped in ``vsvio/<folder>/`` (default: the run presets)."""
+    package = resources.files("vsvio").joinpath(*folder.split("/"))
+    return sorted(p.name[: -len(".yaml")] for p in package.iterdir() if p.name.endswith(".yaml"))
+
+
+def _preset_text(name: str, folder: str = RUN_PRESETS) -> tuple[str, str]:
     """(source name, YAML text) of a shipped preset or of a YAML file path."""
     path = Path(name)
     if name.endswith((".yaml", ".yml")) and path.exists():
         return str(path), path.read_text(encoding="utf-8")
-    if name not in preset_names():
+    if name not in preset_names(folder):
         raise ConfigError(
-            f"unknown preset {name!r}; choose one of {', '.join(preset_names())} "
+            f"unknown preset {name!r}; choose one of {', '.join(preset_names(folder))} "
             "or give a path to a YAML file"
         )
-    source = resources.files("vsvio") / "presets" / f"{name}.yaml"
-    return f"presets/{name}.yaml", source.read_text(encoding="utf-8")
+    source = resources.files("vsvio").joinpath(*folder.split("/"), f"{name}.yaml")
+    return f"{folder}/{name}.yaml", source.read_text(encoding="utf-8")
+
+
+def read_preset(preset: str, folder: str = RUN_PRESETS) -> tuple[str, dict]:
+    """(source name, mapping) of a shipped preset (name) or a YAML file (path)."""
+    source, text = _preset_text(preset, folder)
+    try:
+        raw = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: a preset must be a YAML mapping")
+    return source, raw
+
+
+def read_yaml_mapping(path: Path) -> dict:
+    """A saved run config (``config.yaml``) as a plain mapping (used by ``--resume``)."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the run config ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: a run config must be a YAML mapping")
+    return raw
 
 
 def _model_config(model_preset: str, source: str) -> DictConfig:
@@ -240,22 +267,26 @@ def load_config(preset: str = "tiny", overrides: list[str] | None = None) -> Dic
     Raises:
         ConfigError: unknown preset or key, wrong type, invalid value.
     """
-    source, text = _preset_text(preset)
-    try:
-        raw = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{source}: a preset must be a YAML mapping")
+    source, raw = read_preset(preset)
     return config_from_dict(raw, source, overrides or [], default_preset=Path(preset).stem)
 
 
-def config_from_dict(
-    raw: dict, source: str, overrides: list[str] | None = None, default_preset: str = "custom"
+def structured_config(
+    schema: type,
+    raw: dict,
+    source: str,
+    overrides: list[str] | None = None,
+    default_preset: str = "custom",
 ) -> DictConfig:
-    """Build a validated config from a plain dict (a preset or a saved ``config.yaml``)."""
+    """A ``schema`` config (with ``preset``, ``model_preset`` and a ``model`` section) from a
+    plain dict plus ``--set`` overrides; type-checked but not yet validated.
+
+    The ``model`` section starts as the ModelConfig of ``model_preset`` and the dict's
+    ``model`` keys override single fields. Used by ``vsvio train`` (:class:`RunConfig`) and by
+    ``vsvio pretrain-flow``.
+    """
     raw = dict(raw)
-    cfg = OmegaConf.structured(RunConfig)
+    cfg = OmegaConf.structured(schema)
     cfg.preset = str(raw.pop("preset", default_preset))
     cfg.model_preset = str(raw.pop("model_preset", cfg.preset))
     cfg.model = _model_config(cfg.model_preset, source)
@@ -265,19 +296,21 @@ def config_from_dict(
     _merge_section(cfg.model, model_keys, source, "model: ")
     _merge_section(cfg, raw, source)
     apply_overrides(cfg, overrides or [])
+    return cfg
+
+
+def config_from_dict(
+    raw: dict, source: str, overrides: list[str] | None = None, default_preset: str = "custom"
+) -> DictConfig:
+    """Build a validated config from a plain dict (a preset or a saved ``config.yaml``)."""
+    cfg = structured_config(RunConfig, raw, source, overrides, default_preset)
     validate(cfg, f"{source} with --set" if overrides else source)
     return cfg
 
 
 def load_run_config(path: Path) -> DictConfig:
     """Read a run folder's ``config.yaml`` back (used by ``--resume``)."""
-    try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read the run config ({exc})") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: a run config must be a YAML mapping")
-    return config_from_dict(raw, str(path))
+    return config_from_dict(read_yaml_mapping(path), str(path))
 
 
 def to_yaml(cfg: DictConfig) -> str:

@@ -14,7 +14,16 @@ from vsvio.cli._app import app, err_console
 from vsvio.errors import VSVIOError
 
 # One module per command group; importing it registers its commands on `app`.
-COMMAND_MODULES = ("metrics", "simulate", "data", "model", "train", "evaluate", "demo")
+COMMAND_MODULES = (
+    "metrics",
+    "simulate",
+    "data",
+    "model",
+    "train",
+    "pretrain",
+    "evaluate",
+    "demo",
+)
 
 
 def _load_commands() -> None:

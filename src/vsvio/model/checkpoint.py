@@ -151,6 +151,17 @@ def load_checkpoint(
 
     source = Path(path)
     ckpt = read_checkpoint(source)
+    kind = (ckpt.get("meta") or {}).get("kind")
+    if kind is not None and kind != "vio":
+        raise CheckpointError(
+            f"{source}: a {kind} checkpoint, not a VIO model"
+            + (
+                f"; start a VIO from its encoder with vsvio train --set "
+                f"train.flownet={source.parent / 'flownet.pt'}"
+                if kind == "flownet-pretrain"
+                else ""
+            )
+        )
     try:
         config = ModelConfig.from_dict(ckpt["model_config"])
     except (ModelError, TypeError) as exc:

@@ -83,6 +83,11 @@ def _as_state_dict(obj: Any, source: Path) -> dict[str, torch.Tensor]:
 
 
 def _load_foreign(path: str | os.PathLike) -> tuple[Path, dict[str, torch.Tensor]]:
+    source, obj = _read_foreign(path)
+    return source, _as_state_dict(obj, source)
+
+
+def _read_foreign(path: str | os.PathLike) -> tuple[Path, Any]:
     source = Path(path)
     if not source.is_file():
         raise CheckpointError(f"{source}: file not found")
@@ -94,7 +99,7 @@ def _load_foreign(path: str | os.PathLike) -> tuple[Path, dict[str, torch.Tensor
             "this file, re-save its tensors once with torch.save(torch.load(PATH, "
             "weights_only=False)['state_dict'], 'weights.pt') and import that"
         ) from None
-    return source, _as_state_dict(obj, source)
+    return source, obj
 
 
 def convert_original(
@@ -198,7 +203,8 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
         CheckpointError: unreadable file, no encoder key at all, or a shape mismatch (for
             example a ``visual_width`` other than 1).
     """
-    source, state = _load_foreign(path)
+    source, obj = _read_foreign(path)
+    state = _as_state_dict(obj, source)
     encoder = getattr(target, "visual_encoder", target)
     if encoder is None:
         with torch.device("meta"):
@@ -213,10 +219,15 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     unexpected = sorted(k for k in taken if k not in wanted)
     problems = _shape_problems(taken, wanted, {k: k for k in taken})
     if unexpected or problems:
-        detail = "; ".join(problems) if problems else f"unexpected keys {', '.join(unexpected)}"
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            detail = problems[0] + more
+        else:
+            detail = f"unexpected keys {', '.join(unexpected[:4])}"
         raise CheckpointError(
-            f"{source}: FlowNet-S weights do not fit this visual encoder (FlowNet needs "
-            f"visual_width 1 and the BN layout): {detail}"
+            f"{source}: {_describe_file(obj, taken)} does not fit this model's visual encoder "
+            f"(visual_width {_width(encoder.conv1[0].weight.shape[0]):g}): {detail}; "
+            + _fix_hint(obj)
         )
     result = FlowNetImport(
         state_dict=taken,
@@ -229,3 +240,22 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     logger.info("FlowNet-S %s: %d matched, %d missing, %d ignored keys", source,
                 len(result.matched), len(result.missing), len(result.ignored))  # fmt: skip
     return result
+
+
+def _width(conv1_channels: int) -> float:
+    """The ``visual_width`` whose encoder has ``conv1_channels`` (64 at width 1)."""
+    return conv1_channels / FLOWNET_LAYERS[0][1]
+
+
+def _describe_file(obj: Any, encoder_state: dict[str, torch.Tensor]) -> str:
+    conv1 = encoder_state.get("conv1.0.weight")
+    width = f"visual_width {_width(conv1.shape[0]):g}" if conv1 is not None else "no conv1"
+    if isinstance(obj, dict) and isinstance(obj.get("model_config"), dict):
+        return f"its encoder (vsvio pretrain-flow, preset {obj.get('preset', '?')}, {width})"
+    return f"its FlowNet-S encoder ({width})"
+
+
+def _fix_hint(obj: Any) -> str:
+    if isinstance(obj, dict) and isinstance(obj.get("model_config"), dict):
+        return "train the model preset it was pretrained for, or pretrain-flow with this one"
+    return "the published FlowNet-S fits visual_width 1 (the paper preset) only"

@@ -57,9 +57,19 @@ def load_resume_config(run_dir: str | Path) -> DictConfig:
 
 
 def save_training_checkpoint(
-    path: Path, model: Any, optimizer: Any, scaler: Any, state: TrainerState, cfg: DictConfig
+    path: Path,
+    model: Any,
+    optimizer: Any,
+    scaler: Any,
+    state: TrainerState,
+    cfg: DictConfig,
+    meta: dict[str, Any] | None = None,
 ) -> None:
-    """Write the model, optimiser, scaler, trainer state and run config to ``path``."""
+    """Write the model, optimiser, scaler, trainer state and run config to ``path``.
+
+    ``meta`` is merged into the checkpoint's ``meta`` (e.g. ``kind`` for a model that is not
+    a VIO, such as flow pretraining's FlowNet-S).
+    """
     from vsvio.model import save_checkpoint
 
     extra = {
@@ -68,7 +78,8 @@ def save_training_checkpoint(
         "trainer": state.to_dict(),
         "run_config": to_dict(cfg),
     }
-    save_checkpoint(path, model, extra=extra, meta={"epoch": state.epoch, "stage": state.stage})
+    meta = {"epoch": state.epoch, "stage": state.stage, **(meta or {})}
+    save_checkpoint(path, model, extra=extra, meta=meta)
 
 
 def load_training_checkpoint(path: Path, model: Any, optimizer: Any, scaler: Any) -> TrainerState:
