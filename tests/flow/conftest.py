@@ -18,7 +18,11 @@ from vsvio.data.flow_io import write_flow
 from vsvio.data.sim.writer import write_sequence
 
 SIZE = (64, 208)  # the tiny preset's input, so pairs reach the network unresized
-MAX_SHIFT = (2, 5)  # |dy|, |dx| px per frame
+#: (low, high) of the integer window motion (dy, dx) per frame, px. The window mostly moves
+#: right, as a camera that pans: the flow's mean is not zero, so a network that learns even
+#: the mean beats the zero flow, and a wrong sign or scale anywhere between the files and
+#: the EPE does not.
+SHIFTS = ((-2, 2), (1, 6))
 
 
 def shifted_frames(
@@ -27,7 +31,7 @@ def shifted_frames(
     """``frames`` windows onto a random texture and the ``frames - 1`` exact flows."""
     h, w = size
     steps = np.stack(
-        [rng.integers(-m, m + 1, size=frames - 1) for m in MAX_SHIFT], axis=1
+        [rng.integers(low, high + 1, size=frames - 1) for low, high in SHIFTS], axis=1
     )  # (N-1, 2) as (dy, dx)
     corners = np.concatenate([[[0, 0]], np.cumsum(steps, axis=0)])
     corners -= corners.min(axis=0)

@@ -58,7 +58,14 @@ def split_sequences(cfg: DictConfig) -> tuple[Path, list[str], Path | None, list
     if not train_names:
         same_root = val_root is None
         train_names = [n for n in discover_sequences(root) if not same_root or n not in val_names]
-    if val_root is not None:
+    if val_root is not None and val_root.resolve() == root.resolve():
+        shared_names = sorted(set(train_names) & set(val_names))
+        if shared_names:
+            raise ConfigError(
+                f"data.val_root is data.root and {shared_names} are training sequences; "
+                "validation must be unseen worlds"
+            )
+    elif val_root is not None:
         ours, theirs = world_seeds(root), world_seeds(val_root)
         train_worlds = {ours[n]: n for n in train_names if n in ours}
         shared = [(n, train_worlds[theirs[n]]) for n in val_names if theirs.get(n) in train_worlds]

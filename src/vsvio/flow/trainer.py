@@ -145,7 +145,7 @@ def pretrain_flow(
                 )
                 logger.info("resuming %s at epoch %d step %d", run_dir, state.epoch,
                             state.step_in_epoch)  # fmt: skip
-            return _fit(ctx, state, run_dir, stop or StopFlag())
+            return _fit(ctx, state, run_dir, StopFlag() if stop is None else stop)
     finally:
         torch.use_deterministic_algorithms(deterministic)
         torch.set_num_threads(threads)
