@@ -101,7 +101,9 @@ def import_original_cmd(
 def import_flownet_cmd(
     path: Path = typer.Argument(..., help="flownets_bn_EPE2.459.pth.tar (FlowNet-S, BN)."),
     out: Path = typer.Option(..., "--out", help="vsvio checkpoint to write (.pt)."),
-    preset: str = typer.Option("paper", "--preset", help="Model preset (width 1 needed)."),
+    preset: str = typer.Option(
+        "paper", "--preset", help="Model preset: paper for FlowNet-S, or a pretrain-flow run's."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed for the layers FlowNet does not cover."),
 ) -> None:
     """A fresh model whose visual encoder starts from FlowNet-S weights (as the paper did)."""

@@ -22,6 +22,10 @@ rows are swapped. Decisions are still exposed as 1 = vision used.
 'best_EPE', 'div_flow'}``): only ``conv1`` … ``conv6`` (not ``conv6_1``, the decoder or the
 flow heads) map onto :class:`~vsvio.model.visual.VisualEncoder`. Note that FlowNet-S was
 trained on ``x/255 - mean(≈0.4)`` while vsvio feeds ``x/255 - 0.5``, as the paper did.
+
+**vsvio pretrain-flow** writes ``RUN/flownet.pt`` in the same layout (plus ``preset`` and
+``model_config``), at the width of its preset, so :func:`load_flownet` loads it the same way;
+a width that does not fit the target encoder is refused in one line that names both.
 """
 
 from __future__ import annotations
@@ -192,7 +196,8 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     """Read FlowNet-S (BN) encoder weights; load them into ``target`` if given.
 
     Args:
-        path: ``flownets_bn_EPE2.459.pth.tar`` (or a bare state_dict of the same keys).
+        path: ``flownets_bn_EPE2.459.pth.tar``, a ``vsvio pretrain-flow`` ``flownet.pt``, or
+            a bare state_dict of the same keys.
         target: a :class:`~vsvio.model.vio.VIO` or :class:`VisualEncoder`; ``None`` checks
             the shapes against a width-1 encoder and loads nothing.
 
