@@ -133,14 +133,18 @@ def _ship(work: Path, variants: dict[str, Variant], flownet: Path, results: dict
     reference = f"--count {test['count']} --frames {test['frames']} --seed {test['seed']}"
     manifest: dict = {"models": {}}
     encoder = torch.load(flownet, map_location="cpu", weights_only=True)
-    keep = {k: v for k, v in encoder["state_dict"].items() if not k.startswith(("deconv", "pre", "up"))}
+    keep = {
+        k: v for k, v in encoder["state_dict"].items() if not k.startswith(("deconv", "pre", "up"))
+    }
     torch.save({**encoder, "state_dict": keep}, PACKAGE_MODELS / "sim-tiny-flownet.pt")
     flow_metrics = json.loads((work / "flow" / "metrics.json").read_text())
+    last_epoch = flow_metrics["epochs"][-1]
     manifest["models"]["sim-tiny-flownet"] = {
         "file": "sim-tiny-flownet.pt", "kind": "flownet", "preset": "tiny",
         "image_size": list(SCALE.resolution), "trained_on": trained_on,
         "selection": "", "usage": None, "t_rel": None,
-        "val_epe_px": flow_metrics.get("val_epe"), "val_zero_flow_epe_px": flow_metrics.get("val_zero_epe"),
+        "val_epe_px": last_epoch.get("val_epe"),
+        "val_zero_flow_epe_px": last_epoch.get("val_zero_epe"),
     }  # fmt: skip
     rows = results["methods"]
     for short in ("adaptive", "full", "random", "regular"):
@@ -200,7 +204,9 @@ def main(
     from vsvio.demo import run_config, train_or_resume
 
     t2 = time.perf_counter()
-    cfg = run_config(scratch, roots["train"], work / "cache", "cpu", ["train.selection_override=full"])
+    cfg = run_config(
+        scratch, roots["train"], work / "cache", "cpu", ["train.selection_override=full"]
+    )
     train_or_resume(cfg, runs / "full-scratch")
     timings["train full-scratch"] = time.perf_counter() - t2
     variants["full-scratch"] = Variant(runs / "full-scratch" / "last.pt", "full")

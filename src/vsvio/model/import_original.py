@@ -22,6 +22,10 @@ rows are swapped. Decisions are still exposed as 1 = vision used.
 'best_EPE', 'div_flow'}``): only ``conv1`` … ``conv6`` (not ``conv6_1``, the decoder or the
 flow heads) map onto :class:`~vsvio.model.visual.VisualEncoder`. Note that FlowNet-S was
 trained on ``x/255 - mean(≈0.4)`` while vsvio feeds ``x/255 - 0.5``, as the paper did.
+
+**vsvio pretrain-flow** writes ``RUN/flownet.pt`` in the same layout (plus ``preset`` and
+``model_config``), at the width of its preset, so :func:`load_flownet` loads it the same way;
+a width that does not fit the target encoder is refused in one line that names both.
 """
 
 from __future__ import annotations
@@ -84,6 +88,11 @@ def _as_state_dict(obj: Any, source: Path) -> dict[str, torch.Tensor]:
 
 
 def _load_foreign(path: str | os.PathLike) -> tuple[Path, dict[str, torch.Tensor]]:
+    source, obj = _read_foreign(path)
+    return source, _as_state_dict(obj, source)
+
+
+def _read_foreign(path: str | os.PathLike) -> tuple[Path, Any]:
     source = resolve_checkpoint(path)
     try:
         obj = safe_torch_load(source)
@@ -93,7 +102,7 @@ def _load_foreign(path: str | os.PathLike) -> tuple[Path, dict[str, torch.Tensor
             "this file, re-save its tensors once with torch.save(torch.load(PATH, "
             "weights_only=False)['state_dict'], 'weights.pt') and import that"
         ) from None
-    return source, _as_state_dict(obj, source)
+    return source, obj
 
 
 def convert_original(
@@ -186,7 +195,8 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     """Read FlowNet-S (BN) encoder weights; load them into ``target`` if given.
 
     Args:
-        path: ``flownets_bn_EPE2.459.pth.tar`` (or a bare state_dict of the same keys).
+        path: ``flownets_bn_EPE2.459.pth.tar``, a ``vsvio pretrain-flow`` ``flownet.pt``, or
+            a bare state_dict of the same keys.
         target: a :class:`~vsvio.model.vio.VIO` or :class:`VisualEncoder`; ``None`` checks
             the shapes against a width-1 encoder and loads nothing.
 
@@ -197,7 +207,8 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
         CheckpointError: unreadable file, no encoder key at all, or a shape mismatch (for
             example a ``visual_width`` other than 1).
     """
-    source, state = _load_foreign(path)
+    source, obj = _read_foreign(path)
+    state = _as_state_dict(obj, source)
     encoder = getattr(target, "visual_encoder", target)
     if encoder is None:
         with torch.device("meta"):
@@ -212,10 +223,15 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     unexpected = sorted(k for k in taken if k not in wanted)
     problems = _shape_problems(taken, wanted, {k: k for k in taken})
     if unexpected or problems:
-        detail = "; ".join(problems) if problems else f"unexpected keys {', '.join(unexpected)}"
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            detail = problems[0] + more
+        else:
+            detail = f"unexpected keys {', '.join(unexpected[:4])}"
         raise CheckpointError(
-            f"{source}: FlowNet-S weights do not fit this visual encoder (FlowNet needs "
-            f"visual_width 1 and the BN layout): {detail}"
+            f"{source}: {_describe_file(obj, taken)} does not fit this model's visual encoder "
+            f"(visual_width {_width(encoder.conv1[0].weight.shape[0]):g}): {detail}; "
+            + _fix_hint(obj)
         )
     result = FlowNetImport(
         state_dict=taken,
@@ -228,3 +244,22 @@ def load_flownet(path: str | os.PathLike, target: Any | None = None) -> FlowNetI
     logger.info("FlowNet-S %s: %d matched, %d missing, %d ignored keys", source,
                 len(result.matched), len(result.missing), len(result.ignored))  # fmt: skip
     return result
+
+
+def _width(conv1_channels: int) -> float:
+    """The ``visual_width`` whose encoder has ``conv1_channels`` (64 at width 1)."""
+    return conv1_channels / FLOWNET_LAYERS[0][1]
+
+
+def _describe_file(obj: Any, encoder_state: dict[str, torch.Tensor]) -> str:
+    conv1 = encoder_state.get("conv1.0.weight")
+    width = f"visual_width {_width(conv1.shape[0]):g}" if conv1 is not None else "no conv1"
+    if isinstance(obj, dict) and isinstance(obj.get("model_config"), dict):
+        return f"its encoder (vsvio pretrain-flow, preset {obj.get('preset', '?')}, {width})"
+    return f"its FlowNet-S encoder ({width})"
+
+
+def _fix_hint(obj: Any) -> str:
+    if isinstance(obj, dict) and isinstance(obj.get("model_config"), dict):
+        return "train the model preset it was pretrained for, or pretrain-flow with this one"
+    return "the published FlowNet-S fits visual_width 1 (the paper preset) only"
