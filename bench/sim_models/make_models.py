@@ -39,11 +39,13 @@ SCALE = DemoScale(
     seeds=10,
     train_overrides=(
         "data.augment=true",
-        "data.stride=5",
-        "train.stages.warmup.epochs=8",
-        "train.stages.joint.epochs=6",
+        "data.stride=10",
+        "train.stages.warmup.epochs=6",
+        "train.stages.joint.epochs=4",
         "train.stages.finetune.epochs=2",
-        "train.threads=2",
+        "train.val_every=4",
+        # one thread: the LSTM's small ops stall on a second, busy core
+        "train.threads=1",
     ),
     lambdas=(3e-3, 1e-2),
     train_seed=100,
@@ -51,7 +53,12 @@ SCALE = DemoScale(
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
 #: `vsvio simulate D --count 3 --frames 600 --seed 2026` at the models' resolution.
 REFERENCE_TEST = {"count": 3, "frames": 600, "seed": 2026}
-FLOW_OVERRIDES = ["train.epochs=12", "train.lr_decay_epochs=[8,10]", "train.threads=2"]
+FLOW_OVERRIDES = [
+    "data.stride=2",  # every other pair: ~5,000 pairs an epoch
+    "train.epochs=12",
+    "train.lr_decay_epochs=[8,10]",
+    "train.threads=2",
+]
 
 logger = logging.getLogger("sim_models")
 
