@@ -116,6 +116,9 @@ def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) 
         return json.loads((out / "results.json").read_text())
     shutil.rmtree(out, ignore_errors=True)
     methods = method_list(variants)
+    # The reproduction command scores IMU only with the full model; method_list's
+    # imu-only uses the adaptive one, which has learned to go without vision.
+    methods.append(("imu-only-full", variants["full"].checkpoint, "imu-only", None))
     methods.append(("full-scratch", variants["full-scratch"].checkpoint, "full", None))
     sequences = [f"{i:02d}" for i in range(REFERENCE_TEST["count"])]
     dataset = build_dataset("kitti", roots["test"], sequences)
