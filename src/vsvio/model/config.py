@@ -19,6 +19,8 @@ FusionKind = Literal["cat", "soft", "hard"]
 FUSIONS: tuple[str, ...] = ("cat", "soft", "hard")
 PolicyNorm = Literal["batch", "layer"]
 POLICY_NORMS: tuple[str, ...] = ("batch", "layer")
+RotationPrior = Literal["none", "gyro"]
+ROTATION_PRIORS: tuple[str, ...] = ("none", "gyro")
 
 #: Samples per inertial window: 10 IMU samples per frame gap, both ends included.
 IMU_WINDOW = 11
@@ -46,6 +48,9 @@ class ModelConfig:
             needed to import its checkpoints) or ``layer``. BatchNorm over small batches makes
             the policy's training-mode probabilities (batch statistics) differ from its
             inference-mode ones (running statistics); LayerNorm behaves the same in both.
+        rotation_prior: ``none`` (the paper: the regressor outputs the whole rotation) or
+            ``gyro`` (it outputs a correction to the gyro's integrated rotation of the gap;
+            :mod:`vsvio.model.gyro_prior`).
     """
 
     image_size: tuple[int, int] = (256, 512)
@@ -62,6 +67,7 @@ class ModelConfig:
     regressor_hidden: int = 128
     policy_hidden: tuple[int, int] = field(default=(256, 32))
     policy_norm: PolicyNorm = "batch"
+    rotation_prior: RotationPrior = "none"
 
     def __post_init__(self) -> None:
         # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.
@@ -93,6 +99,11 @@ class ModelConfig:
             raise ModelError(
                 f"model.policy_norm must be one of {', '.join(POLICY_NORMS)}, "
                 f"got {self.policy_norm!r}"
+            )
+        if self.rotation_prior not in ROTATION_PRIORS:
+            raise ModelError(
+                f"model.rotation_prior must be one of {', '.join(ROTATION_PRIORS)}, "
+                f"got {self.rotation_prior!r}"
             )
         if self.fusion not in FUSIONS:
             raise ModelError(
@@ -140,6 +151,9 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         # small CPU batches: BatchNorm's batch statistics would make training-mode and
         # inference-mode usage disagree (measured: p 0.33 in training, 0.003 at inference)
         policy_norm="layer",
+        # a 96-unit LSTM regresses rotation far less precisely than the gyro integrates it
+        # (docs/generalization.md, E5)
+        rotation_prior="gyro",
     ),
 }
 

@@ -32,6 +32,7 @@ from torch import nn
 from vsvio.errors import ModelError
 from vsvio.model.config import IMU_WINDOW, ModelConfig, preset_config
 from vsvio.model.fusion import build_fusion
+from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.inertial import InertialEncoder
 from vsvio.model.policy import Policy
 from vsvio.model.selection import Selection, parse_selection
@@ -281,7 +282,7 @@ class VIO(nn.Module):
             out = torch.cat(outs, dim=1)
             decisions, probs = torch.stack(dec_list, 1), torch.stack(prob_list, 1)
 
-        poses = self.pose_net.regress(out)
+        poses = self._with_prior(self.pose_net.regress(out), self.imu_windows(imu))
         return VIOOutput(poses, decisions, probs, VIOState(hc[0], hc[1], start + steps))
 
     def step(
@@ -309,8 +310,19 @@ class VIO(nn.Module):
         d, p = self.decide(selection, start, fi, hc, temperature, generator)
         fv = self.encode_pairs(first, second, d)
         out, hc = self.pose_net.run(self.fusion(fv[:, None], fi[:, None]), hc)
-        pose = self.pose_net.regress(out)[:, 0]
+        pose = self._with_prior(self.pose_net.regress(out)[:, 0], imu_window)
         return pose, d, p, VIOState(hc[0], hc[1], start + 1)
+
+    def _with_prior(self, poses: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
+        """Add the gyro's rotation to the regressed angles under ``rotation_prior=gyro``.
+
+        Args:
+            poses: ``(..., 6)`` regressor outputs; windows: ``(..., 11, 6)`` their IMU.
+        """
+        if self.config.rotation_prior != "gyro":
+            return poses
+        prior = gyro_euler(windows).to(poses.dtype)
+        return torch.cat([poses[..., :3] + prior, poses[..., 3:]], dim=-1)
 
     def _check_inputs(self, images: torch.Tensor, imu: torch.Tensor) -> tuple[int, int]:
         h, w = self.config.image_size
