@@ -88,6 +88,8 @@ def _pretrain(work: Path, roots: dict[str, Path]) -> Path:
     from vsvio.flow.trainer import FLOWNET_FILE, pretrain_flow
 
     run = work / "flow"
+    if _finished(run):
+        return run / FLOWNET_FILE
     if (run / "config.yaml").is_file() and (run / "last.pt").is_file():
         cfg, resume = load_flow_run_config(run / "config.yaml"), True
     else:
@@ -105,6 +107,18 @@ def _pretrain(work: Path, roots: dict[str, Path]) -> Path:
     if result.interrupted:
         raise typer.Exit(130)
     return run / FLOWNET_FILE
+
+
+def _finished(run: Path) -> bool:
+    """Whether a pretraining run has done all its epochs (its metrics list every one)."""
+    import yaml
+
+    try:
+        epochs = yaml.safe_load((run / "config.yaml").read_text())["train"]["epochs"]
+        done = json.loads((run / "metrics.json").read_text())["epochs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return len(done) >= int(epochs) and (run / "flownet.pt").is_file()
 
 
 def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) -> dict:
