@@ -19,14 +19,14 @@ from vsvio.cli import main
 from vsvio.errors import EvaluationError
 from vsvio.evaluate import (
     evaluate_methods,
-    gflops_per_frame,
     is_deterministic,
     load_dataset,
     normalize_methods,
     parse_method,
+    run_gflops,
     run_sequence,
 )
-from vsvio.figures import choose_segments, gap_angular_velocity, gap_speed
+from vsvio.evaluate.figures import choose_segments, gap_angular_velocity, gap_speed
 from vsvio.geometry import accumulate
 
 FRAMES = {"00": 80, "01": 30}
@@ -215,9 +215,7 @@ def test_run_sequence_full_and_imu_only(kitti_root, checkpoint):
     assert np.all((learned.probs[1:] >= 0) & (learned.probs[1:] <= 1))
     again = run_sequence(model, sequence, "learned", seed=3)
     assert np.array_equal(learned.decisions, again.decisions)  # seeded
-    assert gflops_per_frame(model, full.decisions, "full") > gflops_per_frame(
-        model, imu_only.decisions, "imu-only"
-    )
+    assert run_gflops(full, model) > run_gflops(imu_only, model)
 
 
 # --- end to end ----------------------------------------------------------------------
@@ -339,7 +337,7 @@ def test_cli_evaluate_errors_are_one_line_exit_2(
 
 
 def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tmp_path):
-    from vsvio.data.euroc import write_euroc
+    from helpers.euroc import write_euroc
 
     source = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
     write_euroc(tmp_path / "euroc" / "SIM01", source, grey=False)
@@ -360,7 +358,7 @@ def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tm
 
 
 def test_cli_run_on_euroc_without_ground_truth(kitti_root, checkpoint, tmp_path, capsys):
-    from vsvio.data.euroc import write_euroc
+    from helpers.euroc import write_euroc
 
     source = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
     write_euroc(tmp_path / "SIM01", source, with_gt=False)

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from vsvio import geometry, torch_geometry
+from vsvio import geometry
 from vsvio.trajectory_io import read_kitti
 
 angle = st.floats(-np.pi, np.pi, allow_nan=False)
@@ -101,19 +99,3 @@ def test_path_length_and_rotation_angle():
     poses = geometry.accumulate(np.tile([0, 0, 0.1, 3.0, 4.0, 0.0], (4, 1)))
     np.testing.assert_allclose(geometry.path_length(poses), [0, 5, 10, 15, 20], atol=1e-12)
     np.testing.assert_allclose(geometry.rotation_angle(poses[2, :3, :3]), 0.2, atol=1e-12)
-
-
-@given(arrays(np.float64, (5, 6), elements=st.floats(-3, 3)))
-@settings(max_examples=25)
-def test_torch_geometry_matches_numpy(vecs):
-    expected = geometry.pose_from_vector(vecs)
-    got = torch_geometry.pose_from_vector(torch.from_numpy(vecs)).numpy()
-    np.testing.assert_allclose(got, expected, atol=1e-12)
-    chained = torch_geometry.accumulate(torch.from_numpy(vecs)[None])[0].numpy()
-    np.testing.assert_allclose(chained, geometry.accumulate(vecs), atol=1e-9)
-
-
-def test_torch_geometry_is_differentiable():
-    vec = torch.tensor([[[0.1, -0.2, 0.3, 1.0, 2.0, 3.0]]], dtype=torch.float64, requires_grad=True)
-    torch_geometry.accumulate(vec)[:, -1, :3, 3].sum().backward()
-    assert vec.grad is not None and torch.isfinite(vec.grad).all() and vec.grad.abs().sum() > 0

@@ -47,7 +47,7 @@ def test_simulator_output_passes(sim_root: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_euroc_with_ground_truth(kitti_root: Path, tmp_path: Path, capsys) -> None:
-    from vsvio.data.euroc import write_euroc
+    from helpers.euroc import write_euroc
     from vsvio.data.kitti import KITTIOdometry
 
     src = KITTIOdometry(kitti_root)["01"]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vsvio.data.euroc import EuRoC, frame_grid_ns, write_euroc
+from helpers.euroc import write_euroc
+from vsvio.data.euroc import EuRoC, frame_grid_ns
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.errors import DataError
 from vsvio.geometry import make_pose

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from vsvio.model import MODEL_PRESETS, build_model, flops_per_step, gflops_per_frame
+from vsvio.model import MODEL_PRESETS, flops_per_step, gflops_per_frame
 from vsvio.model.flops import lstm_flops
 from vsvio.model.visual import FLOWNET_LAYERS
 
@@ -54,8 +54,3 @@ def test_gflops_per_frame_is_linear_in_usage():
     assert full == pytest.approx(flops_per_step(cfg, True)["total"] / 1e9)
     assert part == pytest.approx(none + 0.2 * (full - none))
     assert 1 - part / full == pytest.approx(0.8 * 15.527 / 15.564, rel=1e-3)
-
-
-def test_model_method_matches():
-    model = build_model("tiny", device="meta")
-    assert model.flops_per_step(False) == flops_per_step(model.config, False)

@@ -28,9 +28,9 @@ def run(
     from vsvio.cli.metrics import metrics_table
     from vsvio.errors import EvaluationError
     from vsvio.evaluate import (
-        gflops_per_frame,
         load_dataset,
         normalize_methods,
+        run_gflops,
         run_sequence,
         write_run_files,
     )
@@ -44,7 +44,7 @@ def run(
     model, _ = load_checkpoint(checkpoint, device=device)
     result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True)
     paths = write_run_files(result, out)
-    gflops = gflops_per_frame(model, result.decisions, selection)
+    gflops = run_gflops(result, model)
     if result.metrics is not None:
         console.print(metrics_table(result.metrics, title=f"sequence {sequence} · {selection}"))
     console.print(

@@ -15,7 +15,6 @@ _EXPORTS = {
     "read_image": "sequence",
     "KITTIOdometry": "kitti",
     "EuRoC": "euroc",
-    "write_euroc": "euroc",
     "WindowDataset": "windows",
     "FrameCache": "cache",
     "Augment": "augment",

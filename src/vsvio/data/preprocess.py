@@ -55,8 +55,3 @@ def resize_uint8(image: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
 def normalize(images: torch.Tensor) -> torch.Tensor:
     """uint8 ``(..., 3, h, w)`` → float32 ``x/255 - 0.5``."""
     return images.to(torch.float32).div_(255.0).sub_(0.5)
-
-
-def to_model_input(image: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
-    """One camera image → the model's ``(3, h, w)`` float32 input."""
-    return normalize(resize_uint8(image, size))

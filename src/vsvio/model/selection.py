@@ -43,6 +43,11 @@ class Selection(ABC):
     def spec(self) -> str:
         """The string this strategy parses from."""
 
+    @property
+    def deterministic(self) -> bool:
+        """Whether every seed gives the same decisions (only sampling strategies do not)."""
+        return True
+
     def decide(
         self,
         step: int,
@@ -152,6 +157,10 @@ class Random(Selection):
     def spec(self) -> str:
         return f"random:{self.p:g}"
 
+    @property
+    def deterministic(self) -> bool:
+        return False
+
     def _decide(self, step, batch, logits, training, temperature, generator, device):
         draw = torch.rand(batch, generator=generator, device=device)
         return (draw < self.p).float(), torch.full((batch,), self.p, device=device)
@@ -167,6 +176,10 @@ class Learned(Selection):
     @property
     def spec(self) -> str:
         return "learned" if self.threshold is None else f"learned:{self.threshold:g}"
+
+    @property
+    def deterministic(self) -> bool:
+        return self.threshold is not None
 
     def _decide(self, step, batch, logits, training, temperature, generator, device):
         if logits is None:
@@ -249,3 +262,23 @@ def parse_selection(spec: str | Selection) -> Selection:
         raise ModelError(f"unknown selection {spec!r}; choose one of {SELECTION_CHOICES}")
     parser, _ = SELECTIONS[name]
     return parser(arg if sep else None, spec)
+
+
+#: The least vision share a matched baseline gets. Every strategy uses vision on the first
+#: gap, so a measured usage is never 0; the floor keeps ``regular:N`` finite for a method
+#: that almost never looks.
+MIN_MATCHED_SHARE = 0.01
+
+
+def matched_selections(usage: float) -> dict[str, str]:
+    """The fixed schedules that use vision as often as a measured usage (the paper's Table 3).
+
+    Args:
+        usage: visual usage in % (share of frame gaps whose encoder ran).
+
+    Returns:
+        ``{"random": "random:P", "regular": "regular:N"}`` with ``P = usage/100`` clamped to
+        ``[MIN_MATCHED_SHARE, 1]`` and ``N = round(1/P)``.
+    """
+    share = min(1.0, max(MIN_MATCHED_SHARE, float(usage) / 100.0))
+    return {"random": f"random:{share:.4f}", "regular": f"regular:{max(1, round(1.0 / share))}"}

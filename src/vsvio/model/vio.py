@@ -325,12 +325,6 @@ class VIO(nn.Module):
 
     # ------------------------------------------------------------------- accounting
 
-    def flops_per_step(self, used_visual: bool, policy: bool = True) -> dict[str, float]:
-        """FLOPs of one frame gap per part, and ``"total"`` (see :mod:`vsvio.model.flops`)."""
-        from vsvio.model.flops import flops_per_step
-
-        return flops_per_step(self.config, used_visual=used_visual, policy=policy)
-
     def parameter_counts(self) -> dict[str, int]:
         """Parameter count per part (the parts of :data:`vsvio.model.flops.PARTS`), and
         ``"total"``."""

@@ -28,10 +28,10 @@ from typing import Any
 import torch
 from omegaconf import DictConfig
 
+import vsvio.train.distributed as ddp
 from vsvio.atomic import atomic_write_text
 from vsvio.config import model_config, to_yaml
 from vsvio.errors import TrainingError
-from vsvio.train import distributed as ddp
 from vsvio.train.checkpoints import (
     BEST,
     CONFIG_FILE,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsvio.data.sim import texture as tx
+import vsvio.data.sim.texture as tx
 from vsvio.data.sim.world import KERB, PAVEMENT_END, Kind, World
 
 CLOUD_HEIGHT = 600.0  # m above the camera's world origin

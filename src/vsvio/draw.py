@@ -1,6 +1,7 @@
-"""The paper's evaluation figures, drawn from plain numpy arrays.
+"""How vsvio draws: figures from plain numpy arrays into PNG files, with matplotlib.
 
-This is the only vsvio module that imports matplotlib. It never touches pyplot's global
+This is the only vsvio module that imports matplotlib (which figures a report holds, and
+of what, is :mod:`vsvio.evaluate.figures`). It never touches pyplot's global
 state: every figure is a :class:`matplotlib.figure.Figure` drawn on an Agg canvas, so plots
 work headless, in threads and in tests. Each function writes one PNG atomically and returns
 its path.

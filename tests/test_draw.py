@@ -1,4 +1,4 @@
-"""Tests for vsvio.plots: the binning/averaging helpers and that every figure is drawn."""
+"""Tests for vsvio.draw: the binning/averaging helpers and that every figure is drawn."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from vsvio import plots
+import vsvio.draw as draw
 
 
 @given(
@@ -18,32 +18,32 @@ from vsvio import plots
 @settings(max_examples=50, deadline=None)
 def test_moving_average_stays_within_range_and_keeps_constants(values, window):
     values = np.array(values, dtype=float)
-    avg = plots.moving_average(values, window)
+    avg = draw.moving_average(values, window)
     assert avg.shape == values.shape
     assert np.all(avg >= -1e-12) and np.all(avg <= 1 + 1e-12)
-    assert np.allclose(plots.moving_average(np.ones_like(values), window), 1.0)
+    assert np.allclose(draw.moving_average(np.ones_like(values), window), 1.0)
 
 
 def test_moving_average_centred_window():
     x = np.zeros(61)
     x[30] = 1.0
-    avg = plots.moving_average(x, 31)
+    avg = draw.moving_average(x, 31)
     assert avg[30] == pytest.approx(1 / 31)
     assert avg[15] == pytest.approx(1 / 31) and avg[14] == 0.0
 
 
 def test_usage_in_bins_counts_and_percentages():
-    edges = plots.ANGULAR_VELOCITY_EDGES
+    edges = draw.ANGULAR_VELOCITY_EDGES
     assert len(edges) == 8 and edges[-1] == pytest.approx(0.7)
-    assert len(plots.SPEED_EDGES) == 9 and plots.SPEED_EDGES[-1] == 16.0
+    assert len(draw.SPEED_EDGES) == 9 and draw.SPEED_EDGES[-1] == 16.0
     values = np.array([0.05, 0.05, 0.15, 0.65, 0.7, -0.1, 0.1])
     decisions = np.array([1, 0, 1, 1, 1, 1, 0])
-    usage, counts = plots.usage_in_bins(decisions, values, edges)
+    usage, counts = draw.usage_in_bins(decisions, values, edges)
     assert counts.tolist() == [2, 2, 0, 0, 0, 0, 1]  # 0.7 and -0.1 fall outside, 0.1 → bin 1
     assert usage[0] == 50.0 and usage[1] == 50.0 and usage[6] == 100.0
     assert np.isnan(usage[2])
     with pytest.raises(ValueError):
-        plots.usage_in_bins(decisions[:3], values, edges)
+        draw.usage_in_bins(decisions[:3], values, edges)
 
 
 def _path(n: int = 120) -> np.ndarray:
@@ -71,19 +71,19 @@ def test_every_figure_is_written(tmp_path):
     omega = np.abs(rng.normal(0.2, 0.2, len(gt) - 1))
     speed = np.abs(rng.normal(8, 4, len(gt) - 1))
     written = [
-        plots.plot_trajectories(tmp_path / "traj.png", {"a": est, "b": gt}, gt, title="t"),
-        plots.plot_trajectories(tmp_path / "traj_nogt.png", {"a": est[:, :3, 3]}, None),
-        plots.plot_usage_heatmap(tmp_path / "usage.png", gt, decisions),
-        plots.plot_usage_heatmap(tmp_path / "usage_const.png", gt, np.ones(len(gt) - 1)),
-        plots.plot_speed_heatmap(tmp_path / "speed.png", gt, speed),
-        plots.plot_usage_by_motion(
+        draw.plot_trajectories(tmp_path / "traj.png", {"a": est, "b": gt}, gt, title="t"),
+        draw.plot_trajectories(tmp_path / "traj_nogt.png", {"a": est[:, :3, 3]}, None),
+        draw.plot_usage_heatmap(tmp_path / "usage.png", gt, decisions),
+        draw.plot_usage_heatmap(tmp_path / "usage_const.png", gt, np.ones(len(gt) - 1)),
+        draw.plot_speed_heatmap(tmp_path / "speed.png", gt, speed),
+        draw.plot_usage_by_motion(
             tmp_path / "bins.png",
             {"a": (decisions, omega, speed), "b": (1 - decisions, omega, speed)},
         ),
-        plots.plot_decisions(
+        draw.plot_decisions(
             tmp_path / "dec.png", decisions, probs, [(0, 50), (60, 110)], ["turn", "straight"]
         ),
-        plots.plot_decisions(
+        draw.plot_decisions(
             tmp_path / "dec_noprob.png", decisions, np.full_like(probs, np.nan), []
         ),
     ]
@@ -94,5 +94,5 @@ def test_every_figure_is_written(tmp_path):
 
 def test_heatmap_rejects_wrong_length(tmp_path):
     with pytest.raises(ValueError, match="one per frame gap"):
-        plots.plot_speed_heatmap(tmp_path / "x.png", _path(10), np.ones(10))
+        draw.plot_speed_heatmap(tmp_path / "x.png", _path(10), np.ones(10))
     assert not (tmp_path / "x.png").exists()

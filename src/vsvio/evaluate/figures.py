@@ -1,8 +1,10 @@
-"""The evaluation's figures: quantities along a drive, and every plot of a report.
+"""What an evaluation report shows: which figures, of which runs, with which quantities.
 
 :func:`make_plots` turns the runs of :func:`vsvio.evaluate.evaluate_methods` into the paper's
-figures (drawn by :mod:`vsvio.plots`, the only module that imports matplotlib) and returns
-their paths for ``report.md``.
+figures and returns their paths for ``report.md``. How a figure is drawn is
+:mod:`vsvio.draw`'s business (the only module that imports matplotlib); this module only
+picks the data: the quantities along a drive (speed, angular velocity per frame gap), the
+segments worth a close-up, and the methods whose decisions vary.
 """
 
 from __future__ import annotations
@@ -12,16 +14,19 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.evaluate import SequenceRun, method_label, method_slug
+from vsvio.conventions import IMU_PER_FRAME
+from vsvio.evaluate.methods import method_label, method_slug
+from vsvio.evaluate.stream import SequenceRun
 
 SEGMENT_LENGTH = 100  # frame gaps per panel of the decision plot
 
 
 def gap_angular_velocity(imu: np.ndarray) -> np.ndarray:
-    """Mean gyro norm (rad/s) of each frame gap's 11 IMU samples: ``(10(N-1)+1, 6)`` →
-    ``(N-1,)``."""
+    """Mean gyro norm (rad/s) of each frame gap's 11 IMU samples (both ends included):
+    ``(10(N-1)+1, 6)`` → ``(N-1,)``."""
     omega = np.linalg.norm(np.asarray(imu, dtype=np.float64)[:, 3:6], axis=1)
-    return np.lib.stride_tricks.sliding_window_view(omega, 11)[::10].mean(axis=1)
+    windows = np.lib.stride_tricks.sliding_window_view(omega, IMU_PER_FRAME + 1)
+    return windows[::IMU_PER_FRAME].mean(axis=1)
 
 
 def gap_speed(poses: np.ndarray, timestamps: np.ndarray) -> np.ndarray:
@@ -62,7 +67,7 @@ def make_plots(
     decisions vary (``learned``, ``random``; not the matched baselines): the usage heatmap
     and the decision plot per sequence, and one usage-by-motion figure pooled over sequences.
     """
-    from vsvio import plots
+    import vsvio.draw as draw
     from vsvio.model.selection import Learned, Random, parse_selection
 
     plot_dir = out_dir / "plots"
@@ -85,14 +90,14 @@ def make_plots(
         estimates = {name: by_seq[seq].poses for name, by_seq in runs.items()}
         reference = gt if gt is not None else next(iter(estimates.values()))
         out["trajectory"][seq] = rel(
-            plots.plot_trajectories(
+            draw.plot_trajectories(
                 plot_dir / f"trajectory_{seq}.png", estimates, gt, plane, f"sequence {seq}"
             )
         )
         speed = gap_speed(reference, sequence.timestamps)
         source = "ground truth" if gt is not None else "first method's estimate"
         out["speed"][seq] = rel(
-            plots.plot_speed_heatmap(
+            draw.plot_speed_heatmap(
                 plot_dir / f"speed_{seq}.png",
                 reference,
                 speed,
@@ -106,7 +111,7 @@ def make_plots(
             run = runs[name][seq]
             slug = method_slug(name)
             out["usage_heatmap"].setdefault(name, {})[seq] = rel(
-                plots.plot_usage_heatmap(
+                draw.plot_usage_heatmap(
                     plot_dir / f"usage_{slug}_{seq}.png",
                     reference,
                     run.decisions,
@@ -115,7 +120,7 @@ def make_plots(
                 )
             )
             out["decisions"].setdefault(name, {})[seq] = rel(
-                plots.plot_decisions(
+                draw.plot_decisions(
                     plot_dir / f"decisions_{slug}_{seq}.png",
                     run.decisions,
                     run.probs,
@@ -131,7 +136,7 @@ def make_plots(
             for n in varying
         }
         out["usage_by_motion"] = rel(
-            plots.plot_usage_by_motion(
+            draw.plot_usage_by_motion(
                 plot_dir / "usage_by_motion.png",
                 pooled,
                 title="visual usage by motion, pooled over " + ", ".join(results["sequences"]),

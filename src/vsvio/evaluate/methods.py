@@ -1,0 +1,125 @@
+"""What an evaluation compares: methods (a name, a checkpoint, a selection) and their names.
+
+A method is written ``NAME=CKPT[:SELECTION]`` on the command line (:func:`parse_method`) or
+given as tuples or a mapping from Python (:func:`normalize_methods`). This module is a leaf:
+the pipeline, the figures and the CLI all import it, and it imports none of them.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+from vsvio.errors import EvaluationError, ModelError
+
+DEFAULT_SELECTION = "learned"
+
+#: ``{name: (checkpoint, selection, matched_to)}``; ``matched_to`` is ``{"method": NAME,
+#: "usage": %}`` for a baseline set to another method's usage, else ``None``.
+MethodSpec = dict[str, tuple[Path, str, dict | None]]
+
+
+def _valid_selection(text: str) -> bool:
+    from vsvio.model.selection import parse_selection
+
+    try:
+        parse_selection(text)
+    except ModelError:
+        return False
+    return True
+
+
+def is_deterministic(selection: str) -> bool:
+    """Whether every seed gives the same run (``full``, ``imu-only``, ``regular:N``,
+    ``learned:THRESH``); ``learned`` and ``random:P`` sample."""
+    from vsvio.model.selection import parse_selection
+
+    return parse_selection(selection).deterministic
+
+
+def is_adaptive(selection: str) -> bool:
+    """Whether the policy decides (``learned``, ``learned:THRESH``)."""
+    from vsvio.model.selection import Learned, parse_selection
+
+    return isinstance(parse_selection(selection), Learned)
+
+
+def parse_method(text: str) -> tuple[str, Path, str]:
+    """``"NAME=CKPT[:SELECTION]"`` → ``(name, checkpoint, selection)``.
+
+    The selection is split off at the leftmost ``:`` whose remainder parses as a selection,
+    so ``a.pt:learned:0.5`` gives ``learned:0.5`` and a path that itself holds ``:`` keeps
+    it. Without one the selection is ``learned``.
+
+    Raises:
+        EvaluationError: no ``=``, an empty name or an empty checkpoint.
+    """
+    name, sep, rest = text.partition("=")
+    name, rest = name.strip(), rest.strip()
+    if not sep or not name or not rest:
+        raise EvaluationError(f"method {text!r}: write NAME=CHECKPOINT[:SELECTION]")
+    for match in re.finditer(":", rest):
+        candidate = rest[match.end() :]
+        if candidate and _valid_selection(candidate):
+            checkpoint = rest[: match.start()]
+            if not checkpoint:
+                raise EvaluationError(f"method {text!r}: the checkpoint path is empty")
+            return name, Path(checkpoint), candidate
+    return name, Path(rest), DEFAULT_SELECTION
+
+
+def normalize_methods(methods) -> MethodSpec:
+    """Accept ``{name: (ckpt, selection)}``, ``{name: ckpt}``, ``["NAME=CKPT[:S]", …]`` or
+    ``[(name, ckpt, selection[, matched_to]), …]``; check selections and that checkpoints
+    exist.
+
+    ``matched_to`` (``{"method": NAME, "usage": %}``) marks a baseline trained at another
+    method's usage, so that it joins that method's row group in Table 3.
+
+    Returns:
+        ``{name: (checkpoint, selection, matched_to or None)}`` in the given order.
+
+    Raises:
+        EvaluationError: a malformed entry, a name given twice, an unknown selection, a
+            missing checkpoint, or no methods at all.
+    """
+    out: MethodSpec = {}
+    items: Iterable
+    if isinstance(methods, Mapping):
+        items = [
+            (name, *(value if isinstance(value, (tuple, list)) else (value, DEFAULT_SELECTION)))
+            for name, value in methods.items()
+        ]
+    else:
+        items = [parse_method(m) if isinstance(m, str) else tuple(m) for m in methods]
+    for item in items:
+        if len(item) not in (3, 4):
+            raise EvaluationError(f"method {item!r}: expected (name, checkpoint, selection)")
+        name, checkpoint, selection = item[:3]
+        matched_to = item[3] if len(item) == 4 else None
+        if name in out:
+            raise EvaluationError(f"method {name!r} is given twice")
+        if not _valid_selection(selection):
+            from vsvio.model.selection import SELECTION_CHOICES
+
+            raise EvaluationError(
+                f"method {name!r}: unknown selection {selection!r} ({SELECTION_CHOICES})"
+            )
+        checkpoint = Path(checkpoint)
+        if not checkpoint.is_file():
+            raise EvaluationError(f"method {name!r}: checkpoint {checkpoint} does not exist")
+        out[str(name)] = (checkpoint, str(selection), matched_to)
+    if not out:
+        raise EvaluationError("no methods to evaluate: give at least one --method")
+    return out
+
+
+def method_label(name: str, selection: str) -> str:
+    """``"fast (learned:0.5)"``, or just the name when it is the selection."""
+    return name if name == selection else f"{name} ({selection})"
+
+
+def method_slug(name: str) -> str:
+    """A file-name-safe version of a method name."""
+    return re.sub(r"[^A-Za-z0-9_.@-]+", "_", name).strip("_") or "method"

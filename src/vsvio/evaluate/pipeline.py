@@ -1,0 +1,182 @@
+"""One evaluation pipeline for every dataset and every visual-selection strategy.
+
+:func:`evaluate_methods` reads like the recipe it is: parse the methods, plan the runs (the
+matched random/regular baselines included), stream each method over the sequences and
+seeds, score and write every run, then plot and write the report.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+from vsvio.errors import EvaluationError, VSVIOError
+from vsvio.evaluate.methods import is_deterministic, method_slug, normalize_methods
+from vsvio.evaluate.plan import PlannedMethod, plan_methods, planned_frames, seed_list
+from vsvio.evaluate.run_files import write_run_files
+from vsvio.evaluate.score import run_row
+from vsvio.evaluate.stream import SequenceRun, run_sequence
+from vsvio.progress import ProgressBar
+
+logger = logging.getLogger(__name__)
+
+
+def load_dataset(name: str, root: str | os.PathLike, sequences: list[str]):
+    """:func:`vsvio.data.registry.build_dataset`, with problems as :class:`EvaluationError`."""
+    from vsvio.data.registry import build_dataset
+
+    try:
+        return build_dataset(name, Path(root), list(sequences))
+    except VSVIOError as exc:
+        raise EvaluationError(f"cannot evaluate {name} data at {root}: {exc}") from exc
+
+
+def evaluate_methods(
+    methods,
+    dataset,
+    sequences: list[str] | None,
+    seeds: int | list[int],
+    out_dir: str | os.PathLike,
+    device: str = "cpu",
+    progress: bool = False,
+    matched: bool = True,
+    plots: bool = True,
+    title: str | None = None,
+    notes: list[str] | None = None,
+) -> dict:
+    """Evaluate methods on sequences over seeds; write runs, tables, plots and report.
+
+    Args:
+        methods: see :func:`vsvio.evaluate.methods.normalize_methods`; several methods may
+            share a checkpoint.
+        dataset: a dataset object (``.sequences`` dict of :class:`Sequence`).
+        sequences: names to evaluate; all of the dataset's when ``None``.
+        seeds: a count (seeds ``0 … n-1``) or explicit seeds. Deterministic methods run once
+            (with the first seed) and report std 0.
+        out_dir: output folder: ``results.json``, ``results.csv``, ``runs.csv``,
+            ``report.md``, ``plots/`` and ``runs/METHOD/seedK/NN_*``.
+        device: torch device string.
+        progress: show a progress bar over all frames.
+        matched: for each ``learned`` method also run ``random:P`` and ``regular:N`` at its
+            measured usage (the paper's Table 3), named ``NAME@random`` / ``NAME@regular``.
+        plots: draw the figures.
+        title: the report's heading (default "vsvio evaluation report").
+        notes: Markdown lines placed under the heading (how the methods were made).
+
+    Returns:
+        The results dict described in :mod:`vsvio.report`.
+    """
+    from vsvio.report import write_report
+
+    spec = normalize_methods(methods)
+    seeds = seed_list(seeds)
+    names = _sequence_names(dataset, sequences)
+    plan = plan_methods(spec, seeds, matched)
+    out_dir = Path(out_dir)
+    results = _header(dataset, names, seeds, device, title, notes)
+    kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the figures
+    frames = sum(len(dataset.sequences[s]) for s in names)
+    models = _ModelCache(device)
+    with ProgressBar(progress) as bar:
+        task = bar.add_task("evaluating", total=planned_frames(plan, frames))
+
+        def tick() -> None:
+            bar.advance(task)
+
+        for method in plan:
+            selection, matched_to = method.resolve(results["methods"])
+            model = models.get(method.checkpoint)
+            runs = _stream_method(method, model, selection, dataset, names, device, tick)
+            _write_runs(runs, out_dir / "runs" / method_slug(method.name))
+            rows = [run_row(run, model) for run in runs]
+            kept[method.name] = {r.sequence: r for r in runs if r.seed == method.seeds[0]}
+            results["methods"][method.name] = _method_entry(
+                method, selection, matched_to, rows, names
+            )
+    if plots:
+        from vsvio.evaluate.figures import make_plots
+
+        results["plots"] = make_plots(results, dataset, kept, out_dir)
+    write_report(results, out_dir)
+    return results
+
+
+def _sequence_names(dataset, sequences: list[str] | None) -> list[str]:
+    """The sequences to evaluate, checked to exist and to have images."""
+    names = list(dataset.sequences) if sequences is None else [str(s) for s in sequences]
+    missing = [s for s in names if s not in dataset.sequences]
+    if missing or not names:
+        raise EvaluationError(
+            f"unknown sequence(s) {missing or names}; the dataset has {list(dataset.sequences)}"
+        )
+    for seq in names:
+        if not dataset.sequences[seq].has_images:
+            raise EvaluationError(f"sequence {seq} has no images; it cannot be streamed")
+    return names
+
+
+def _header(dataset, names, seeds, device, title, notes) -> dict:
+    return {
+        "dataset": getattr(dataset, "name", "kitti"),
+        "data_root": str(getattr(dataset, "root", "")),
+        "sequences": names,
+        "seeds": seeds,
+        "device": str(device),
+        "title": title or "vsvio evaluation report",
+        "notes": list(notes or []),
+        "methods": {},
+    }
+
+
+class _ModelCache:
+    """Each checkpoint loaded once, however many methods share it."""
+
+    def __init__(self, device: str) -> None:
+        self.device = device
+        self.models: dict[Path, object] = {}
+
+    def get(self, path: Path):
+        if path not in self.models:
+            from vsvio.model.checkpoint import load_checkpoint
+
+            self.models[path], _ = load_checkpoint(path, device=self.device)
+        return self.models[path]
+
+
+def _stream_method(
+    method: PlannedMethod, model, selection: str, dataset, names, device, on_frame
+) -> list[SequenceRun]:
+    """Every (sequence, seed) run of one method, sequence by sequence."""
+    runs = []
+    for seq in names:
+        for seed in method.seeds:
+            run = run_sequence(
+                model, dataset.sequences[seq], selection, seed, device, on_frame=on_frame
+            )
+            logger.info("%s %s seed %d: usage %.1f %%", method.name, seq, seed, run.usage)
+            runs.append(run)
+    return runs
+
+
+def _write_runs(runs: list[SequenceRun], method_dir: Path) -> None:
+    """Each run's files into ``method_dir/seedK/``."""
+    for run in runs:
+        write_run_files(run, method_dir / f"seed{run.seed}")
+
+
+def _method_entry(
+    method: PlannedMethod, selection: str, matched_to: dict | None, rows: list[dict], names
+) -> dict:
+    """A method's entry of the results: what it ran, every run's row and the aggregates."""
+    from vsvio.report import aggregate_runs
+
+    return {
+        "checkpoint": str(method.checkpoint),
+        "selection": selection,
+        "deterministic": is_deterministic(selection),
+        "seeds": list(method.seeds),
+        "matched_to": matched_to,
+        "runs": rows,
+        **aggregate_runs(rows, names),
+    }

@@ -1,0 +1,131 @@
+"""Stream one sequence through a model, frame by frame, and keep what it decided.
+
+:func:`run_sequence` is the one place a sequence meets :class:`vsvio.inference.StreamingVIO`
+during evaluation, and training validation calls it too, so a validation t_rel and the
+``vsvio evaluate`` t_rel of a checkpoint are the same code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsvio.metrics import trajectory_metrics, visual_usage
+from vsvio.progress import ProgressBar
+
+
+@dataclass
+class SequenceRun:
+    """One streaming run of one sequence.
+
+    Attributes:
+        sequence: sequence name.
+        selection: the selection string it ran with.
+        seed: the seed of the run's random source.
+        rel_poses: ``(N-1, 6)`` predicted relative poses ``[rx, ry, rz, tx, ty, tz]``.
+        poses: ``(N, 4, 4)`` accumulated poses; ``poses[0]`` is the first GT pose (identity
+            without GT), so that the path is drawn in the GT's frame.
+        decisions: ``(N-1,)`` int 0/1, ``1`` = the visual encoder ran for that gap.
+        probs: ``(N-1,)`` float probability of using vision (NaN where there was none).
+        ms_per_frame: mean wall time of one ``push``, ms.
+        timestamps: ``(N,)`` seconds.
+        metrics: :func:`vsvio.metrics.trajectory_metrics` output, ``None`` without GT.
+    """
+
+    sequence: str
+    selection: str
+    seed: int
+    rel_poses: np.ndarray
+    poses: np.ndarray
+    decisions: np.ndarray
+    probs: np.ndarray
+    ms_per_frame: float
+    timestamps: np.ndarray
+    metrics: dict | None
+
+    @property
+    def usage(self) -> float:
+        """Visual usage in %."""
+        return visual_usage(self.decisions)
+
+
+def run_sequence(
+    model,
+    sequence,
+    selection: str,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = False,
+    on_frame: Callable[[], None] | None = None,
+) -> SequenceRun:
+    """Stream one sequence through the model, frame by frame, as a deployed system would.
+
+    Args:
+        model: a :class:`vsvio.model.VIO` (any preset).
+        sequence: a :class:`vsvio.data.sequence.Sequence` with images.
+        selection: selection string (``learned``, ``full``, ``random:0.3``, …).
+        seed: seed of the strategy's random source.
+        device: torch device string.
+        progress: show a progress bar (for interactive use).
+        on_frame: called after every pushed frame (the evaluation's overall bar).
+
+    Returns:
+        The :class:`SequenceRun`; ``metrics`` is filled when the sequence has GT.
+    """
+    was_training = model.training  # StreamingVIO switches to eval; the trainer wants it back
+    try:
+        with ProgressBar(progress) as bar:
+            task = bar.add_task(f"{sequence.name} · {selection}", total=len(sequence))
+
+            def advance() -> None:
+                bar.advance(task)
+                if on_frame is not None:
+                    on_frame()
+
+            return _stream(model, sequence, selection, seed, device, advance)
+    finally:
+        model.train(was_training)
+
+
+def _stream(model, sequence, selection, seed, device, advance) -> SequenceRun:
+    """:func:`run_sequence` without the training-mode and progress-bar bookkeeping."""
+    from vsvio.inference import StreamingVIO
+
+    vio = StreamingVIO(model, selection=selection, device=device, seed=seed)
+    start = None if sequence.poses is None else sequence.poses[0]
+    vio.reset(initial_pose=start)
+    n = len(sequence)
+    rel = np.zeros((n - 1, 6))
+    poses = np.zeros((n, 4, 4))
+    poses[0] = np.eye(4) if start is None else start
+    decisions = np.zeros(n - 1, dtype=np.int64)
+    probs = np.full(n - 1, np.nan)
+    elapsed = 0.0
+    for frame in sequence.frames():
+        tick = time.perf_counter()
+        result = vio.push(frame.image, frame.imu)
+        if frame.index > 0:  # the first push only stores the frame
+            elapsed += time.perf_counter() - tick
+            gap = frame.index - 1
+            rel[gap] = result.rel_pose
+            poses[frame.index] = result.pose
+            decisions[gap] = int(bool(result.used_visual))
+            if result.p_visual is not None:
+                probs[gap] = float(result.p_visual)
+        advance()
+    metrics = None if sequence.poses is None else trajectory_metrics(sequence.poses, poses)
+    return SequenceRun(
+        sequence=sequence.name,
+        selection=selection,
+        seed=int(seed),
+        rel_poses=rel,
+        poses=poses,
+        decisions=decisions,
+        probs=probs,
+        ms_per_frame=1000.0 * elapsed / max(1, n - 1),
+        timestamps=np.asarray(sequence.timestamps, dtype=np.float64),
+        metrics=metrics,
+    )
