@@ -7,6 +7,7 @@ import torch
 
 from vsvio.errors import ModelError
 from vsvio.model import MODEL_PRESETS, ModelConfig, build_model, parse_selection
+from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.policy import VISION
 
 
@@ -17,7 +18,10 @@ def masked_reference(model, images, imu, decisions):
     fv = model.visual_encoder(pairs).view(b, t, -1) * decisions[..., None]
     fi = model.inertial_encoder(model.imu_windows(imu))
     out, _ = model.pose_net.run(model.fusion(fv, fi), None)
-    return model.pose_net.regress(out)
+    poses = model.pose_net.regress(out)
+    if model.config.rotation_prior == "gyro":  # tested on its own in test_gyro_prior.py
+        poses[..., :3] += gyro_euler(model.imu_windows(imu))
+    return poses
 
 
 def test_output_shapes_and_ranges(model, make_window):
