@@ -15,11 +15,16 @@ train:
     - {name: finetune, epochs: 1, lr: 1.0e-5, selection: learned, policy_trainable: true}
   batch_size: 8
   # A tiny run has hundreds of joint steps, not the paper's ~56k: the policy gets 100x the
-  # stage lr. λ is sized to the pose loss such a run reaches on simulated drives (~0.01):
-  # at 0.1 the penalty outweighs the whole pose loss and usage collapses to the first frame.
+  # stage lr. λ is sized to the pose loss such a run reaches on simulated drives from the
+  # flow-pretrained encoder with the gyro prior (~0.0015): at 3e-3 the penalty outweighs the
+  # whole pose loss and usage collapses to the first frame (docs/generalization.md, E7).
   optimizer: {betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 0.0, policy_lr_scale: 100.0}
-  loss: {angle_weight: 100.0, usage_weight: 3.0e-3}
-  temperature: {initial: 5.0, decay: 0.05}
+  loss: {angle_weight: 100.0, usage_weight: 3.0e-4}
+  # The paper's 5·exp(-0.05·e) falls to 0.25 over its 60 post-warm-up epochs; a tiny run has
+  # 6, so the decay is 10x faster to end as cool. At 0.05 the temperature stayed near 4, and
+  # the training-time usage (Gumbel at T≈4) had nothing to do with the inference-time one
+  # (Bernoulli of the policy's probability): 10 % against 0.4 %.
+  temperature: {initial: 5.0, decay: 0.5}
   grad_clip: 5.0
   amp: "off"
   seed: 0
