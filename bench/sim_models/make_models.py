@@ -142,61 +142,78 @@ def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) 
     )  # fmt: skip
 
 
-def _ship(work: Path, variants: dict[str, Variant], flownet: Path, results: dict) -> None:
+def _trained_on() -> str:
+    return f"{len(SCALE.train)} sim drives x {SCALE.frames} frames, seed {SCALE.train_seed}"
+
+
+def _write_manifest(entries: dict) -> None:
+    """Merge ``entries`` into the package manifest (the encoder ships before the models)."""
+    path = PACKAGE_MODELS / "manifest.json"
+    manifest = json.loads(path.read_text()) if path.is_file() else {"models": {}}
+    manifest["models"].update(entries)
+    path.write_text(json.dumps(manifest, indent=2) + "\n")
+
+
+def _copy_run_files(source: Path, name: str, files=("config.yaml", "train.log")) -> None:
+    target = HERE / "runs" / name
+    target.mkdir(parents=True, exist_ok=True)
+    for file in files:
+        if (source / file).is_file():
+            shutil.copy(source / file, target / file)
+
+
+def ship_encoder(work: Path) -> None:
+    """``sim-tiny-flownet``: the pretrained encoder's weights (decoder dropped: VIO ignores it)."""
     import torch
 
-    from vsvio.model import load_checkpoint, save_checkpoint
+    from vsvio.flow.trainer import FLOWNET_FILE
 
     PACKAGE_MODELS.mkdir(parents=True, exist_ok=True)
-    trained_on = (
-        f"{len(SCALE.train)} simulated drives of {SCALE.frames} frames "
-        f"(vsvio simulate --count {len(SCALE.train) + len(SCALE.val)} --frames {SCALE.frames} "
-        f"--seed {SCALE.train_seed} --flow)"
-    )
-    test = REFERENCE_TEST
-    reference = f"--count {test['count']} --frames {test['frames']} --seed {test['seed']}"
-    manifest: dict = {"models": {}}
-    encoder = torch.load(flownet, map_location="cpu", weights_only=True)
+    encoder = torch.load(work / "flow" / FLOWNET_FILE, map_location="cpu", weights_only=True)
     keep = {
         k: v for k, v in encoder["state_dict"].items() if not k.startswith(("deconv", "pre", "up"))
     }
     torch.save({**encoder, "state_dict": keep}, PACKAGE_MODELS / "sim-tiny-flownet.pt")
-    flow_metrics = json.loads((work / "flow" / "metrics.json").read_text())
-    last_epoch = flow_metrics["epochs"][-1]
-    manifest["models"]["sim-tiny-flownet"] = {
+    last_epoch = json.loads((work / "flow" / "metrics.json").read_text())["epochs"][-1]
+    _write_manifest({"sim-tiny-flownet": {
         "file": "sim-tiny-flownet.pt", "kind": "flownet", "preset": "tiny",
-        "image_size": list(SCALE.resolution), "trained_on": trained_on,
+        "image_size": list(SCALE.resolution), "trained_on": _trained_on(),
         "selection": "", "usage": None, "t_rel": None,
         "val_epe_px": last_epoch.get("val_epe"),
         "val_zero_flow_epe_px": last_epoch.get("val_zero_epe"),
-    }  # fmt: skip
+    }})  # fmt: skip
+    _copy_run_files(work / "flow", "flow", ("config.yaml", "train.log", "metrics.json"))
+
+
+def ship_models(work: Path, variants: dict[str, Variant], results: dict) -> None:
+    """The four VIO models (weights only, no optimiser), their runs' files and the results."""
+    from vsvio.model import load_checkpoint, save_checkpoint
+
+    test = REFERENCE_TEST
+    reference = f"--count {test['count']} --frames {test['frames']} --seed {test['seed']}"
     rows = results["methods"]
+    entries = {}
     for short in ("adaptive", "full", "random", "regular"):
         variant = variants[short]
-        model, ckpt = load_checkpoint(variant.checkpoint)
+        model, _ = load_checkpoint(variant.checkpoint)
         name = f"sim-tiny-{short}"
         save_checkpoint(PACKAGE_MODELS / f"{name}.pt", model, meta={
-            "recipe": "bench/sim_models/make_models.py", "trained_on": trained_on,
+            "recipe": "bench/sim_models/make_models.py", "trained_on": _trained_on(),
             "usage_weight": variant.usage_weight})  # fmt: skip
-        selection = "learned" if short == "adaptive" else variant.selection
-        manifest["models"][name] = {
+        entries[name] = {
             "file": f"{name}.pt", "kind": "vio", "preset": "tiny",
-            "image_size": list(model.config.image_size), "trained_on": trained_on,
-            "selection": selection, "usage": rows[short]["mean"]["usage"],
-            "t_rel": rows[short]["mean"]["t_rel"], "r_rel": rows[short]["mean"]["r_rel"],
-            "usage_weight": variant.usage_weight,
+            "image_size": list(model.config.image_size), "trained_on": _trained_on(),
+            "selection": "learned" if short == "adaptive" else variant.selection,
+            "usage": rows[short]["mean"]["usage"], "t_rel": rows[short]["mean"]["t_rel"],
+            "r_rel": rows[short]["mean"]["r_rel"], "usage_weight": variant.usage_weight,
             "notes": f"t_rel/usage: mean over the reference test drives (vsvio simulate D "
                      f"{reference}), {SCALE.seeds} seeds",
         }  # fmt: skip
-        runs = HERE / "runs" / short
-        runs.mkdir(parents=True, exist_ok=True)
-        for file in ("config.yaml", "train.log"):
-            shutil.copy(variant.checkpoint.parent / file, runs / file)
-    for file in ("config.yaml", "train.log", "metrics.json"):
-        if (work / "flow" / file).is_file():
-            (HERE / "runs" / "flow").mkdir(parents=True, exist_ok=True)
-            shutil.copy(work / "flow" / file, HERE / "runs" / "flow" / file)
-    (PACKAGE_MODELS / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        _copy_run_files(variant.checkpoint.parent, short)
+    for name, variant in variants.items():
+        if name.startswith("adaptive-") or name == "full-scratch":
+            _copy_run_files(variant.checkpoint.parent, name)
+    _write_manifest(entries)
     (HERE / "results").mkdir(exist_ok=True)
     for file in ("results.json", "results.csv", "report.md"):
         if (work / "eval" / file).is_file():
@@ -239,7 +256,8 @@ def main(
     timings["evaluate"] = time.perf_counter() - t3
     (work / "timings.json").write_text(json.dumps(timings, indent=2))
     if ship:
-        _ship(work, variants, flownet, results)
+        ship_encoder(work)
+        ship_models(work, variants, results)
     logger.info("done: %s", json.dumps(timings))
 
 

@@ -149,7 +149,9 @@ def models_cmd(
         "t_rel %",
         "trained on",
     ):
-        table.add_column(column, justify="right" if column.endswith("%") else "left")
+        table.add_column(
+            column, justify="right" if column.endswith("%") else "left", no_wrap=column == "name"
+        )
     for name, model in models.items():
         info = model.info
         size = info.get("image_size")
