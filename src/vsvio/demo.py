@@ -202,13 +202,18 @@ def pick_adaptive(candidates: dict[str, Variant], band=USAGE_BAND) -> str:
 
 def train_or_resume(cfg, run_dir: Path, init_from: Path | None = None, progress: bool = False):
     """:func:`vsvio.train.train`, continuing ``run_dir`` if an earlier call was cut short."""
+    from vsvio.errors import TrainingError
     from vsvio.train import train
 
     if (run_dir / "last.pt").is_file():
-        return train(cfg, run_dir, resume=True, progress=progress)
-    if run_dir.exists():
-        shutil.rmtree(run_dir)  # started but killed before its first checkpoint
-    return train(cfg, run_dir, init_from=init_from, progress=progress)
+        result = train(cfg, run_dir, resume=True, progress=progress)
+    else:
+        if run_dir.exists():
+            shutil.rmtree(run_dir)  # started but killed before its first checkpoint
+        result = train(cfg, run_dir, init_from=init_from, progress=progress)
+    if result.interrupted:  # SIGINT/SIGTERM: stop the recipe, do not train the next run
+        raise TrainingError(f"{run_dir}: interrupted; run the same command again to continue")
+    return result
 
 
 def train_variants(
