@@ -47,7 +47,7 @@ SCALE = DemoScale(
         # one thread: the LSTM's small ops stall on a second, busy core
         "train.threads=1",
     ),
-    lambdas=(1e-4, 2e-4, 3e-4, 1e-3),
+    lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
     train_seed=100,
 )
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
