@@ -69,7 +69,9 @@ def test_quick_demo_numbers_are_consistent(quick_demo):
         assert entry["mean"]["usage"] == pytest.approx(100.0 * sum(used) / len(used), abs=1e-6)
     # every frame costs the rest of the model; vision adds the encoder on the frames that use it
     gflops = {name: m["mean"]["gflops"] for name, m in methods.items()}
-    assert gflops["full"] == max(gflops.values())
+    # (the adaptive run also pays for its policy, so at toy scale, where it may use vision on
+    # every frame, it can cost a hair more than full)
+    assert gflops["full"] == max(v for k, v in gflops.items() if k != "adaptive")
     assert gflops["imu-only"] == min(gflops.values())
 
 
