@@ -81,7 +81,8 @@ def test_toy_run_learns_flow_and_reports_it(toy_run):
 def short_run(flow_root, tmp_path_factory) -> Path:
     """One step of pretraining: a flownet.pt to load, quickly."""
     run = tmp_path_factory.mktemp("short") / "run"
-    items = ("train.epochs=1", "train.max_steps_per_epoch=1", "data.val_sequences=[01]")
+    items = ("train.epochs=1", "train.max_steps_per_epoch=1", "data.val_sequences=[01]",
+             "data.val_stride=8")  # fmt: skip
     assert main(["pretrain-flow", "--data", str(flow_root), "--out", str(run),
                  "--no-progress", *sets(*items)]) == 0  # fmt: skip
     return run
@@ -141,7 +142,7 @@ class StopAfter(StopFlag):
 
 
 RESUME = ["train.epochs=3", "train.max_steps_per_epoch=4", "train.batch_size=4",
-          "data.val_sequences=[01]"]  # fmt: skip
+          "data.val_sequences=[01]", "data.val_stride=8"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
