@@ -18,6 +18,7 @@ def test_presets_build_the_vio_encoder_of_their_model_preset():
     tiny, paper = load_flow_config("tiny"), load_flow_config("paper")
     assert list(tiny.model.image_size) == [64, 208] and tiny.model.visual_width == 0.125
     assert list(paper.model.image_size) == [256, 512] and paper.model.visual_width == 1.0
+    assert paper.model.visual_dropout == 0.0  # FlowNet-S trained without dropout
     assert list(tiny.train.loss_weights) == [0.005, 0.01, 0.02, 0.08, 0.32]
     assert tiny.train.div_flow == 20.0
     # the run presets of `vsvio train` do not list the flow presets

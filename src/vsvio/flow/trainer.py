@@ -350,7 +350,8 @@ def save_flownet(path: Path, model: FlowNetS, cfg: DictConfig, summary: dict[str
     """Write the weights in the published FlowNet-S file's layout, atomically.
 
     ``{"arch", "state_dict", "div_flow", "epoch", "best_EPE"}`` like
-    ``flownets_bn_EPE2.459.pth.tar``, plus the model config and the run's provenance; plain
+    ``flownets_bn_EPE2.459.pth.tar`` (``best_EPE`` is the validation EPE of these weights,
+    ``None`` without validation), plus the model config and the run's provenance; plain
     data only, so ``torch.load(weights_only=True)`` reads it.
     """
     val_epe = summary.get("val_epe")

@@ -2,6 +2,10 @@
 # trained with Adam at 1e-4, batch 8, weight decay 4e-4, halving the rate late in training.
 preset: paper
 model_preset: paper
+# The VIO paper preset drops 20 % after every encoder block; FlowNet-S trained without
+# dropout. Dropout changes no weight shape, so the encoder still loads into a paper VIO.
+model:
+  visual_dropout: 0.0
 data:
   stride: 1
   val_stride: 1
