@@ -1,16 +1,19 @@
 """Simulator speed: rendered frames per second at 256×512 and 64×208, and a full run.
 
-For each resolution a seeded random drive and its world are built once, then:
+For each resolution ``--worlds`` seeded random drives, each with its drawn style and world,
+are built (nominal style, as ``simulate``'s default; ``--diversity``: drawn styles), then:
 
-* ``render``: frames/s of :meth:`Renderer.render` alone (one process; wall clock and CPU time
-  of this process, so a busy machine shows in the gap between the two);
-* ``simulate``: frames/s of the whole :func:`vsvio.data.sim.simulate` into a temporary
-  folder (drive, world, IMU, rendering, PNG writing), with 1 and with ``--workers``
-  rendering processes.
+* ``render``: frames/s of :meth:`Renderer.render` alone over all the worlds (one process;
+  wall clock and CPU time of this process, so a busy machine shows in the gap between the
+  two);
+* ``simulate``: frames/s of the whole :func:`vsvio.data.sim.simulate` of the first world
+  into a temporary folder (drive, world, IMU, rendering, PNG writing), with 1 and with
+  ``--workers`` rendering processes.
 
 Usage::
 
     .venv/bin/python bench/bench_simulator.py [--frames 200] [--paper-frames 40] [--workers 2]
+        [--worlds 4] [--diversity]
 """
 
 from __future__ import annotations
@@ -25,34 +28,52 @@ from rich.console import Console
 from rich.table import Table
 
 from vsvio.data.sim import simulate
+from vsvio.data.sim.diversity import draw_style
 from vsvio.data.sim.drives import FRAME_RATE, random_drive
 from vsvio.data.sim.extrinsics import intrinsics
-from vsvio.data.sim.pipeline import _route
+from vsvio.data.sim.pipeline import STYLE_STREAM, _route
 from vsvio.data.sim.render import Renderer
+from vsvio.data.sim.style import Style
 from vsvio.data.sim.world import build_world
 
 RESOLUTIONS = {"256x512": (256, 512), "64x208": (64, 208)}
 
 
-def bench_render(resolution: tuple[int, int], frames: int, seed: int = 0) -> tuple[float, float]:
-    """Frames/s (wall, CPU) of rendering alone, noise on."""
-    rng = np.random.default_rng(seed)
-    trajectory, _, ground = random_drive(frames, rng)
-    world = build_world(_route(trajectory), ground, seed)
-    renderer = Renderer(world, intrinsics(resolution), resolution)
-    poses = trajectory.camera_poses(np.arange(frames) / FRAME_RATE)
-    renderer.render(poses[0])  # warm-up: road tiles near the start
-    wall, cpu = time.perf_counter(), time.process_time()
-    for pose in poses:
-        renderer.render(pose, noise_sigma=2.0, rng=rng)
-    return frames / (time.perf_counter() - wall), frames / (time.process_time() - cpu)
+def bench_render(
+    resolution: tuple[int, int], frames: int, worlds: int, diversity: bool
+) -> tuple[float, float]:
+    """Frames/s (wall, CPU) of rendering alone, noise on, over ``worlds`` worlds."""
+    wall = cpu = 0.0
+    for seed in range(worlds):
+        rng = np.random.default_rng(seed)
+        style = draw_style(np.random.default_rng([seed, 0, STYLE_STREAM])) if diversity else Style()
+        trajectory, _, ground = random_drive(frames, rng, motion=style.motion)
+        world = build_world(_route(trajectory), ground, seed, style)
+        renderer = Renderer(world, intrinsics(resolution), resolution)
+        poses = trajectory.camera_poses(np.arange(frames) / FRAME_RATE)
+        renderer.render(poses[0])  # warm-up: road tiles near the start
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        for pose in poses:
+            renderer.render(pose, noise_sigma=2.0, rng=rng)
+        wall += time.perf_counter() - wall0
+        cpu += time.process_time() - cpu0
+    return worlds * frames / wall, worlds * frames / cpu
 
 
-def bench_simulate(resolution: tuple[int, int], frames: int, workers: int) -> float:
+def bench_simulate(
+    resolution: tuple[int, int], frames: int, workers: int, diversity: bool
+) -> float:
     """Frames/s of a whole ``simulate`` run (writing PNGs included)."""
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        simulate(Path(tmp), frames=frames, resolution=resolution, seed=0, workers=workers)
+        simulate(
+            Path(tmp),
+            frames=frames,
+            resolution=resolution,
+            seed=0,
+            workers=workers,
+            diversity=diversity,
+        )
         return frames / (time.perf_counter() - start)
 
 
@@ -61,17 +82,22 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200, help="frames at 64x208")
     parser.add_argument("--paper-frames", type=int, default=40, help="frames at 256x512")
     parser.add_argument("--workers", type=int, default=2, help="processes for the parallel run")
+    parser.add_argument("--worlds", type=int, default=4, help="worlds (styles) to render")
+    parser.add_argument(
+        "--diversity", action="store_true", help="drawn styles (simulate --diversity)"
+    )
     args = parser.parse_args()
 
-    table = Table(title="vsvio simulator, frames/s")
+    kind = "drawn styles" if args.diversity else "nominal style"
+    table = Table(title=f"vsvio simulator, frames/s ({args.worlds} worlds, {kind})")
     for column in ("resolution", "frames", "render (wall)", "render (CPU)", "simulate, 1 proc"):
         table.add_column(column, justify="right")
     table.add_column(f"simulate, {args.workers} procs", justify="right")
     for name, resolution in RESOLUTIONS.items():
         frames = args.paper_frames if resolution[0] > 64 else args.frames
-        wall, cpu = bench_render(resolution, frames)
-        single = bench_simulate(resolution, frames, workers=1)
-        parallel = bench_simulate(resolution, frames, workers=args.workers)
+        wall, cpu = bench_render(resolution, frames, args.worlds, args.diversity)
+        single = bench_simulate(resolution, frames, 1, args.diversity)
+        parallel = bench_simulate(resolution, frames, args.workers, args.diversity)
         table.add_row(
             name, str(frames), f"{wall:.1f}", f"{cpu:.1f}", f"{single:.1f}", f"{parallel:.1f}"
         )

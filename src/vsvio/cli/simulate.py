@@ -69,7 +69,13 @@ def simulate(
         help="Also write flow_2: exact optical flow t→t+1 (KITTI flow PNG, N-1 per sequence).",
     ),
     noise: bool = typer.Option(
-        True, "--noise/--no-noise", help="IMU noise, sensor noise and exposure drift."
+        True, "--noise/--no-noise", help="IMU noise, sensor noise, exposure drift and vignetting."
+    ),
+    diversity: bool = typer.Option(
+        False,
+        "--diversity/--no-diversity",
+        help="Each sequence draws its own world layout, materials, sky, light, camera and "
+        "motion (recorded in sim.yaml); without it every sequence has the one nominal look.",
     ),
     force: bool = typer.Option(False, "--force", help="Overwrite existing sequences."),
     workers: int | None = typer.Option(
@@ -94,6 +100,7 @@ def simulate(
         noise=noise,
         depth=depth,
         flow=flow,
+        diversity=diversity,
         force=force,
         trajectory=trajectory,
         imu=imu,

@@ -22,5 +22,6 @@ def exact_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
         noise=False,
         depth=True,
         flow=True,
+        diversity=True,  # geometry and flow must hold whatever the style
     )
     return root

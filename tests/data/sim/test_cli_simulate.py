@@ -21,8 +21,11 @@ def test_count_writes_sequences_and_refuses_to_overwrite(tmp_path, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "already exists" in err and "--force" in err
-    assert main([*args, "--force", "--no-noise"]) == 0
-    assert yaml.safe_load((root / "sim.yaml").read_text())["noise"] is False
+    assert main([*args, "--force", "--no-noise", "--diversity"]) == 0
+    config = yaml.safe_load((root / "sim.yaml").read_text())
+    assert config["noise"] is False and config["diversity"] is True
+    assert config["sequences"]["01"]["style"]["camera"]["vignetting"] == 0.0  # noise off
+    assert config["sequences"]["01"]["style"]["light"]["sun_elevation_deg"] is not None
 
 
 def test_sequence_id_depth_and_real_trajectory(tmp_path, shared_data, capsys):

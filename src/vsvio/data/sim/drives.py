@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation, RotationSpline
 
 from vsvio.data.sim.extrinsics import IMU_HEIGHT, T_CAM_IMU, T_IMU_CAM
 from vsvio.data.sim.ground import GridGround, Ground, WaveGround
+from vsvio.data.sim.style import Motion
 from vsvio.errors import SimulationError
 from vsvio.geometry import invert, make_pose
 
@@ -32,7 +33,7 @@ logger = logging.getLogger(__name__)
 
 FRAME_RATE = 10.0  # Hz, KITTI
 IMU_RATE = 100.0  # Hz, KITTI OXTS
-MAX_SPEED = 15.0  # m/s
+MAX_SPEED = 15.0  # m/s, the nominal top speed (a drawn Motion may go up to 20 m/s)
 MAX_YAW_RATE = 0.7  # rad/s
 BODY_ROLL = 0.008  # rad per m/s² of lateral acceleration (suspension)
 BODY_PITCH = 0.004  # rad per m/s² of longitudinal acceleration (nose dives when braking)
@@ -119,15 +120,19 @@ def _smoothstep(s: np.ndarray, order: int = 0) -> np.ndarray:
     raise ValueError(f"order {order} not in 0..2")
 
 
-def plan_drive(duration: float, rng: np.random.Generator) -> DrivePlan:
+def plan_drive(
+    duration: float, rng: np.random.Generator, motion: Motion | None = None
+) -> DrivePlan:
     """Random manoeuvres covering at least ``duration`` seconds.
 
-    Manoeuvres: cruise (2–8 s, straight or a gentle curve of radius 80–400 m), change speed
-    (3–15 m/s, 0.8–2.5 m/s² accelerating, 1–3 m/s² braking), stop (1–5 s standing), and a 90°
-    turn (slow to 3.5–6 m/s, radius 8–15 m, yaw rate ≤ 0.7 rad/s).
+    Manoeuvres (nominal :class:`~vsvio.data.sim.style.Motion` ranges): cruise (2–8 s,
+    straight or a gentle curve of radius 80–400 m), change speed (3–15 m/s, 0.8–2.5 m/s²
+    accelerating, 1–3 m/s² braking), stop (1–5 s standing), and a 90° turn (slow to 3.5–6 m/s,
+    radius 8–15 m, yaw rate ≤ 0.7 rad/s). ``motion`` gives other ranges and probabilities.
     """
+    m = motion or Motion()
     knots: list[tuple[float, float, float]] = []
-    v = 0.0 if rng.random() < 0.3 else float(rng.uniform(4.0, 12.0))
+    v = 0.0 if rng.random() < m.start_standing else float(rng.uniform(*m.start_speed))
     t = 0.0
     knots.append((t, v, 0.0))
 
@@ -138,19 +143,19 @@ def plan_drive(duration: float, rng: np.random.Generator) -> DrivePlan:
         knots.append((t, v, float(w_end)))
 
     def change_speed(target: float) -> None:
-        accel = rng.uniform(0.8, 2.5) if target > v else rng.uniform(1.0, 3.0)
+        accel = rng.uniform(*m.accel) if target > v else rng.uniform(*m.brake)
         # The smoothstep's peak slope is 1.875·Δv/T.
         seg(1.875 * abs(target - v) / accel, target, 0.0)
 
     while t < duration + 1.0:
         if v < 0.5:  # standing: the only way on is to accelerate
-            change_speed(float(rng.uniform(5.0, 12.0)))
+            change_speed(float(rng.uniform(*m.restart_speed)))
             continue
-        choice = rng.choice(["cruise", "speed", "stop", "turn"], p=[0.4, 0.3, 0.1, 0.2])
+        choice = rng.choice(["cruise", "speed", "stop", "turn"], p=list(m.manoeuvres))
         if choice == "cruise":
-            hold = rng.uniform(2.0, 8.0)
-            if rng.random() < 0.5:
-                curvature = rng.choice([-1.0, 1.0]) / rng.uniform(80.0, 400.0)
+            hold = rng.uniform(*m.cruise_s)
+            if rng.random() < m.curve_share:
+                curvature = rng.choice([-1.0, 1.0]) / rng.uniform(*m.curve_radius)
                 w = float(np.clip(v * curvature, -0.25, 0.25))
                 ramp = rng.uniform(1.5, 3.0)
                 seg(ramp, v, w)
@@ -159,19 +164,23 @@ def plan_drive(duration: float, rng: np.random.Generator) -> DrivePlan:
             else:
                 seg(hold, v, 0.0)
         elif choice == "speed":
-            change_speed(float(rng.uniform(3.0, MAX_SPEED)))
+            change_speed(float(rng.uniform(*m.speed_range)))
         elif choice == "stop":
             change_speed(0.0)
-            seg(rng.uniform(1.0, 5.0), 0.0, 0.0)
+            seg(rng.uniform(*m.stop_s), 0.0, 0.0)
         else:
-            if not 3.5 <= v <= 6.0:
-                change_speed(float(rng.uniform(3.5, 6.0)))
-            radius = rng.uniform(8.0, 15.0)
+            low, high = m.turn_speed
+            if not low <= v <= high:
+                change_speed(float(rng.uniform(low, high)))
+            radius = rng.uniform(*m.turn_radius)
+            # A fixed angle (nominal: 90°) draws nothing, so the nominal stream is unchanged.
+            low, high = m.turn_angle_deg
+            angle = np.radians(low if low == high else rng.uniform(low, high))
             w_max = min(v / radius, MAX_YAW_RATE)
             ramp = rng.uniform(1.0, 2.0)
             # The heading change is w_max·(ramp + hold): each smoothstep ramp adds w_max·ramp/2.
-            ramp = min(ramp, 0.5 * np.pi / w_max)
-            hold = 0.5 * np.pi / w_max - ramp
+            ramp = min(ramp, angle / w_max)
+            hold = angle / w_max - ramp
             sign = rng.choice([-1.0, 1.0])
             seg(ramp, v, sign * w_max)
             if hold > 1e-3:
@@ -183,14 +192,19 @@ def plan_drive(duration: float, rng: np.random.Generator) -> DrivePlan:
 
 
 def random_drive(
-    frames: int, seed: int | np.random.Generator, ground: Ground | None = None
+    frames: int,
+    seed: int | np.random.Generator,
+    ground: Ground | None = None,
+    motion: Motion | None = None,
 ) -> tuple[Trajectory, DrivePlan, Ground]:
     """A seeded car-like drive long enough for ``frames`` frames at 10 Hz.
 
     Args:
         frames: number of camera frames (≥ 2).
         seed: an integer seed or a numpy Generator.
-        ground: the surface to drive on; a random :class:`WaveGround` when ``None``.
+        ground: the surface to drive on; a random :class:`WaveGround` (grades up to the
+            motion's ``max_grade``) when ``None``.
+        motion: speed profile, manoeuvre mix and turn ranges; nominal when ``None``.
 
     Returns:
         ``(trajectory, plan, ground)``.
@@ -198,9 +212,10 @@ def random_drive(
     if frames < 2:
         raise SimulationError(f"a drive needs at least 2 frames, got {frames}")
     rng = np.random.default_rng(seed)
-    ground = WaveGround.random(rng) if ground is None else ground
+    motion = motion or Motion()
+    ground = WaveGround.random(rng, motion.max_grade) if ground is None else ground
     duration = (frames - 1) / FRAME_RATE
-    plan = plan_drive(duration, rng)
+    plan = plan_drive(duration, rng, motion)
     heading0 = float(rng.uniform(-np.pi, np.pi))
 
     # Integrate heading and position finely (1 kHz), then keep 100 Hz knots for the splines.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import multiprocessing
 import os
@@ -14,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vsvio.data.sim.diversity import draw_style
 from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
 from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
 from vsvio.data.sim.flow import OCCLUSION_TOLERANCE, flow_from_depth
 from vsvio.data.sim.imu import ImuNoise, add_noise, imu_times, synthesize_imu
 from vsvio.data.sim.render import Renderer, RenderOptions
+from vsvio.data.sim.style import Camera, Style
 from vsvio.data.sim.world import World, build_world
 from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
 from vsvio.errors import SimulationError, TrajectoryFormatError
@@ -27,13 +30,11 @@ from vsvio.trajectory_io import read_kitti
 
 logger = logging.getLogger(__name__)
 
-SENSOR_NOISE = 2.0  # 8-bit digital numbers, Gaussian
-EXPOSURE_SPREAD = 0.12  # standard deviation of log exposure
-EXPOSURE_CORRELATION = 0.95  # per frame: exposure drifts over a few seconds
+STYLE_STREAM = 1  # sequence i draws its style from the seed sequence (seed, i, STYLE_STREAM)
 MAX_WORKERS = 4  # rendering processes at most
 PARALLEL_MIN_PIXELS = 4_000_000  # e.g. 300 frames of 64×208: below, one process is quicker
 CHUNK_FRAMES = 25  # frames per rendering task
-CONFIG_VERSION = 1
+CONFIG_VERSION = 2  # 2: per-sequence styles (diversity)
 
 
 def simulate(
@@ -51,6 +52,7 @@ def simulate(
     imu_noise: ImuNoise | None = None,
     workers: int | None = 1,
     flow: bool = False,
+    diversity: bool = False,
 ) -> list[Path]:
     """Simulate sequences and write them under ``root`` in the KITTI odometry layout.
 
@@ -61,8 +63,9 @@ def simulate(
             or all of them when ``None``.
         resolution: ``(H, W)`` pixels.
         seed: the master seed; the same arguments give byte-identical files.
-        noise: IMU noise (white + bias walk), sensor noise and exposure drift; ``False``
-            gives exact images and IMU.
+        noise: IMU noise (white + bias walk), sensor noise, exposure drift and vignetting;
+            ``False`` gives an exact IMU and images whose brightness constancy is exact (the
+            camera's blur, white balance, exposure and response still apply).
         depth: also write ``depth_2`` (KITTI uint16 depth PNGs).
         force: overwrite existing sequences of these names.
         trajectory: a KITTI camera pose file to drive along instead of a random drive.
@@ -77,6 +80,11 @@ def simulate(
         flow: also write ``flow_2``: the exact forward optical flow from frame t to t+1
             (KITTI flow PNGs, N-1 per sequence, named by t), computed from the rendered
             depth and the poses (see :func:`vsvio.data.sim.flow.flow_from_depth`).
+        diversity: each sequence draws its own layout densities, materials, sky, light,
+            camera and motion (:func:`vsvio.data.sim.diversity.draw_style`), recorded in
+            ``sim.yaml``; ``False`` gives every sequence the nominal
+            :class:`~vsvio.data.sim.style.Style` (the simulator's fixed look, which the
+            shipped models and the reference drives were made with).
 
     Returns:
         The sequence folders written, in the order of ``names``.
@@ -110,21 +118,26 @@ def simulate(
     with _progress_bar(progress) as bar:
         for index, name in enumerate(names):
             rng = np.random.default_rng([int(seed), index])
+            style = Style()
+            if diversity:
+                style = draw_style(np.random.default_rng([int(seed), index, STYLE_STREAM]))
+            if not noise:
+                style = dataclasses.replace(style, camera=style.camera.noiseless())
             if given_poses is None:
-                traj, _, ground = random_drive(n_frames, rng)
+                traj, _, ground = random_drive(n_frames, rng, motion=style.motion)
                 world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
                 poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
             else:
                 traj, to_world, ground = trajectory_from_camera_poses(given_poses)
                 world_poses = to_world @ given_poses
                 poses = given_poses
-            world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)))
+            world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)), style=style)
             imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
             job = _RenderJob(world, camera_matrix, (height, width), options, depth or flow)
             images, depths = _render(
                 job,
                 world_poses,
-                _frame_settings(n_frames, noise, rng),
+                _frame_settings(n_frames, noise, rng, style.camera),
                 _worker_count(workers, n_frames * height * width),
                 bar,
                 f"sequence {name}",
@@ -145,7 +158,9 @@ def simulate(
                     flow=flows,
                 )
             )
-            records[name] = _record(name, index, n_frames, world, ground, poses, trajectory, imu)
+            records[name] = _record(
+                name, index, n_frames, world, ground, poses, trajectory, imu, style
+            )
     _write_sim_yaml(
         root,
         records,
@@ -156,11 +171,10 @@ def simulate(
             "noise": bool(noise),
             "depth": bool(depth),
             "flow": bool(flow),
+            "diversity": bool(diversity),
             "trajectory": None if trajectory is None else str(trajectory),
             "imu": None if imu is None else str(imu),
             "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
-            "sensor_noise_dn": SENSOR_NOISE if noise else 0.0,
-            "exposure_spread": EXPOSURE_SPREAD if noise else 0.0,
             "render": {
                 "max_depth_m": options.max_depth,
                 "cull_radius_m": options.cull_radius,
@@ -272,8 +286,10 @@ class _RenderJob:
     with_depth: bool
 
 
-def _frame_settings(frames: int, noise: bool, rng: np.random.Generator) -> list[tuple]:
-    """Per frame: ``(exposure, sensor noise DN, noise seed)``, drawn up front.
+def _frame_settings(
+    frames: int, noise: bool, rng: np.random.Generator, camera: Camera
+) -> list[tuple]:
+    """Per frame: ``(exposure, read noise DN, noise seed)``, drawn up front.
 
     Each frame's sensor noise has its own seed, so the images do not depend on how frames
     are split between rendering processes.
@@ -281,14 +297,14 @@ def _frame_settings(frames: int, noise: bool, rng: np.random.Generator) -> list[
     settings = []
     log_exposure = 0.0
     seeds = rng.integers(2**63, size=frames)
+    rho, spread = camera.exposure_correlation, camera.exposure_spread
     for k in range(frames):
         if noise:
             # AR(1) in log exposure: an auto-exposure that drifts but never jumps.
-            innovation = np.sqrt(1 - EXPOSURE_CORRELATION**2) * rng.standard_normal()
-            log_exposure = EXPOSURE_CORRELATION * log_exposure + EXPOSURE_SPREAD * innovation
-        settings.append(
-            (float(np.exp(log_exposure)), SENSOR_NOISE if noise else 0.0, int(seeds[k]))
-        )
+            innovation = np.sqrt(1 - rho**2) * rng.standard_normal()
+            log_exposure = rho * log_exposure + spread * innovation
+        exposure = float(np.exp(log_exposure)) * camera.exposure
+        settings.append((exposure, camera.read_noise_dn if noise else 0.0, int(seeds[k])))
     return settings
 
 
@@ -414,7 +430,11 @@ def _record(
     poses: np.ndarray,
     trajectory: str | os.PathLike | None,
     imu: str | os.PathLike | None,
+    style: Style,
 ) -> dict:
+    drawn = style.describe()
+    if trajectory is not None:
+        drawn["motion"] = None  # the drive comes from the pose file
     return {
         "index": index,
         "frames": frames,
@@ -424,6 +444,7 @@ def _record(
         "ground": ground.describe(),
         "source": "trajectory" if trajectory is not None else "random drive",
         "imu_source": "file" if imu is not None else "synthesised",
+        "style": drawn,
     }
 
 
@@ -432,6 +453,15 @@ class _PlainDumper(yaml.SafeDumper):
 
     def ignore_aliases(self, data: object) -> bool:
         return True
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    # A list of numbers (a colour, a range, a matrix row) on one line; the rest in blocks.
+    flat = all(not isinstance(v, (list, tuple, dict)) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flat)
+
+
+_PlainDumper.add_representer(list, _represent_list)
 
 
 def _write_sim_yaml(root: Path, records: dict[str, dict], params: dict) -> None:

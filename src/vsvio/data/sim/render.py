@@ -5,7 +5,9 @@ are cast against the ground height field by Newton iterations, then against the 
 the camera. Objects are culled with a k-d tree and projected to a pixel rectangle; all
 (pixel, object) pairs of a frame are tested in a few vectorised passes, from near to far,
 and a pair already hidden behind what is drawn there skips the full test.
-:mod:`vsvio.data.sim.shade` colours the result.
+:mod:`vsvio.data.sim.shade` colours the result, and the world's camera style
+(:class:`~vsvio.data.sim.style.Camera`) turns the light into 8-bit pixels: blur, vignetting,
+white balance, exposure, response curve and sensor noise.
 """
 
 from __future__ import annotations
@@ -13,12 +15,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from vsvio.data.sim.shade import GROUND, SKY, Shader
 from vsvio.data.sim.world import World
 
 NEAR = 0.1  # m, nearest z-depth drawn
+MIN_BLUR = 0.2  # px: a narrower Gaussian blur would not change an 8-bit image
 DEPTH_BANDS = (0.0, 8.0, 20.0, 45.0, np.inf)  # m, object passes from near to far
 
 
@@ -66,6 +70,12 @@ class Renderer:
         self.box_tree = cKDTree(world.box_middle) if len(world.box_kind) else None
         self.sphere_tree = cKDTree(world.sphere_centre) if len(world.sphere_radius) else None
         self._box_radius = world.box_radius
+        self.camera = world.style.camera
+        self._blur = self.camera.blur_mrad * 1e-3 * focal  # px
+        self._vignette = None
+        if self.camera.vignetting > 0:
+            r2 = (u - self.k[0, 2]) ** 2 + (v - self.k[1, 2]) ** 2
+            self._vignette = (1.0 - self.camera.vignetting * r2 / r2.max())[..., None]
 
     def render(
         self,
@@ -78,8 +88,9 @@ class Renderer:
 
         Args:
             camera_pose: ``(4, 4)`` ``T_world_cam`` (camera x right, y down, z forward).
-            exposure: brightness gain (1 = nominal).
-            noise_sigma: Gaussian sensor noise, in 8-bit digital numbers.
+            exposure: brightness gain of this frame (1 = nominal).
+            noise_sigma: Gaussian read noise, in 8-bit digital numbers; the camera's shot
+                noise is added only when this is positive.
             rng: generator for the sensor noise (needed when ``noise_sigma > 0``).
 
         Returns:
@@ -96,16 +107,33 @@ class Renderer:
         self._cast_ground(origin, rays, depth, label)
         self._cast_objects(rot, origin, rays, depth, label, face)
         colour = self.shader.shade(origin, rays, depth, label, face)
+        colour = self._optics(colour)
 
         colour *= exposure
+        if self.camera.gamma != 1.0:
+            colour = np.maximum(colour, 0.0) ** (1.0 / self.camera.gamma)
         image = colour * 255.0
         if noise_sigma > 0:
             if rng is None:
                 raise ValueError("noise_sigma > 0 needs an rng")
-            image += noise_sigma * rng.standard_normal(image.shape)
+            sigma = noise_sigma
+            if self.camera.shot_noise > 0:
+                sigma = np.sqrt(noise_sigma**2 + self.camera.shot_noise * np.maximum(image, 0.0))
+            image += sigma * rng.standard_normal(image.shape)
         rgb = np.clip(np.rint(image), 0, 255).astype(np.uint8)
         out_depth = np.where(label == SKY, 0.0, depth).astype(np.float32)
         return rgb, out_depth
+
+    def _optics(self, colour: np.ndarray) -> np.ndarray:
+        """Lens blur, vignetting and white balance of ``(H, W, 3)`` linear colour."""
+        camera = self.camera
+        if self._blur >= MIN_BLUR:
+            colour = ndimage.gaussian_filter(colour, (self._blur, self._blur, 0), mode="nearest")
+        if self._vignette is not None:
+            colour = colour * self._vignette
+        if camera.white_balance != (1.0, 1.0, 1.0):
+            colour = colour * np.array(camera.white_balance)
+        return colour
 
     # -- geometry ---------------------------------------------------------------------------
 

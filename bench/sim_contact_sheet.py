@@ -1,0 +1,82 @@
+"""A contact sheet of simulated worlds: one row per world, a few frames along its drive.
+
+Each world is sequence 0 of ``vsvio simulate --seed S`` for S = ``--seed`` … ``--seed`` +
+``--worlds`` − 1 (the same drive, style and world), so that a sheet shows at a glance how
+varied the drawn styles are and whether every frame keeps texture for optical flow. Per
+frame it prints the grey level's mean, standard deviation and mean horizontal gradient.
+
+Usage::
+
+    .venv/bin/python bench/sim_contact_sheet.py OUT.png [--resolution 64x208] [--worlds 8]
+        [--seed 0] [--frames 10,50] [--no-diversity]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from PIL import Image
+
+from vsvio.cli.simulate import parse_resolution
+from vsvio.data.sim.diversity import draw_style
+from vsvio.data.sim.drives import FRAME_RATE, random_drive
+from vsvio.data.sim.extrinsics import intrinsics
+from vsvio.data.sim.pipeline import STYLE_STREAM, _route
+from vsvio.data.sim.render import Renderer
+from vsvio.data.sim.style import Style
+from vsvio.data.sim.world import build_world
+
+
+def world_frames(
+    seed: int, resolution: tuple[int, int], frames: list[int], diversity: bool
+) -> list[np.ndarray]:
+    """Frames ``frames`` of sequence 0 of seed ``seed``, rendered with sensor noise."""
+    style = draw_style(np.random.default_rng([seed, 0, STYLE_STREAM])) if diversity else Style()
+    rng = np.random.default_rng([seed, 0])
+    count = max(frames) + 1
+    trajectory, _, ground = random_drive(count, rng, motion=style.motion)
+    world = build_world(_route(trajectory), ground, int(rng.integers(2**31)), style)
+    renderer = Renderer(world, intrinsics(resolution), resolution)
+    poses = trajectory.camera_poses(np.arange(count) / FRAME_RATE)
+    noise = np.random.default_rng(seed)
+    return [
+        renderer.render(
+            poses[k],
+            exposure=style.camera.exposure,
+            noise_sigma=style.camera.read_noise_dn,
+            rng=noise,
+        )[0]
+        for k in frames
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", help="PNG to write")
+    parser.add_argument("--resolution", default="64x208", help="HEIGHTxWIDTH")
+    parser.add_argument("--worlds", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--frames", default="10,50", help="frame indices along each drive")
+    parser.add_argument("--no-diversity", dest="diversity", action="store_false")
+    args = parser.parse_args()
+    resolution = parse_resolution(args.resolution)
+    frames = [int(k) for k in args.frames.split(",")]
+    rows = []
+    for seed in range(args.seed, args.seed + args.worlds):
+        images = world_frames(seed, resolution, frames, args.diversity)
+        for k, image in zip(frames, images, strict=True):
+            grey = image.astype(np.float64).mean(axis=2)
+            gradient = np.abs(np.diff(grey, axis=1)).mean()
+            print(
+                f"seed {seed} frame {k}: mean {grey.mean():.0f}, std {grey.std():.1f}, "
+                f"gradient {gradient:.2f} DN/px"
+            )
+        row = np.concatenate([np.pad(im, ((0, 0), (0, 2), (0, 0))) for im in images], axis=1)
+        rows.append(np.pad(row, ((0, 2), (0, 0), (0, 0))))
+    Image.fromarray(np.concatenate(rows, axis=0)).save(args.out)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
