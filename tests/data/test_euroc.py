@@ -9,8 +9,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from helpers.euroc import write_euroc
-from vsvio.data.euroc import EuRoC, frame_grid_ns
+from vsvio.data.euroc import EuRoC
 from vsvio.data.kitti import KITTIOdometry
+from vsvio.data.streams import frame_grid_ns
 from vsvio.errors import DataError
 from vsvio.geometry import make_pose
 

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.euroc import GT_FOLDER, frame_grid_ns
+from vsvio.data.euroc import GT_FOLDER
 from vsvio.data.sequence import Sequence
+from vsvio.data.streams import frame_grid_ns
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)

@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "metrics",
     "simulate",
     "data",
+    "bag",
     "model",
     "train",
     "pretrain",

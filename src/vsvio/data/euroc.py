@@ -30,12 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME, Sequence, SequenceSet
+from vsvio.data.extrinsics import Rig
+from vsvio.data.sequence import Sequence, SequenceSet
+from vsvio.data.streams import NS, GroundTruth, SensorStreams, align
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
 
-NS = 1e-9  # seconds per nanosecond
 GT_FOLDER = "state_groundtruth_estimate0"
 
 
@@ -130,28 +131,76 @@ def _read_frames(cam_dir: Path) -> tuple[np.ndarray, list[Path]]:
     return stamps, paths
 
 
-def frame_grid_ns(frame_ns: np.ndarray) -> np.ndarray:
-    """IMU sample times on the frame grid: 10 per gap, sample 10k at frame k. ``(10(N-1)+1,)``."""
-    start = frame_ns[:-1, None]
-    gap = (frame_ns[1:] - frame_ns[:-1])[:, None]
-    inner = start + (gap * np.arange(IMU_PER_FRAME)[None, :]) // IMU_PER_FRAME
-    return np.concatenate([inner.reshape(-1), frame_ns[-1:]])
+def read_asl_streams(seq_dir: Path, gt_folder: str = GT_FOLDER) -> tuple[SensorStreams, list[Path]]:
+    """The streams of one ASL-format sequence (the folder holding ``mav0``).
+
+    EuRoC and TUM-VI agree on ``cam0/data.csv``, ``imu0/data.csv`` and the first eight
+    columns of their ground truth (``ns, p xyz, q wxyz``); they differ in the ground truth's
+    folder (``gt_folder``) and in where the extrinsics live.
+
+    Returns:
+        ``(streams, image paths of every cam0 frame)``; ``streams.gt`` is ``None`` when
+        ``mav0/GT_FOLDER/data.csv`` is absent.
+    """
+    mav = Path(seq_dir) / "mav0"
+    frame_ns, image_paths = _read_frames(mav / "cam0")
+    imu_csv = mav / "imu0" / "data.csv"
+    if not imu_csv.exists():
+        raise DataError(f"{imu_csv}: IMU file is missing")
+    imu_ns, imu_wa = _read_csv_numbers(imu_csv, 7)
+    gt = None
+    gt_csv = mav / gt_folder / "data.csv"
+    if gt_csv.exists():
+        gt_ns, values = _read_csv_numbers(gt_csv, 8)
+        # ASL stores q as w, x, y, z; scipy and ROS want x, y, z, w
+        gt = GroundTruth(gt_ns, values[:, :3], values[:, [4, 5, 6, 3]], source=str(gt_csv))
+    # vsvio's channel order is accelerometer first, then gyro; ASL stores the gyro first
+    imu = imu_wa[:, [3, 4, 5, 0, 1, 2]]
+    return SensorStreams(frame_ns, imu_ns, imu, gt, source=str(seq_dir)), image_paths
 
 
-def _interp_poses(
-    gt_ns: np.ndarray, positions: np.ndarray, quat_wxyz: np.ndarray, ref_ns: int, at_ns: np.ndarray
-) -> np.ndarray:
-    """Body poses ``(K, 4, 4)`` at ``at_ns``: linear position, slerp rotation."""
-    from scipy.spatial.transform import Rotation, Slerp
+def euroc_rig(seq_dir: Path) -> Rig:
+    """Extrinsics and intrinsics from the EuRoC ``sensor.yaml`` files (identity when absent).
 
-    from vsvio.geometry import make_pose
+    The ground truth (``state_groundtruth_estimate0``) tracks the frame its own ``T_BS``
+    names, the camera is at ``T_BS(cam0)`` and the IMU at ``T_BS(imu0)``, all in the body
+    frame.
+    """
+    mav = Path(seq_dir) / "mav0"
+    t_bs_cam = sensor_extrinsic(mav / "cam0" / "sensor.yaml")
+    t_bs_imu = sensor_extrinsic(mav / "imu0" / "sensor.yaml")
+    t_bs_gt = sensor_extrinsic(mav / GT_FOLDER / "sensor.yaml")
+    camera_matrix = None
+    cam_yaml = mav / "cam0" / "sensor.yaml"
+    if cam_yaml.exists():
+        intr = read_sensor_yaml(cam_yaml).get("intrinsics")
+        if intr is not None:
+            fu, fv, cu, cv = (float(v) for v in intr)
+            camera_matrix = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
+    return Rig(
+        t_cam_imu=np.linalg.inv(t_bs_cam) @ t_bs_imu,
+        t_gt_cam=np.linalg.inv(t_bs_gt) @ t_bs_cam,
+        camera_matrix=camera_matrix,
+    )
 
-    t_gt = (gt_ns - ref_ns) * NS
-    t_at = (at_ns - ref_ns) * NS
-    rot = Rotation.from_quat(quat_wxyz[:, [1, 2, 3, 0]])  # scipy wants x, y, z, w
-    rots = Slerp(t_gt, rot)(t_at).as_matrix()
-    pos = np.column_stack([np.interp(t_at, t_gt, positions[:, i]) for i in range(3)])
-    return make_pose(rots, pos)
+
+def asl_sequence(
+    name: str,
+    streams: SensorStreams,
+    image_paths: list[Path],
+    rig: Rig,
+    require_poses: bool = False,
+    extra_calib: dict[str, np.ndarray] | None = None,
+) -> Sequence:
+    """A :class:`Sequence` from ASL streams: :func:`~vsvio.data.streams.align`, then the rig."""
+    aligned = align(streams, require_poses)
+    poses = None if aligned.gt_poses is None else aligned.gt_poses @ rig.t_gt_cam
+    calib = {**(extra_calib or {})}
+    if rig.camera_matrix is not None:
+        calib["K"] = rig.camera_matrix
+    calib.update({k: v for k, v in rig.calib().items() if k != "P2"})
+    images = [image_paths[i] for i in aligned.index]
+    return Sequence(name, images, aligned.imu, aligned.frame_ns * NS, poses, calib)
 
 
 def load_euroc_sequence(seq_dir: Path, name: str, require_poses: bool = False) -> Sequence:
@@ -161,70 +210,15 @@ def load_euroc_sequence(seq_dir: Path, name: str, require_poses: bool = False) -
         DataError: naming the file for missing or inconsistent data.
     """
     mav = Path(seq_dir) / "mav0"
-    cam_dir, imu_dir, gt_dir = mav / "cam0", mav / "imu0", mav / GT_FOLDER
-    frame_ns, image_paths = _read_frames(cam_dir)
-    imu_csv = imu_dir / "data.csv"
-    if not imu_csv.exists():
-        raise DataError(f"{imu_csv}: IMU file is missing")
-    imu_ns, imu_wa = _read_csv_numbers(imu_csv, 7)
-
-    lo, hi = imu_ns[0], imu_ns[-1]
-    gt_csv = gt_dir / "data.csv"
-    gt = None
-    if gt_csv.exists():
-        gt_ns, gt_values = _read_csv_numbers(gt_csv, 8)
-        gt = (gt_ns, gt_values[:, :3], gt_values[:, 3:7])
-        lo, hi = max(lo, gt_ns[0]), min(hi, gt_ns[-1])
-    elif require_poses:
-        raise DataError(f"{gt_csv}: no ground truth")
-    inside = np.flatnonzero((frame_ns >= lo) & (frame_ns <= hi))
-    if inside.size < 2:
-        raise DataError(f"{seq_dir}: fewer than 2 camera frames lie inside the IMU/GT time span")
-    first, last = int(inside[0]), int(inside[-1])
-    if first > 0 or last < len(frame_ns) - 1:
-        logger.info(
-            "%s: using frames %d…%d of %d (inside the IMU/GT time span)",
-            seq_dir,
-            first,
-            last,
-            len(frame_ns),
-        )
-    frame_ns = frame_ns[first : last + 1]
-    image_paths = image_paths[first : last + 1]
-
-    ref = int(frame_ns[0])
-    grid = (frame_grid_ns(frame_ns) - ref) * NS
-    t_imu = (imu_ns - ref) * NS
-    gaps = np.diff(t_imu)
-    nominal = float(np.median(gaps))
-    if (gaps > 3 * nominal).any():
-        worst = int(np.argmax(gaps))
-        logger.warning(
-            "%s: %d IMU dropout(s) bridged linearly, longest %.3f s at t=%.3f s",
-            imu_csv,
-            int((gaps > 3 * nominal).sum()),
-            gaps[worst],
-            t_imu[worst],
-        )
-    # vsvio channel order is accelerometer first, then gyro; ASL stores the gyro first
-    imu_aw = imu_wa[:, [3, 4, 5, 0, 1, 2]]
-    imu = np.column_stack([np.interp(grid, t_imu, imu_aw[:, i]) for i in range(6)])
-
-    t_bs_cam = sensor_extrinsic(cam_dir / "sensor.yaml")
-    poses = None
-    if gt is not None:
-        t_bs_gt = sensor_extrinsic(gt_dir / "sensor.yaml")
-        body = _interp_poses(gt[0], gt[1], gt[2], ref, frame_ns) @ np.linalg.inv(t_bs_gt)
-        poses = body @ t_bs_cam
-    calib: dict[str, np.ndarray] = {"T_BS_cam0": t_bs_cam}
-    cam_yaml = cam_dir / "sensor.yaml"
-    if cam_yaml.exists():
-        intr = read_sensor_yaml(cam_yaml).get("intrinsics")
-        if intr is not None:
-            fu, fv, cu, cv = (float(v) for v in intr)
-            calib["K"] = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
-    calib["T_BS_imu0"] = sensor_extrinsic(imu_dir / "sensor.yaml")
-    return Sequence(name, image_paths, imu, frame_ns * NS, poses, calib)
+    streams, image_paths = read_asl_streams(seq_dir, GT_FOLDER)
+    if streams.gt is None and require_poses:
+        raise DataError(f"{mav / GT_FOLDER / 'data.csv'}: no ground truth")
+    rig = euroc_rig(seq_dir)
+    extra = {
+        "T_BS_cam0": sensor_extrinsic(mav / "cam0" / "sensor.yaml"),
+        "T_BS_imu0": sensor_extrinsic(mav / "imu0" / "sensor.yaml"),
+    }
+    return asl_sequence(name, streams, image_paths, rig, require_poses, extra)
 
 
 class EuRoC(SequenceSet):
@@ -237,6 +231,7 @@ class EuRoC(SequenceSet):
     """
 
     name = "euroc"
+    label = "EuRoC"
 
     def __init__(
         self,
@@ -252,11 +247,17 @@ class EuRoC(SequenceSet):
         else:
             found = {p.name: p for p in sorted(self.root.iterdir()) if (p / "mav0").is_dir()}
         if not found:
-            raise DataError(f"{self.root}: no EuRoC sequence (no mav0/ folder)")
+            raise DataError(f"{self.root}: no {self.label} sequence (no mav0/ folder)")
         names = list(found) if sequences is None else list(sequences)
         missing = [n for n in names if n not in found]
         if missing:
-            raise DataError(f"{self.root}: no EuRoC sequence {missing[0]!r} (have {list(found)})")
+            raise DataError(
+                f"{self.root}: no {self.label} sequence {missing[0]!r} (have {list(found)})"
+            )
         self.sequences: dict[str, Sequence] = {
-            n: load_euroc_sequence(found[n], n, require_poses) for n in names
+            n: self.load_sequence(found[n], n, require_poses) for n in names
         }
+
+    @staticmethod
+    def load_sequence(seq_dir: Path, name: str, require_poses: bool) -> Sequence:
+        return load_euroc_sequence(seq_dir, name, require_poses)

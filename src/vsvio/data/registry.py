@@ -1,7 +1,8 @@
 """The dataset registry: names on the command line and in configs map to loader classes.
 
 A custom rig joins by writing the KITTI layout (``sequences/NN/image_2``, ``poses/NN.txt``,
-``imus/NN.mat``) and using ``"kitti"``; a new on-disk format adds one entry here.
+``imus/NN.mat``) and using ``"kitti"`` (``vsvio import-bag`` writes it from a ROS bag); a
+new on-disk format adds one entry here.
 """
 
 from __future__ import annotations
@@ -12,13 +13,18 @@ from typing import Any
 
 from vsvio.data.euroc import EuRoC
 from vsvio.data.kitti import KITTIOdometry
+from vsvio.data.tumvi import TUMVI
 from vsvio.errors import DataError
 
-DATASETS: dict[str, type] = {"kitti": KITTIOdometry, "euroc": EuRoC}
+DATASETS: dict[str, type] = {"kitti": KITTIOdometry, "euroc": EuRoC, "tumvi": TUMVI}
 
 
 def build_dataset(
-    name: str, root: str | os.PathLike, sequences: list[str] | None = None, **kwargs: Any
+    name: str,
+    root: str | os.PathLike,
+    sequences: list[str] | None = None,
+    imu_frame: str = "imu",
+    **kwargs: Any,
 ) -> KITTIOdometry | EuRoC:
     """Instantiate dataset ``name`` at ``root``.
 
@@ -26,15 +32,24 @@ def build_dataset(
         name: a key of :data:`DATASETS`.
         root: dataset folder.
         sequences: names to load; all when ``None``.
+        imu_frame: ``"imu"`` keeps the IMU as stored; ``"vehicle"`` rotates it into KITTI's
+            x-forward, y-left, z-up convention through each sequence's ``T_cam_imu``
+            (:func:`vsvio.data.extrinsics.sequence_in_frame`).
         **kwargs: passed to the loader (e.g. ``require_poses=True``).
 
     Raises:
         DataError: for an unknown name (listing the choices) or bad data.
     """
+    from vsvio.data.extrinsics import ImuFrame, parse_imu_frame, sequence_in_frame
+
     try:
         cls = DATASETS[name]
     except KeyError:
         raise DataError(
             f"unknown dataset {name!r}; choose one of: {', '.join(sorted(DATASETS))}"
         ) from None
-    return cls(Path(root), sequences=sequences, **kwargs)
+    frame = parse_imu_frame(imu_frame)
+    dataset = cls(Path(root), sequences=sequences, **kwargs)
+    if frame is not ImuFrame.IMU:
+        dataset.sequences = {n: sequence_in_frame(s, frame) for n, s in dataset.sequences.items()}
+    return dataset

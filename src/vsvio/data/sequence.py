@@ -21,11 +21,21 @@ logger = logging.getLogger(__name__)
 IMU_PER_FRAME = 10  # IMU intervals per frame gap: sample 10k falls on frame k
 
 
+def grey16_to_uint8(array: np.ndarray) -> np.ndarray:
+    """16-bit grey (e.g. TUM-VI frames, ROS ``mono16``) → uint8 by keeping the high byte.
+
+    A fixed mapping, not a per-image stretch, so that brightness keeps its meaning from
+    frame to frame.
+    """
+    return (np.clip(np.asarray(array), 0, 65535).astype(np.uint16) >> 8).astype(np.uint8)
+
+
 def read_image(path: Path) -> np.ndarray:
     """Decode one image file completely.
 
     Args:
-        path: a PNG (or any format Pillow reads): RGB, RGBA or 8-bit grey.
+        path: a PNG (or any format Pillow reads): RGB, RGBA, 8-bit grey, or 16-bit grey
+            (scaled to 8 bits by :func:`grey16_to_uint8`).
 
     Returns:
         ``(H, W, 3)`` uint8; grey is repeated to three channels.
@@ -38,6 +48,8 @@ def read_image(path: Path) -> np.ndarray:
     try:
         with Image.open(path) as img:
             img.load()  # forces a full decode: a truncated PNG fails here, not later
+            if img.mode in ("I;16", "I;16B", "I;16L", "I"):
+                img = Image.fromarray(grey16_to_uint8(np.array(img)))
             if img.mode in ("L", "P", "RGBA", "LA"):
                 img = img.convert("RGB" if img.mode != "L" else "L")
             if img.mode not in ("RGB", "L"):
