@@ -55,6 +55,7 @@ class DataConfig:
 
     dataset: str = "kitti"
     root: str | None = None
+    imu_frame: str = "imu"  # "vehicle": rotate the IMU into KITTI's axes through T_cam_imu
     train_sequences: list[str] = field(default_factory=list)
     val_sequences: list[str] = field(default_factory=list)
     window: int = 11  # frames per training window (window - 1 relative poses)
@@ -427,3 +428,5 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
 
     if data.dataset not in DATASETS:
         raise bad("data.dataset", f"unknown dataset {data.dataset!r}; choose {sorted(DATASETS)}")
+    if data.imu_frame not in ("imu", "vehicle"):
+        raise bad("data.imu_frame", f"expected imu or vehicle, got {data.imu_frame!r}")

@@ -43,8 +43,10 @@ def main(argv: list[str] | None = None) -> int:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
     except VSVIOError as exc:
-        message = " ".join(str(exc).split())
-        err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+        from rich.markup import escape
+
+        message = " ".join(str(exc).split())  # one line, whatever the message holds
+        err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
         return 2
     return 0
 

@@ -16,8 +16,10 @@ app.add_typer(data_app, name="data")
 
 @data_app.command("check")
 def check(
-    root: Path = typer.Argument(..., help="Dataset folder (KITTI layout or EuRoC ASL)."),
-    dataset: str = typer.Option("kitti", "--dataset", "-d", help="Dataset kind: kitti | euroc."),
+    root: Path = typer.Argument(..., help="Dataset folder (KITTI layout, EuRoC or TUM-VI)."),
+    dataset: str = typer.Option(
+        "kitti", "--dataset", "-d", help="Dataset kind: kitti | euroc | tumvi."
+    ),
     sequences: str | None = typer.Option(
         None, "--sequences", "-s", help="Comma-separated sequence names (default: all)."
     ),

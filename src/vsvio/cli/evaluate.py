@@ -10,13 +10,16 @@ import typer
 from vsvio.cli._app import app, console, err_console, parse_list
 
 _SELECTION_HELP = "learned | learned:THRESH | full | imu-only | random:P | regular:N"
+_DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
+_IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
 
 @app.command()
 def run(
     checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
     data: Path = typer.Option(..., "--data", help="Dataset root."),
-    dataset: str = typer.Option("kitti", "--dataset", help="Dataset format: kitti or euroc."),
+    dataset: str = typer.Option("kitti", "--dataset", help=_DATASET_HELP),
+    imu_frame: str = typer.Option("imu", "--imu-frame", help=_IMU_FRAME_HELP),
     sequence: str = typer.Option(..., "--sequence", help="Sequence name, e.g. 05."),
     selection: str = typer.Option("learned", "--selection", help=_SELECTION_HELP),
     seed: int = typer.Option(0, "--seed", help="Seed of the selection's random source."),
@@ -37,7 +40,7 @@ def run(
     from vsvio.model.checkpoint import load_checkpoint
 
     normalize_methods({"run": (checkpoint, selection)})  # checks file and selection
-    data_set = load_dataset(dataset, data, [sequence])
+    data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
     if not seq.has_images:
         raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
@@ -59,7 +62,8 @@ def run(
 @app.command()
 def evaluate(
     data: Path = typer.Option(..., "--data", help="Dataset root."),
-    dataset: str = typer.Option("kitti", "--dataset", help="Dataset format: kitti or euroc."),
+    dataset: str = typer.Option("kitti", "--dataset", help=_DATASET_HELP),
+    imu_frame: str = typer.Option("imu", "--imu-frame", help=_IMU_FRAME_HELP),
     sequences: str = typer.Option(..., "--sequences", help="Comma-separated, e.g. 05,07,10."),
     method: list[str] = typer.Option(
         ...,
@@ -86,7 +90,7 @@ def evaluate(
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
-    data_set = load_dataset(dataset, data, names)
+    data_set = load_dataset(dataset, data, names, imu_frame=imu_frame)
     results = evaluate_methods(
         spec, data_set, names, seeds, out, device=device, progress=not as_json,
         matched=matched, plots=plots,

@@ -198,12 +198,10 @@ def read_rig_yaml(path: str | Path, image_topic: str | None = None) -> Rig:
         entry, where = content, str(path)
     if CALIB_KEY in entry:
         t_cam_imu = _matrix(entry[CALIB_KEY], f"{where}.{CALIB_KEY}")
+        t_imu_cam = np.linalg.inv(t_cam_imu)
     elif "T_BS" in entry:
-        t_cam_imu = np.linalg.inv(_matrix(entry["T_BS"], f"{where}.T_BS"))
+        t_imu_cam = _matrix(entry["T_BS"], f"{where}.T_BS")
+        t_cam_imu = np.linalg.inv(t_imu_cam)
     else:
         raise DataError(f"{where}: no {CALIB_KEY} (Kalibr) or T_BS (ASL sensor.yaml) entry")
-    return Rig(
-        t_cam_imu=t_cam_imu,
-        t_gt_cam=np.linalg.inv(t_cam_imu),
-        camera_matrix=_intrinsics(entry, where),
-    )
+    return Rig(t_cam_imu=t_cam_imu, t_gt_cam=t_imu_cam, camera_matrix=_intrinsics(entry, where))

@@ -22,12 +22,14 @@ from vsvio.progress import ProgressBar
 logger = logging.getLogger(__name__)
 
 
-def load_dataset(name: str, root: str | os.PathLike, sequences: list[str]):
+def load_dataset(
+    name: str, root: str | os.PathLike, sequences: list[str], imu_frame: str = "imu"
+):
     """:func:`vsvio.data.registry.build_dataset`, with problems as :class:`EvaluationError`."""
     from vsvio.data.registry import build_dataset
 
     try:
-        return build_dataset(name, Path(root), list(sequences))
+        return build_dataset(name, Path(root), list(sequences), imu_frame=imu_frame)
     except VSVIOError as exc:
         raise EvaluationError(f"cannot evaluate {name} data at {root}: {exc}") from exc
 

@@ -35,7 +35,10 @@ def build_loaders(
     if not data.train_sequences:
         raise ConfigError("data.train_sequences is empty; give --train-seqs 00,01")
     root = Path(data.root)
-    train = build_dataset(data.dataset, root, list(data.train_sequences), require_poses=True)
+    frame = str(data.imu_frame)
+    train = build_dataset(
+        data.dataset, root, list(data.train_sequences), imu_frame=frame, require_poses=True
+    )
     windows = WindowDataset(
         list(train.sequences.values()),
         image_size=tuple(cfg.model.image_size),
@@ -64,6 +67,8 @@ def build_loaders(
     )
     val = []
     if data.val_sequences:
-        val_set = build_dataset(data.dataset, root, list(data.val_sequences), require_poses=True)
+        val_set = build_dataset(
+            data.dataset, root, list(data.val_sequences), imu_frame=frame, require_poses=True
+        )
         val = list(val_set.sequences.values())
     return windows, sampler, loader, generator, val
