@@ -23,8 +23,8 @@ def _check_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
 
 
 def test_registry() -> None:
-    assert set(DATASETS) == {"kitti", "euroc"}
-    with pytest.raises(DataError, match="choose one of: euroc, kitti"):
+    assert set(DATASETS) == {"kitti", "euroc", "tumvi"}
+    with pytest.raises(DataError, match="choose one of: euroc, kitti, tumvi"):
         build_dataset("tum", Path("."))
 
 
