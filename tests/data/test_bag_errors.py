@@ -155,6 +155,17 @@ def test_bad_bags_are_one_line_and_exit_2(tmp_path: Path, capsys, case: str) -> 
     assert not (out / "sequences").exists()
 
 
+def test_frames_must_keep_one_size(tmp_path: Path, capsys) -> None:
+    rec = recording()
+    rec["images"][7] = np.zeros((8, 8), np.uint8)  # the driver switched resolution
+    path = write_bag(bag_path(tmp_path, "mcap"), "mcap", rec["frame_ns"], rec["images"],
+                     rec["imu_ns"], rec["imu"])  # fmt: skip
+    out = tmp_path / "kitti"
+    refused(capsys, import_argv(path, out), "frame 7 is 8×8 grey but frame 0 is 6×8 grey")
+    assert not (out / "sequences/00").exists() and not any(out.rglob("*.mat"))
+    assert not any(p.name.startswith(".") for p in (out / "sequences").iterdir())  # no leftovers
+
+
 def test_a_missing_bag_is_one_line(tmp_path: Path, capsys) -> None:
     refused(capsys, import_argv(tmp_path / "nope.bag", tmp_path / "out"), "does not exist")
 

@@ -13,10 +13,11 @@ What the model sees from EuRoC:
 * **Frames**: every cam0 frame (20 Hz) inside the IMU's (and, when present, the ground
   truth's) time span.
 * **IMU**: resampled linearly onto the frame grid, 10 intervals per frame gap (sample 10k at
-  image k), reordered to vsvio's ``ax ay az wx wy wz``. The axes stay those of the IMU
-  (body) frame of the ADIS16448 (on the real rig x points up, so gravity shows on ``ax``);
-  they are *not* rotated into KITTI's x-forward/z-up vehicle frame, so a model trained on
-  KITTI sees a different axis convention and needs fine-tuning on EuRoC.
+  image k), reordered to vsvio's ``ax ay az wx wy wz`` (:func:`vsvio.data.streams.align`,
+  shared with TUM-VI and ROS bags). The axes stay those of the IMU (body) frame of the
+  ADIS16448 (on the real rig x points up, so gravity shows on ``ax``);
+  ``build_dataset(..., imu_frame="vehicle")`` rotates them into KITTI's x-forward/z-up
+  convention through ``calib["T_cam_imu"] = inv(T_BS(cam0)) · T_BS(imu0)``.
 * **Ground truth**: the body pose interpolated to image times (linear position, slerp
   rotation) and turned into camera poses ``T_WB · T_BS(cam0)``, in the ground truth's world
   frame (not re-based to the first frame; the KITTI metric and ATE do not depend on it).

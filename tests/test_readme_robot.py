@@ -1,0 +1,42 @@
+"""The README's "Your own robot" walk-through runs as written: bag → KITTI layout → `vsvio run`."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from vsvio.cli import main
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def robot_commands() -> list[str]:
+    section = README.read_text().split("### Your own robot", 1)[1]
+    block = re.search(r"```bash\n(.*?)```", section, flags=re.S).group(1)
+    return [line.strip() for line in block.splitlines() if line.strip()]
+
+
+def test_the_walk_through_is_the_five_steps() -> None:
+    words = [shlex.split(line)[1] for line in robot_commands()]
+    assert words == ["simulate", "export-bag", "import-bag", "data", "run"]
+
+
+@pytest.mark.slow
+def test_your_own_robot_runs_as_written(tmp_path: Path, monkeypatch, capsys) -> None:
+    import torch
+
+    from vsvio.model import build_model, save_checkpoint
+
+    monkeypatch.chdir(tmp_path)
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "runs/tiny/last.pt", build_model("tiny"))  # what Training makes
+    for line in robot_commands():
+        args = shlex.split(line)
+        assert args[0] == "vsvio"
+        assert main(args[1:]) == 0, f"{line}\n{capsys.readouterr().err}"
+    metrics = json.loads((tmp_path / "runs/robot/00_metrics.json").read_text())
+    assert metrics and (tmp_path / "runs/robot/00_pred.txt").read_text().count("\n") == 80
