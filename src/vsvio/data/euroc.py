@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.extrinsics import Rig
+from vsvio.data.extrinsics import Rig, read_sensor_yaml
 from vsvio.data.sequence import Sequence, SequenceSet
 from vsvio.data.streams import NS, GroundTruth, SensorStreams, align
 from vsvio.errors import DataError
@@ -39,24 +39,6 @@ from vsvio.errors import DataError
 logger = logging.getLogger(__name__)
 
 GT_FOLDER = "state_groundtruth_estimate0"
-
-
-def read_sensor_yaml(path: Path) -> dict:
-    """Parse an ASL ``sensor.yaml`` (its ``%YAML:1.0`` line is OpenCV's, not YAML's)."""
-    import yaml
-
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read sensor file ({exc})") from None
-    body = "\n".join(line for line in text.splitlines() if not line.startswith("%"))
-    try:
-        content = yaml.safe_load(body) or {}
-    except yaml.YAMLError as exc:
-        raise DataError(f"{path}: not valid YAML ({exc})") from None
-    if not isinstance(content, dict):
-        raise DataError(f"{path}: expected a mapping of sensor fields")
-    return content
 
 
 def sensor_extrinsic(path: Path) -> np.ndarray:

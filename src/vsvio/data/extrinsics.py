@@ -150,6 +150,24 @@ class Rig:
         return out
 
 
+def read_sensor_yaml(path: Path) -> dict:
+    """Parse an ASL ``sensor.yaml`` (its ``%YAML:1.0`` line is OpenCV's, not YAML's)."""
+    import yaml
+
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read sensor file ({exc})") from None
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("%"))
+    try:
+        content = yaml.safe_load(body) or {}
+    except yaml.YAMLError as exc:
+        raise DataError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(content, dict):
+        raise DataError(f"{path}: expected a mapping of sensor fields")
+    return content
+
+
 def _matrix(value: object, where: str) -> np.ndarray:
     """A YAML 4×4: nested rows (Kalibr), 16 numbers, or an OpenCV/ASL ``{data: [...]}``."""
     if isinstance(value, dict):
@@ -183,8 +201,6 @@ def read_rig_yaml(path: str | Path, image_topic: str | None = None) -> Rig:
     Raises:
         DataError: an unreadable file, or one without any of these.
     """
-    from vsvio.data.euroc import read_sensor_yaml
-
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: calibration file does not exist")
