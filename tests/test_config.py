@@ -67,6 +67,8 @@ def test_overrides_by_index_name_and_section():
     assert list(cfg.data.train_sequences) == ["03", "04"]
     assert list(cfg.data.val_sequences) == ["05"]
     assert cfg.train.selection_override == "regular:3"
+    assert load_config("tiny", ["data.imu_frame=vehicle"]).data.imu_frame == "vehicle"
+    assert cfg.data.imu_frame == "imu"  # the IMU as stored, by default
 
 
 @pytest.mark.parametrize(
@@ -82,6 +84,7 @@ def test_overrides_by_index_name_and_section():
         ("train.selection_override=learned", "fixed strategy"),
         ("train.amp=fp8", "amp"),
         ("data.dataset=nuscenes", "unknown dataset"),
+        ("data.imu_frame=sideways", "expected imu or vehicle"),
         ("train.batch_size", "expected KEY=VALUE"),
     ],
 )

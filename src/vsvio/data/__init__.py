@@ -1,4 +1,4 @@
-"""Datasets: KITTI odometry (real or simulated), EuRoC, training windows and the simulator.
+"""Datasets: KITTI odometry (real or simulated), EuRoC, TUM-VI, ROS bags, windows, simulator.
 
 The public names below are imported lazily (PEP 562), so ``import vsvio.data`` stays
 instant and pulls in neither torch nor scipy until a name is used.
@@ -15,6 +15,10 @@ _EXPORTS = {
     "read_image": "sequence",
     "KITTIOdometry": "kitti",
     "EuRoC": "euroc",
+    "TUMVI": "tumvi",
+    "import_bag": "importer",
+    "import_asl": "importer",
+    "export_bag": "bag_export",
     "WindowDataset": "windows",
     "FrameCache": "cache",
     "Augment": "augment",

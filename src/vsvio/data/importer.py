@@ -24,6 +24,7 @@ import re
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -39,12 +40,11 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 ASL_DATASETS = ("euroc", "tumvi")
 
 
-class GtFrame:
-    """Which frame a bag's ground-truth poses track (a plain namespace of the choices)."""
+class GtFrame(str, Enum):
+    """Which frame a bag's ground-truth poses track."""
 
     IMU = "imu"
     CAMERA = "camera"
-    CHOICES = (IMU, CAMERA)
 
 
 @dataclass
@@ -87,8 +87,8 @@ def import_bag(
     start: float | None = None,
     duration: float | None = None,
     calib: str | os.PathLike | None = None,
-    gt_frame: str = GtFrame.IMU,
-    imu_frame: str = ImuFrame.IMU,
+    gt_frame: str = "imu",
+    imu_frame: str = "imu",
     stamps: str = "header",
     force: bool = False,
 ) -> ImportReport:
@@ -120,12 +120,15 @@ def import_bag(
     from vsvio.data.bag import iter_images, read_bag
 
     _check_name(sequence_id)
-    if gt_frame not in GtFrame.CHOICES:
-        raise DataError(f"--gt-frame {gt_frame!r}: choose one of {', '.join(GtFrame.CHOICES)}")
+    try:
+        gt_frame = GtFrame(gt_frame)
+    except ValueError:
+        choices = ", ".join(f.value for f in GtFrame)
+        raise DataError(f"--gt-frame {gt_frame!r}: choose one of {choices}") from None
     frame = parse_imu_frame(imu_frame)
     rig = Rig() if calib is None else read_rig_yaml(calib, image_topic)
     notes = []
-    if gt_frame == GtFrame.CAMERA:
+    if gt_frame is GtFrame.CAMERA:
         rig.t_gt_cam = np.eye(4)
     elif gt_topic is not None and calib is None:
         notes.append("no --calib: the ground truth is taken as the camera's pose")
@@ -163,7 +166,7 @@ def import_asl(
     frame_rate: float | None = None,
     start: float | None = None,
     duration: float | None = None,
-    imu_frame: str = ImuFrame.IMU,
+    imu_frame: str = "imu",
     force: bool = False,
 ) -> ImportReport:
     """Import one EuRoC or TUM-VI sequence folder (holding ``mav0``) into the KITTI layout.
