@@ -16,7 +16,7 @@ _IMU_FRAME = "imu: keep the IMU's axes; vehicle: rotate into KITTI's x-forward/y
 
 
 def _print_report(report, as_json: bool) -> None:
-    """One summary line (the gaps themselves were logged as they were found)."""
+    """One summary line; the gaps themselves are logged as warnings when they are found."""
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2))
         return
@@ -64,10 +64,8 @@ def import_bag_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Import a ROS bag (camera, IMU, optional ground truth) as one KITTI-layout sequence."""
-    from vsvio.cli._app import setup_logging
     from vsvio.data.importer import import_bag
 
-    setup_logging()
     report = import_bag(
         bag, out, image_topic, imu_topic, gt_topic, sequence_id=sequence_id,
         frame_rate=frame_rate, start=start, duration=duration, calib=calib, gt_frame=gt_frame,
@@ -90,10 +88,8 @@ def import_asl_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Import a EuRoC / TUM-VI folder as one KITTI-layout sequence (as import-bag would)."""
-    from vsvio.cli._app import setup_logging
     from vsvio.data.importer import import_asl
 
-    setup_logging()
     report = import_asl(
         folder, out, dataset, sequence_id=sequence_id, frame_rate=frame_rate, start=start,
         duration=duration, imu_frame=imu_frame, force=force,
