@@ -14,14 +14,13 @@ import scipy.io
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
+from helpers.euroc import write_euroc
+from helpers.rosbag import TOPICS, write_bag
 from vsvio.cli import main
-from vsvio.data.euroc import write_euroc
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.registry import build_dataset
 from vsvio.errors import DataError
 from vsvio.geometry import make_pose
-
-from .rosbag_writer import TOPICS, write_bag
 
 T_BS = make_pose(
     Rotation.from_euler("xyz", [0.3, -1.2, 1.5]).as_matrix(), np.array([0.1, -0.05, 0.02])

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from helpers.rosbag import STORAGES, TOPICS, bag_path, write_bag
 from vsvio.cli import main
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.registry import build_dataset
@@ -22,8 +23,6 @@ from vsvio.data.sim.drives import Trajectory, random_drive
 from vsvio.data.sim.extrinsics import T_CAM_IMU
 from vsvio.data.sim.imu import synthesize_imu
 from vsvio.geometry import make_pose
-
-from .rosbag_writer import STORAGES, TOPICS, bag_path, write_bag
 
 NS0 = 1_700_000_000_123_456_789
 R_VEHICLE_SENSOR = Rotation.from_euler("xyz", [0.4, -0.3, 2.0]).as_matrix()

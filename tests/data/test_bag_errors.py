@@ -12,9 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers.rosbag import TOPICS, bag_path, write_bag
 from vsvio.cli import main
-
-from .rosbag_writer import TOPICS, bag_path, write_bag
 
 NS0 = 1_650_000_000_000_000_000
 FRAMES = 41  # 2 s at 20 Hz

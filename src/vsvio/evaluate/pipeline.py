@@ -22,9 +22,7 @@ from vsvio.progress import ProgressBar
 logger = logging.getLogger(__name__)
 
 
-def load_dataset(
-    name: str, root: str | os.PathLike, sequences: list[str], imu_frame: str = "imu"
-):
+def load_dataset(name: str, root: str | os.PathLike, sequences: list[str], imu_frame: str = "imu"):
     """:func:`vsvio.data.registry.build_dataset`, with problems as :class:`EvaluationError`."""
     from vsvio.data.registry import build_dataset
 
