@@ -27,13 +27,7 @@ def test_the_walk_through_is_the_five_steps() -> None:
 
 @pytest.mark.slow
 def test_your_own_robot_runs_as_written(tmp_path: Path, monkeypatch, capsys) -> None:
-    import torch
-
-    from vsvio.model import build_model, save_checkpoint
-
-    monkeypatch.chdir(tmp_path)
-    torch.manual_seed(0)
-    save_checkpoint(tmp_path / "runs/tiny/last.pt", build_model("tiny"))  # what Training makes
+    monkeypatch.chdir(tmp_path)  # a fresh folder: every input comes from the steps before
     for line in robot_commands():
         args = shlex.split(line)
         assert args[0] == "vsvio"
