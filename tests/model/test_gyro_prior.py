@@ -21,8 +21,11 @@ def test_rodrigues_and_euler_agree_with_scipy(v):
     rotvec = torch.tensor(v, dtype=torch.float64)
     matrix = rodrigues(rotvec)
     np.testing.assert_allclose(matrix.numpy(), Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
-    expected = Rotation.from_matrix(matrix.numpy()).as_euler("xyz")
-    np.testing.assert_allclose(euler_from_matrix(matrix).numpy(), expected, atol=1e-9)
+    # compare as rotations: near rx, rz = ±π the same rotation has two angle triples
+    angles = euler_from_matrix(matrix).numpy()
+    assert abs(angles[1]) <= np.pi / 2 + 1e-12
+    back = Rotation.from_euler("xyz", angles).as_matrix()
+    np.testing.assert_allclose(back, matrix.numpy(), atol=1e-9)
 
 
 def test_tiny_rotations_have_no_nan_gradient():
