@@ -15,12 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from vsvio.data.preprocess import normalize, resize_uint8
+from vsvio.data.preprocess import resize_uint8
+from vsvio.engine import StepEngine, build_engine
 from vsvio.errors import ModelError
 from vsvio.geometry import pose_from_vector
 from vsvio.model.config import IMU_WINDOW
 from vsvio.model.selection import Selection, parse_selection
-from vsvio.model.vio import VIO, VIOState
+from vsvio.model.vio import VIO
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +53,11 @@ class StreamingVIO:
         device: where the model runs.
         seed: seed of the generator used by sampling strategies (``learned``, ``random:P``).
         temperature: Gumbel temperature (only used if the model is in training mode).
+        engine: how a step is computed (:data:`vsvio.engine.ENGINES`): ``reference``
+            (``VIO.step``, the numerics of ``vsvio evaluate``), ``fast`` (the optimised
+            copy, for deployment and ``vsvio bench``) or ``onnx`` (onnxruntime); or a
+            ready :class:`~vsvio.engine.StepEngine`.
+        dtype: ``fp32`` or ``bf16`` (the fast engine only).
     """
 
     def __init__(
@@ -61,6 +67,8 @@ class StreamingVIO:
         device: torch.device | str = "cpu",
         seed: int = 0,
         temperature: float = 1.0,
+        engine: str | StepEngine = "reference",
+        dtype: str = "fp32",
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -68,6 +76,9 @@ class StreamingVIO:
         self.seed = seed
         self.temperature = temperature
         self.image_size = tuple(model.config.image_size)
+        if isinstance(engine, str):
+            engine = build_engine(self.model, engine, dtype=dtype, device=self.device)
+        self.engine = engine
         self.reset()
 
     @classmethod
@@ -77,12 +88,15 @@ class StreamingVIO:
         selection: str | Selection = "learned",
         device: torch.device | str = "cpu",
         seed: int = 0,
+        engine: str = "reference",
+        dtype: str = "fp32",
     ) -> StreamingVIO:
         """Load a vsvio checkpoint (see :func:`vsvio.model.load_checkpoint`)."""
         from vsvio.model.checkpoint import load_checkpoint
 
         model, _ = load_checkpoint(path, device=device)
-        return cls(model, selection=selection, device=device, seed=seed)
+        return cls(model, selection=selection, device=device, seed=seed, engine=engine,
+                   dtype=dtype)  # fmt: skip
 
     def reset(self, initial_pose: np.ndarray | None = None) -> None:
         """Start a new sequence at ``initial_pose`` (4x4, identity by default); reseeds."""
@@ -90,9 +104,9 @@ class StreamingVIO:
         if pose.shape != (4, 4):
             raise ModelError(f"initial_pose must be 4x4, got shape {pose.shape}")
         self.pose = pose.copy()
-        self._prev: torch.Tensor | None = None
-        self._state: VIOState | None = None
-        self.generator = torch.Generator(self.device).manual_seed(self.seed)
+        self._has_frame = False
+        self.engine.reset()
+        self.generator = torch.Generator(self.engine.device).manual_seed(self.seed)
         self.steps = 0
         self.visual_steps = 0
 
@@ -127,26 +141,21 @@ class StreamingVIO:
         if frame.dtype != torch.uint8 or tuple(frame.shape) != (3, *self.image_size):
             raise ModelError(f"frame must be (3, {self.image_size[0]}, {self.image_size[1]}) "
                              f"uint8, got {tuple(frame.shape)} {frame.dtype}")  # fmt: skip
-        current = normalize(frame.to(self.device))[None]
-        if self._prev is None:
-            self._prev = current
+        if not self._has_frame:
+            self.engine.push_frame(frame)
+            self._has_frame = True
             return None
-        window = torch.as_tensor(imu, dtype=torch.float32, device=self.device)
+        window = torch.as_tensor(imu, dtype=torch.float32)
         if tuple(window.shape) != (IMU_WINDOW, 6):
             raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
-        rel, decision, prob, self._state = self.model.step(
-            self._prev, current, window[None], self.selection, self._state,
-            temperature=self.temperature, generator=self.generator,
-        )  # fmt: skip
-        self._prev = current
-        rel_pose = rel[0].to("cpu", torch.float64).numpy()
-        used = bool(decision[0] > 0.5)
+        self.engine.push_frame(frame)
+        rel_pose, used, prob = self.engine.step(
+            window.cpu(), self.selection, self.steps, self.generator, self.temperature
+        )
         self.pose = self.pose @ pose_from_vector(rel_pose)
         self.steps += 1
         self.visual_steps += int(used)
-        p_visual = None
-        if self.selection.uses_policy and self._state.step > 1:
-            p_visual = float(prob[0])
+        p_visual = prob if self.selection.uses_policy and self.steps > 1 else None
         return StepResult(self.pose.copy(), rel_pose, used, p_visual)
 
     def run(

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "train",
     "pretrain",
     "evaluate",
+    "bench",
     "demo",
 )
 

@@ -25,10 +25,17 @@ def run(
     seed: int = typer.Option(0, "--seed", help="Seed of the selection's random source."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
+    backend: str = typer.Option(
+        "torch", "--backend", help="torch, or onnx: the exported graphs through onnxruntime."
+    ),
+    dtype: str = typer.Option(
+        "fp32", "--dtype", help="fp32 (VIO.step, as evaluate) or bf16 (the fast step)."
+    ),
 ) -> None:
     """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv and,
     with ground truth, NN_metrics.json."""
     from vsvio.cli.metrics import metrics_table
+    from vsvio.engine import stream_engine
     from vsvio.errors import EvaluationError
     from vsvio.evaluate import (
         load_dataset,
@@ -39,13 +46,15 @@ def run(
     )
     from vsvio.model.checkpoint import load_checkpoint
 
+    engine = stream_engine(backend, dtype)  # checks the names before any loading
     normalize_methods({"run": (checkpoint, selection)})  # checks file and selection
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
     if not seq.has_images:
         raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
     model, _ = load_checkpoint(checkpoint, device=device)
-    result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True)
+    result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True,
+                          engine=engine, dtype=dtype)  # fmt: skip
     paths = write_run_files(result, out)
     gflops = run_gflops(result, model)
     if result.metrics is not None:

@@ -60,6 +60,8 @@ def run_sequence(
     device: str = "cpu",
     progress: bool = False,
     on_frame: Callable[[], None] | None = None,
+    engine: str = "reference",
+    dtype: str = "fp32",
 ) -> SequenceRun:
     """Stream one sequence through the model, frame by frame, as a deployed system would.
 
@@ -71,6 +73,8 @@ def run_sequence(
         device: torch device string.
         progress: show a progress bar (for interactive use).
         on_frame: called after every pushed frame (the evaluation's overall bar).
+        engine, dtype: how a step is computed (:data:`vsvio.engine.ENGINES`); the default
+            ``reference`` fp32 is ``VIO.step`` itself (``vsvio run --backend/--dtype``).
 
     Returns:
         The :class:`SequenceRun`; ``metrics`` is filled when the sequence has GT.
@@ -85,16 +89,19 @@ def run_sequence(
                 if on_frame is not None:
                     on_frame()
 
-            return _stream(model, sequence, selection, seed, device, advance)
+            return _stream(model, sequence, selection, seed, device, advance, engine, dtype)
     finally:
         model.train(was_training)
 
 
-def _stream(model, sequence, selection, seed, device, advance) -> SequenceRun:
+def _stream(
+    model, sequence, selection, seed, device, advance, engine="reference", dtype="fp32"
+) -> SequenceRun:
     """:func:`run_sequence` without the training-mode and progress-bar bookkeeping."""
     from vsvio.inference import StreamingVIO
 
-    vio = StreamingVIO(model, selection=selection, device=device, seed=seed)
+    vio = StreamingVIO(model, selection=selection, device=device, seed=seed, engine=engine,
+                       dtype=dtype)  # fmt: skip
     start = None if sequence.poses is None else sequence.poses[0]
     vio.reset(initial_pose=start)
     n = len(sequence)

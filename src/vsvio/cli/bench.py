@@ -1,0 +1,88 @@
+"""``vsvio bench`` (streaming speed) and ``vsvio export`` (ONNX graphs)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import app, console, err_console
+
+
+@app.command()
+def bench(
+    preset: str = typer.Option("paper", "--preset", help="paper, tiny or a checkpoint (.pt)."),
+    frames: int = typer.Option(300, "--frames", help="Timed frames per decision pattern."),
+    usage: float = typer.Option(0.2, "--usage", help="Share of frames using vision, 0 … 1."),
+    device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
+    dtype: str = typer.Option("auto", "--dtype", help="fp32, bf16 or auto (bf16 if native)."),
+    backend: str = typer.Option("torch", "--backend", help="torch or onnx (onnxruntime)."),
+    threads: int = typer.Option(None, "--threads", help="Intra-op threads (default: all)."),
+    reference: bool = typer.Option(
+        False, "--reference", help="Time VIO.step (what vsvio evaluate runs), not the fast step."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+) -> None:
+    """Streaming ms per frame at full, adaptive and imu-only vision; encoder and rest
+    measured apart; speed-up against the bound; encoder GFLOP/s against a matmul."""
+    from vsvio.bench import run_bench
+
+    result = run_bench(
+        preset=preset, frames=frames, usage=usage, device=device, dtype=dtype,
+        backend=backend, threads=threads, reference=reference,
+    )  # fmt: skip
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+        return
+    console.print(bench_table(result))
+    r = result
+    share = r["encoder_gflops_per_s"] / r["matmul_gflops_per_s"]
+    console.print(
+        f"encoder {r['encoder_ms']:.2f} ms = {r['encoder_gflops_per_s']:.0f} GFLOP/s, "
+        f"{100 * share:.0f} % of a {r['dtype']} matmul ({r['matmul_gflops_per_s']:.0f} GFLOP/s)"
+        f" · rest {r['rest_ms']:.2f} ms\n"
+        f"speed-up at usage {r['usage']:.2f}: {r['speedup']:.2f}x of a bound "
+        f"{r['bound']:.2f}x → efficiency {r['efficiency']:.2f}",
+        highlight=False,
+    )
+    err_console.print(f"{r['machine']} · load average before/after: {r['loadavg'][0]} / "
+                      f"{r['loadavg'][1]}", highlight=False)  # fmt: skip
+
+
+def bench_table(result: dict):
+    """The three patterns as a rich table."""
+    from rich.table import Table
+
+    r = result
+    title = (f"{r['preset']} {r['image_size'][0]}x{r['image_size'][1]} · {r['engine']} "
+             f"{r['dtype']} · {r['device']} · {r['threads']} thread(s)")  # fmt: skip
+    table = Table(title=title)
+    for col in ("pattern", "usage", "ms/frame", "median", "p90", "fps", "speed-up"):
+        table.add_column(col, justify="right")
+    usages = {"full": 1.0, "adaptive": r["usage"], "imu_only": 0.0}
+    for name, u in usages.items():
+        table.add_row(
+            name.replace("_", "-"), f"{u:.2f}", f"{r[f'{name}_ms']:.2f}",
+            f"{r[f'{name}_median_ms']:.2f}", f"{r[f'{name}_p90_ms']:.2f}",
+            f"{r[f'{name}_fps']:.1f}", f"{r['full_ms'] / r[f'{name}_ms']:.2f}x",
+        )  # fmt: skip
+    return table
+
+
+@app.command()
+def export(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
+    out: Path = typer.Option(..., "--out", help="Folder to write (must not exist)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing folder."),
+) -> None:
+    """Write visual_encoder.onnx, step.onnx and policy.onnx (+ vsvio_onnx.json) for
+    onnxruntime; the encoder is its own graph so that a runtime can skip it."""
+    from vsvio.export import export_onnx, require_onnx
+    from vsvio.model.checkpoint import load_checkpoint
+
+    require_onnx()  # before loading a large checkpoint
+    model, _ = load_checkpoint(checkpoint)
+    paths = export_onnx(model, out, overwrite=force)
+    for path in paths.values():
+        err_console.print(f"wrote {path}", highlight=False)

@@ -1,0 +1,199 @@
+"""The fast torch engine: the streaming step for deployment, in fp32 or bf16.
+
+It copies the trained weights once into :class:`~vsvio.engine.fast_parts.FastEncoder` and
+:class:`~vsvio.engine.fast_parts.FastLSTM`, keeps the small parts (inertial encoder,
+policy, fusion, regressor) as fp32 modules, and reuses every buffer between steps: the two
+uint8 frames, the channels-last pair, the features and the state. A frame is normalised
+only when the encoder runs, so a skipped frame costs one uint8 copy.
+
+On CUDA it can replay the four parts as CUDA graphs (one launch each instead of dozens of
+small kernels); the graphs read and write only the engine's fixed buffers. This path has
+not been measured on a GPU yet.
+
+The engine is a snapshot: weights changed later (training) do not reach it. Its numerics
+differ from the reference engine's by float rounding (fp32) or by bf16's 8-bit mantissa
+(checked against tolerances in ``tests/engine``).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from vsvio.engine.base import DecideFirstEngine, torch_dtype
+from vsvio.engine.fast_parts import FastEncoder, FastLSTM
+from vsvio.errors import ModelError
+from vsvio.model.fusion import CatFusion
+from vsvio.model.vio import VIO
+
+logger = logging.getLogger(__name__)
+
+
+def _frozen_copy(module: torch.nn.Module, device: torch.device) -> torch.nn.Module:
+    part = copy.deepcopy(module).to(device).eval()
+    for p in part.parameters():
+        p.requires_grad_(False)
+    return part
+
+
+class FastEngine(DecideFirstEngine):
+    """The optimised streaming step.
+
+    Args:
+        model: the trained network (copied; left as it is).
+        dtype: ``"fp32"`` or ``"bf16"`` for the encoder and the LSTM weights (the small
+            parts and the LSTM state stay fp32).
+        device: ``cpu`` or a CUDA device.
+        cuda_graphs: on CUDA, capture the parts as CUDA graphs (falls back to eager, with a
+            warning, if capturing fails).
+    """
+
+    name = "fast"
+
+    def __init__(
+        self,
+        model: VIO,
+        dtype: str = "bf16",
+        device: torch.device | str = "cpu",
+        cuda_graphs: bool = True,
+    ) -> None:
+        device = torch.device(device)
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ModelError(f"device {device} asked for, but this torch has no CUDA device")
+        if device.type not in ("cpu", "cuda"):
+            raise ModelError(f"the fast engine runs on cpu or cuda, not {device}")
+        super().__init__(dtype, device)
+        cfg = model.config
+        self.torch_dtype = torch_dtype(dtype)
+        self.image_size = tuple(cfg.image_size)
+        self.split_visual = isinstance(model.fusion, CatFusion)
+        with torch.no_grad():
+            self.inertial = _frozen_copy(model.inertial_encoder, device)
+            self.policy = _frozen_copy(model.policy, device)
+            self.fusion = _frozen_copy(model.fusion, device)
+            self.regressor = _frozen_copy(model.pose_net.regressor, device)
+            self.encoder = FastEncoder(model.visual_encoder, self.torch_dtype, device)
+            self.lstm = FastLSTM(model.pose_net.rnn, cfg.v_dim if self.split_visual else 0,
+                                 self.torch_dtype, device)  # fmt: skip
+        h, w = self.image_size
+        layers, hidden = cfg.lstm_layers, cfg.lstm_hidden
+        self._frames = [torch.zeros(3, h, w, dtype=torch.uint8, device=device) for _ in range(2)]
+        self._current = 0  # index into _frames
+        self._pair32 = torch.zeros(1, 6, h, w, device=device).contiguous(
+            memory_format=torch.channels_last
+        )
+        self._pair = self._pair32 if dtype == "fp32" else self._pair32.to(self.torch_dtype)
+        self._imu = torch.zeros(1, 1, 11, 6, device=device)
+        self._fi = torch.zeros(1, cfg.i_dim, device=device)
+        self._fv = torch.zeros(1, cfg.v_dim, device=device)
+        self._zero_fv = torch.zeros(1, 1, cfg.v_dim, device=device)
+        self._logits = torch.zeros(1, 2, device=device)
+        self._pose = torch.zeros(1, 6, device=device)
+        self._h = torch.zeros(layers, 1, hidden, device=device)
+        self._c = torch.zeros(layers, 1, hidden, device=device)
+        self._graphs: dict[str, Callable[[], None]] = {}
+        if device.type == "cuda" and cuda_graphs:
+            self._capture_graphs()
+        self.reset()
+
+    # ------------------------------------------------------------------ frame handling
+
+    def reset(self) -> None:
+        self._h.zero_()
+        self._c.zero_()
+
+    def push_frame(self, frame: torch.Tensor) -> None:
+        self._current = 1 - self._current
+        self._frames[self._current].copy_(frame, non_blocking=True)
+
+    def _fill_pair(self) -> None:
+        # x/255 - 0.5 in fp32 (as vsvio.data.preprocess.normalize), then one rounding to
+        # the engine's dtype; channels-last so that the first conv reads NHWC directly.
+        prev, cur = self._frames[1 - self._current], self._frames[self._current]
+        self._pair32[0, :3].copy_(prev)
+        self._pair32[0, 3:].copy_(cur)
+        self._pair32.div_(255.0).sub_(0.5)
+        if self._pair is not self._pair32:
+            self._pair.copy_(self._pair32)
+
+    # ------------------------------------------------------- the four parts (static I/O)
+
+    def _begin_static(self) -> None:
+        self._fi.copy_(self.inertial(self._imu)[:, 0])
+
+    def _logits_static(self) -> None:
+        self._logits.copy_(self.policy(self._fi, self._h[-1]))
+
+    def _encode_static(self) -> None:
+        self._fv.copy_(self.encoder(self._pair))
+
+    def _update_static(self, visual: bool) -> None:
+        fv = self._fv if visual else None
+        if self.split_visual:
+            top = self.lstm.step(self._fi, self._h, self._c, visual=fv)
+        else:
+            fv3 = self._fv[:, None] if visual else self._zero_fv
+            fused = self.fusion(fv3, self._fi[:, None])[:, 0]
+            top = self.lstm.step(fused, self._h, self._c)
+        self._pose.copy_(self.regressor(top))
+
+    def _run(self, name: str, fn: Callable[[], None]) -> None:
+        graph = self._graphs.get(name)
+        (graph or fn)()
+
+    # --------------------------------------------------------------- engine interface
+
+    @torch.inference_mode()
+    def begin(self, imu: torch.Tensor) -> None:
+        self._imu[0, 0].copy_(imu, non_blocking=True)
+        self._run("begin", self._begin_static)
+
+    @torch.inference_mode()
+    def logits(self) -> torch.Tensor:
+        self._run("logits", self._logits_static)
+        return self._logits
+
+    @torch.inference_mode()
+    def encode(self) -> None:
+        self._fill_pair()
+        self._run("encode", self._encode_static)
+
+    @torch.inference_mode()
+    def update(self, visual: bool) -> np.ndarray:
+        self._run("update_visual" if visual else "update_skip",
+                  lambda: self._update_static(visual))  # fmt: skip
+        return self._pose[0].to("cpu", torch.float64).numpy()
+
+    # ------------------------------------------------------------------- CUDA graphs
+
+    def _capture_graphs(self) -> None:
+        parts = {
+            "begin": self._begin_static,
+            "logits": self._logits_static,
+            "encode": self._encode_static,
+            "update_visual": lambda: self._update_static(True),
+            "update_skip": lambda: self._update_static(False),
+        }
+        try:
+            with torch.inference_mode():
+                # warm-up on a side stream (cuDNN picks its algorithms), as torch's docs ask
+                stream = torch.cuda.Stream(self.device)
+                stream.wait_stream(torch.cuda.current_stream(self.device))
+                with torch.cuda.stream(stream):
+                    for _ in range(3):
+                        for fn in parts.values():
+                            fn()
+                torch.cuda.current_stream(self.device).wait_stream(stream)
+                for name, fn in parts.items():
+                    graph = torch.cuda.CUDAGraph()
+                    with torch.cuda.graph(graph):
+                        fn()
+                    self._graphs[name] = graph.replay
+        except RuntimeError as exc:  # e.g. an op that cannot be captured on this build
+            logger.warning("CUDA graph capture failed (%s); running the step eagerly", exc)
+            self._graphs.clear()
+        self.reset()  # the warm-up stepped the state

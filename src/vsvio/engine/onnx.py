@@ -1,0 +1,114 @@
+"""The onnxruntime engine: the exported graphs, with the encoder graph run only when chosen.
+
+It runs the graphs of :mod:`vsvio.export` in the same decision-first order as the torch
+engines: ``policy.onnx`` (learned selections), then ``visual_encoder.onnx`` only for a
+frame that uses vision, then ``step.onnx`` with the feature or zeros. fp32 only.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+
+from vsvio.engine.base import DecideFirstEngine
+from vsvio.errors import ModelError
+from vsvio.model.config import IMU_WINDOW, ModelConfig
+
+
+class OnnxEngine(DecideFirstEngine):
+    """Streaming through onnxruntime sessions.
+
+    Args:
+        graphs: serialised ``encoder``, ``step`` and ``policy`` graphs
+            (:func:`vsvio.export.export_graphs` or :func:`vsvio.export.read_export`).
+        config: the exported model's config (sizes of the state and the features).
+        device: ``cpu``, or ``cuda`` where onnxruntime has its CUDA provider.
+        threads: intra-op threads (``None``: torch's thread count).
+    """
+
+    name = "onnx"
+
+    def __init__(
+        self,
+        graphs: dict[str, bytes],
+        config: ModelConfig,
+        device: torch.device | str = "cpu",
+        threads: int | None = None,
+    ) -> None:
+        from vsvio.export import require_onnx
+
+        require_onnx(runtime_only=True)
+        import onnxruntime as ort
+
+        super().__init__("fp32", torch.device(device))
+        providers = ["CPUExecutionProvider"]
+        if self.device.type == "cuda":
+            if "CUDAExecutionProvider" not in ort.get_available_providers():
+                raise ModelError("this onnxruntime has no CUDA provider; install "
+                                 "onnxruntime-gpu or use --device cpu")  # fmt: skip
+            providers.insert(0, "CUDAExecutionProvider")
+        elif self.device.type != "cpu":
+            raise ModelError(f"the onnx backend runs on cpu or cuda, not {self.device}")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = int(threads or torch.get_num_threads())
+        options.inter_op_num_threads = 1
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        self.sessions = {key: ort.InferenceSession(data, options, providers=providers)
+                         for key, data in graphs.items()}  # fmt: skip
+        self.config = config
+        h, w = config.image_size
+        self._frames = [np.zeros((1, 3, h, w), np.uint8) for _ in range(2)]
+        self._current = 0
+        self._imu = np.zeros((1, IMU_WINDOW, 6), np.float32)
+        self._zeros = np.zeros((1, config.v_dim), np.float32)
+        self._feature = self._zeros
+        state = (config.lstm_layers, 1, config.lstm_hidden)
+        self._h, self._c = np.zeros(state, np.float32), np.zeros(state, np.float32)
+
+    @classmethod
+    def from_model(cls, model, device="cpu", threads: int | None = None) -> OnnxEngine:
+        """Export ``model`` in memory and open the graphs (no files written)."""
+        from vsvio.export import export_graphs
+
+        return cls(export_graphs(model), model.config, device=device, threads=threads)
+
+    @classmethod
+    def from_folder(
+        cls, folder: str | os.PathLike, device="cpu", threads: int | None = None
+    ) -> OnnxEngine:
+        """Open a folder written by ``vsvio export``."""
+        from vsvio.export import read_export
+
+        info, graphs = read_export(folder)
+        config = ModelConfig.from_dict(info["model_config"])
+        return cls(graphs, config, device=device, threads=threads)
+
+    def reset(self) -> None:
+        self._h[:] = 0.0
+        self._c[:] = 0.0
+
+    def push_frame(self, frame: torch.Tensor) -> None:
+        self._current = 1 - self._current
+        self._frames[self._current][0] = frame.numpy()
+
+    def begin(self, imu: torch.Tensor) -> None:
+        self._imu[0] = imu.numpy()
+
+    def logits(self) -> torch.Tensor:
+        (logits,) = self.sessions["policy"].run(None, {"imu": self._imu, "h": self._h})
+        return torch.from_numpy(logits).to(self.device)
+
+    def encode(self) -> None:
+        previous, current = self._frames[1 - self._current], self._frames[self._current]
+        (self._feature,) = self.sessions["encoder"].run(
+            None, {"previous": previous, "current": current}
+        )
+
+    def update(self, visual: bool) -> np.ndarray:
+        feature = self._feature if visual else self._zeros
+        pose, _, self._h, self._c = self.sessions["step"].run(
+            None, {"imu": self._imu, "feature": feature, "h": self._h, "c": self._c}
+        )
+        return pose[0].astype(np.float64)

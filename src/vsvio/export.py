@@ -1,0 +1,225 @@
+"""ONNX export: the visual encoder as its own graph, so a runtime can skip it.
+
+``vsvio export`` writes, into one folder:
+
+=======================  ================================================================
+file                     graph (batch 1, fp32 unless stated)
+=======================  ================================================================
+``visual_encoder.onnx``  ``previous``, ``current`` ``(1, 3, h, w)`` uint8 frames →
+                         ``feature (1, v_dim)`` (normalised ``x/255 - 0.5`` inside)
+``step.onnx``            ``imu (1, 11, 6)``, ``feature (1, v_dim)`` (zeros for a skipped
+                         frame), ``h``, ``c`` ``(layers, 1, hidden)`` → ``pose (1, 6)``,
+                         ``p_visual (1,)`` (the policy's probability for this gap), ``h_out``,
+                         ``c_out``
+``policy.onnx``          ``imu``, ``h`` → ``logits (1, 2)``: the decision *before* the
+                         encoder, for learned selections (fixed schedules need only the
+                         two graphs above)
+``vsvio_onnx.json``      the model config, the preset, the opset and the graphs' I/O names
+=======================  ================================================================
+
+The policy needs only the IMU and the previous state, but the step graph needs the visual
+feature, so a runtime that must decide before running the encoder cannot get the
+probability from ``step.onnx`` without running it twice (onnxruntime computes every output
+of a graph). The small ``policy.onnx`` saves that.
+
+The graphs come from ``torch.onnx.export`` (the torch.export-based exporter, which needs
+``onnxscript``). The example inputs are distinct tensors on purpose: the exporter treats
+one tensor passed twice as one input.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import os
+import warnings
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from vsvio.errors import VSVIOError
+from vsvio.model.config import IMU_WINDOW
+from vsvio.model.policy import vision_probability
+from vsvio.model.vio import VIO
+
+logger = logging.getLogger(__name__)
+
+ENCODER_FILE, STEP_FILE, POLICY_FILE = "visual_encoder.onnx", "step.onnx", "policy.onnx"
+MANIFEST_FILE = "vsvio_onnx.json"
+OPSET = 18
+_INSTALL_HINT = 'pip install "vsvio[export]" (onnx, onnxruntime, onnxscript)'
+
+
+class ExportError(VSVIOError):
+    """ONNX export or an ONNX runtime cannot run: a missing package or a bad folder."""
+
+
+def require_onnx(runtime_only: bool = False) -> None:
+    """Raise :class:`ExportError` naming what to install when the ONNX packages are missing."""
+    names = ("onnxruntime",) if runtime_only else ("onnx", "onnxruntime", "onnxscript")
+    missing = []
+    for name in names:
+        try:
+            __import__(name)
+        except ImportError:
+            missing.append(name)
+    if missing:
+        raise ExportError(f"{', '.join(missing)} not installed; run: {_INSTALL_HINT}")
+
+
+class EncoderGraph(nn.Module):
+    """``previous``, ``current`` uint8 ``(B, 3, h, w)`` → ``feature (B, v_dim)``."""
+
+    def __init__(self, model: VIO) -> None:
+        super().__init__()
+        self.encoder = model.visual_encoder
+
+    def forward(self, previous: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        pair = torch.cat([previous, current], dim=1).to(torch.float32) / 255.0 - 0.5
+        return self.encoder(pair)
+
+
+class StepGraph(nn.Module):
+    """Everything but the encoder for one gap, as ``VIO.step`` computes it."""
+
+    def __init__(self, model: VIO) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu, feature, h, c):
+        m = self.model
+        fi = m.inertial_encoder(imu[:, None])[:, 0]
+        p_visual = vision_probability(m.policy(fi, h[-1]))
+        fused = m.fusion(feature[:, None], fi[:, None])
+        out, (h_out, c_out) = m.pose_net.run(fused, (h, c))
+        return m.pose_net.regress(out)[:, 0], p_visual, h_out, c_out
+
+
+class PolicyGraph(nn.Module):
+    """``imu (B, 11, 6)``, ``h (layers, B, hidden)`` → policy ``logits (B, 2)``."""
+
+    def __init__(self, model: VIO) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu, h):
+        fi = self.model.inertial_encoder(imu[:, None])[:, 0]
+        return self.model.policy(fi, h[-1])
+
+
+def _example_inputs(model: VIO) -> dict[str, tuple[torch.Tensor, ...]]:
+    cfg = model.config
+    gen = torch.Generator().manual_seed(0)
+    h, w = cfg.image_size
+    frames = torch.randint(0, 256, (2, 1, 3, h, w), generator=gen, dtype=torch.uint8)
+    imu = torch.randn(1, IMU_WINDOW, 6, generator=gen)
+    state = torch.randn(2, cfg.lstm_layers, 1, cfg.lstm_hidden, generator=gen) * 0.1
+    feature = torch.randn(1, cfg.v_dim, generator=gen) * 0.1
+    return {
+        "encoder": (frames[0], frames[1]),
+        "step": (imu, feature, state[0], state[1]),
+        "policy": (imu.clone(), state[0].clone()),
+    }
+
+
+GRAPHS: dict[str, tuple[type[nn.Module], str, list[str], list[str]]] = {
+    "encoder": (EncoderGraph, ENCODER_FILE, ["previous", "current"], ["feature"]),
+    "step": (StepGraph, STEP_FILE, ["imu", "feature", "h", "c"],
+             ["pose", "p_visual", "h_out", "c_out"]),
+    "policy": (PolicyGraph, POLICY_FILE, ["imu", "h"], ["logits"]),
+}  # fmt: skip
+
+
+def export_graphs(model: VIO) -> dict[str, bytes]:
+    """The three graphs as serialised ONNX models, keyed ``encoder``, ``step``, ``policy``.
+
+    Raises:
+        ExportError: the ONNX packages are missing.
+    """
+    require_onnx()
+    import copy
+
+    # An eval-mode copy in fp32 on the CPU: export must not touch the caller's model.
+    model = copy.deepcopy(model).to("cpu", torch.float32).eval()
+    examples = _example_inputs(model)
+    out = {}
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the exporter's own deprecation chatter
+        for key, (graph_cls, _, inputs, outputs) in GRAPHS.items():
+            program = torch.onnx.export(
+                graph_cls(model), examples[key], input_names=inputs, output_names=outputs,
+                opset_version=OPSET, dynamo=True, verbose=False,
+            )  # fmt: skip
+            buffer = io.BytesIO()
+            program.save(buffer)
+            out[key] = buffer.getvalue()
+    return out
+
+
+def manifest(model: VIO) -> dict:
+    """What a runtime needs besides the graphs (sizes, the I/O names)."""
+    from vsvio import __version__
+
+    return {
+        "format": "vsvio-onnx",
+        "version": 1,
+        "vsvio": __version__,
+        "preset": model.preset,
+        "model_config": model.config.to_dict(),
+        "opset": OPSET,
+        "graphs": {
+            key: {"file": f, "inputs": i, "outputs": o} for key, (_, f, i, o) in GRAPHS.items()
+        },  # fmt: skip
+    }
+
+
+def export_onnx(model: VIO, out_dir: str | os.PathLike, overwrite: bool = False) -> dict[str, Path]:
+    """Write the graphs and the manifest into the folder ``out_dir`` (all or nothing).
+
+    Returns:
+        ``{"encoder": path, "step": path, "policy": path, "manifest": path}``.
+
+    Raises:
+        ExportError: ``out_dir`` exists (without ``overwrite``), or ONNX is not installed.
+    """
+    from vsvio.atomic import atomic_directory
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not overwrite:
+        raise ExportError(f"{out_dir} exists; choose a new folder or pass --force")
+    graphs = export_graphs(model)
+    with atomic_directory(out_dir, overwrite=overwrite) as tmp:
+        tmp = Path(tmp)
+        for key, data in graphs.items():
+            (tmp / GRAPHS[key][1]).write_bytes(data)
+        (tmp / MANIFEST_FILE).write_text(json.dumps(manifest(model), indent=2) + "\n")
+    paths = {key: out_dir / GRAPHS[key][1] for key in GRAPHS}
+    paths["manifest"] = out_dir / MANIFEST_FILE
+    return paths
+
+
+def read_export(folder: str | os.PathLike) -> tuple[dict, dict[str, bytes]]:
+    """The manifest and the graphs of a folder written by :func:`export_onnx`.
+
+    Raises:
+        ExportError: a missing file or a manifest that is not vsvio's.
+    """
+    folder = Path(folder)
+    path = folder / MANIFEST_FILE
+    if not path.is_file():
+        raise ExportError(f"{folder}: no {MANIFEST_FILE}; write the folder with vsvio export")
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ExportError(f"{path}: not a readable JSON manifest ({exc})") from None
+    if info.get("format") != "vsvio-onnx":
+        raise ExportError(f"{path}: not a vsvio ONNX manifest")
+    graphs = {}
+    for key, (_, name, _, _) in GRAPHS.items():
+        file = folder / name
+        if not file.is_file():
+            raise ExportError(f"{folder}: {name} is missing")
+        graphs[key] = file.read_bytes()
+    return info, graphs
