@@ -29,6 +29,7 @@ import os
 import statistics
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
@@ -54,9 +55,14 @@ class BenchError(VSVIOError):
 
 @dataclass(frozen=True)
 class Pattern(Selection):
-    """A fixed, repeating decision pattern (bench only): ``pattern[step % len]``."""
+    """A fixed, repeating decision pattern (bench only): ``pattern[step % len]``.
+
+    It counts as a policy strategy, so the engine runs the policy on every frame and then
+    ignores its answer: the timed step costs what a deployed ``learned`` step costs.
+    """
 
     pattern: tuple[int, ...]
+    uses_policy: ClassVar[bool] = True
 
     @property
     def spec(self) -> str:
@@ -226,7 +232,7 @@ def run_bench(
     from vsvio.inference import StreamingVIO
     from vsvio.model.flops import part_flops
 
-    threads = threads or torch.get_num_threads()
+    threads = torch.get_num_threads() if threads is None else threads
     check_args(frames, usage, threads, device, dtype, backend)
     if dtype == "auto":
         native = backend == "torch" and not reference and bf16_supported(device)
@@ -239,14 +245,14 @@ def run_bench(
     engine_name = "reference" if reference else ("fast" if backend == "torch" else "onnx")
     engine = build_engine(model, engine_name, dtype=dtype, device=device, threads=threads)
     vio = StreamingVIO(model, selection="full", device=device, engine=engine)
+    per_round = min(ROUND, frames)
     patterns = {
         "full": Pattern((1,)),
-        "adaptive": Pattern(spread_pattern(usage)),
+        "adaptive": Pattern(spread_pattern(usage, per_round)),  # one period a round
         "imu_only": Pattern((0,)),
     }
     t = _Timings(vio, engine, patterns, tuple(model.config.image_size), seed)
     mm_dtype = torch.bfloat16 if dtype == "bf16" else torch.float32
-    per_round = min(ROUND, frames)
     matmul = []
     with torch.inference_mode():
         for name in patterns:  # warm-up: oneDNN primitives, caches, the allocator

@@ -133,7 +133,7 @@ class ModelConfig:
 
 
 #: Named configs. ``tiny`` was sized so that one training step of 16 windows of 11 frames
-#: takes well under 0.5 s on two CPU cores (see bench/bench_model.py for the figure).
+#: takes well under 0.5 s on two CPU cores (see bench/bench_train.py for the figure).
 MODEL_PRESETS: dict[str, ModelConfig] = {
     "paper": ModelConfig(),
     "tiny": ModelConfig(

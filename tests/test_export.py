@@ -1,0 +1,165 @@
+"""ONNX export and the onnxruntime engine: the graphs, skipping the encoder graph, and poses
+within 1e-4 of PyTorch's (tiny preset; the export takes seconds, so it is done once)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from vsvio.cli import main
+from vsvio.inference import StreamingVIO
+from vsvio.model import build_model, save_checkpoint
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("onnxscript")
+
+POSE_ATOL = 1e-4  # the issue's bound for onnxruntime against PyTorch (fp32 both)
+FRAMES = 20
+
+
+def _model():
+    torch.manual_seed(0)
+    model = build_model("tiny")
+    with torch.no_grad():  # non-default BN statistics, an undecided policy, visible vision
+        for module in model.modules():
+            if isinstance(module, torch.nn.modules.batchnorm._BatchNorm):
+                module.running_mean.uniform_(-0.1, 0.1)
+                module.running_var.uniform_(0.5, 1.5)
+        model.policy.net[-1].weight.mul_(0.3)
+        model.visual_encoder.visual_head.weight.mul_(20.0)
+    return model.eval()
+
+
+def _stream(model, n=FRAMES, seed=1):
+    h, w = model.config.image_size
+    rng = np.random.default_rng(seed)
+    texture = rng.integers(0, 256, (3, h, w + 4 * n), dtype=np.uint8)
+    frames = np.stack([texture[:, :, 4 * k : 4 * k + w] for k in range(n)])
+    imu = rng.normal(0, 0.5, (10 * (n - 1) + 1, 6)).astype(np.float32)
+    imu[:, 2] += 9.81
+    return torch.from_numpy(np.ascontiguousarray(frames)), imu
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """A tiny checkpoint and the folder ``vsvio export`` writes from it."""
+    root = tmp_path_factory.mktemp("onnx")
+    model = _model()
+    checkpoint = root / "tiny.pt"
+    save_checkpoint(checkpoint, model)
+    code = main(["export", "--checkpoint", str(checkpoint), "--out", str(root / "graphs")])
+    assert code == 0
+    return model, checkpoint, root / "graphs"
+
+
+class _CountingSession:
+    def __init__(self, session):
+        self.session, self.calls = session, 0
+
+    def run(self, *args, **kwargs):
+        self.calls += 1
+        return self.session.run(*args, **kwargs)
+
+
+@pytest.mark.slow
+def test_export_writes_the_graphs_and_the_manifest(exported):
+    import onnx
+
+    model, _, folder = exported
+    info = json.loads((folder / "vsvio_onnx.json").read_text())
+    assert info["model_config"] == model.config.to_dict()
+    h, w = model.config.image_size
+    for key, name in (("encoder", "visual_encoder.onnx"), ("step", "step.onnx"),
+                      ("policy", "policy.onnx")):  # fmt: skip
+        graph = onnx.load(folder / name)
+        onnx.checker.check_model(graph)
+        assert [i.name for i in graph.graph.input] == info["graphs"][key]["inputs"]
+    encoder = onnx.load(folder / "visual_encoder.onnx").graph
+    dims = [d.dim_value for d in encoder.input[0].type.tensor_type.shape.dim]
+    assert (
+        dims == [1, 3, h, w]
+        and encoder.input[0].type.tensor_type.elem_type == onnx.TensorProto.UINT8
+    )
+    # The step graph holds the 1-D inertial convolutions only: the 2-D encoder is apart.
+    step = onnx.load(folder / "step.onnx").graph
+    ranks = {t.name: len(t.dims) for t in step.initializer}
+    conv_ranks = [ranks.get(n.input[1]) for n in step.node if n.op_type == "Conv"]
+    assert conv_ranks == [3, 3, 3]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("selection", ["full", "regular:3", "learned"])
+def test_onnxruntime_matches_pytorch_and_skips_the_encoder_graph(exported, selection):
+    from vsvio.engine.onnx import OnnxEngine
+
+    model, _, folder = exported
+    frames, imu = _stream(model)
+    engine = OnnxEngine.from_folder(folder, threads=1)
+    counter = engine.sessions["encoder"] = _CountingSession(engine.sessions["encoder"])
+    ref = StreamingVIO(model, selection, seed=3).run(frames, imu)
+    got = StreamingVIO(model, selection, seed=3, engine=engine).run(frames, imu)
+    assert np.array_equal(got["decisions"], ref["decisions"])
+    assert counter.calls == int(ref["decisions"].sum())  # the encoder graph ran only there
+    assert np.abs(got["rel_poses"] - ref["rel_poses"]).max() <= POSE_ATOL
+    assert np.abs(got["poses"] - ref["poses"]).max() <= POSE_ATOL
+    if selection == "learned":
+        assert 0 < ref["decisions"][1:].mean() < 1
+        assert np.allclose(got["probs"], ref["probs"], atol=1e-5, equal_nan=True)
+
+
+@pytest.mark.slow
+def test_cli_run_with_the_onnx_backend_matches_torch(exported, tmp_path, capsys):
+    from vsvio.data.sim.writer import write_sequence
+
+    model, checkpoint, _ = exported
+    frames, imu = _stream(model, n=12, seed=2)
+    poses = np.repeat(np.eye(4)[None], 12, axis=0)
+    poses[:, 2, 3] = np.arange(12) * 1.0
+    images = [f.permute(1, 2, 0).numpy() for f in frames]
+    calib = {f"P{i}": np.hstack([np.eye(3), np.zeros((3, 1))]) for i in range(4)}
+    write_sequence(tmp_path / "data", "00", images, poses, imu.astype(np.float64),
+                   np.arange(12) * 0.1, calib)  # fmt: skip
+    out = {}
+    for backend in ("torch", "onnx"):
+        argv = ["run", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "data"),
+                "--sequence", "00", "--selection", "regular:2", "--backend", backend,
+                "--out", str(tmp_path / backend)]  # fmt: skip
+        assert main(argv) == 0
+        out[backend] = np.loadtxt(tmp_path / backend / "00_pred.txt")
+    assert out["torch"].shape == (12, 12)
+    assert np.abs(out["onnx"] - out["torch"]).max() <= POSE_ATOL
+
+
+def test_export_without_the_packages_says_what_to_install(tmp_path, monkeypatch, capsys):
+    checkpoint = tmp_path / "tiny.pt"
+    save_checkpoint(checkpoint, build_model("tiny"))
+    monkeypatch.setitem(sys.modules, "onnxscript", None)  # makes `import onnxscript` fail
+    code = main(["export", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "g")])
+    err = capsys.readouterr().err
+    assert code == 2 and "onnxscript" in err and "pip install" in err
+    assert not (tmp_path / "g").exists()
+
+
+def test_export_refuses_an_existing_folder(tmp_path, capsys):
+    checkpoint = tmp_path / "tiny.pt"
+    save_checkpoint(checkpoint, build_model("tiny"))
+    (tmp_path / "g").mkdir()
+    assert main(["export", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "g")]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+def test_onnx_engine_refuses_bf16_and_bad_folders(tmp_path):
+    from vsvio.engine import build_engine, stream_engine
+    from vsvio.errors import VSVIOError
+    from vsvio.export import ExportError, read_export
+
+    with pytest.raises(VSVIOError, match="fp32 only"):
+        stream_engine("onnx", "bf16")
+    with pytest.raises(VSVIOError, match="fp32 only"):
+        build_engine(build_model("tiny"), "onnx", dtype="bf16")
+    with pytest.raises(ExportError, match="vsvio_onnx.json"):
+        read_export(tmp_path)
