@@ -10,8 +10,8 @@ variant and, for the encoder, GFLOP/s against a bf16 matmul timed in the same ro
   with ``--compile``, ``torch.compile`` (inductor, freezing) of the bf16 channels-last
   module (it takes about a minute to compile on 2 cores).
 * **lstm** (2×1024 LSTM step at batch 1): ``PoseLSTM._single_step`` (the reference), the
-  fast step in fp32 and bf16, with a visual feature and without (skipped frame), and bf16
-  with the weights stored (4H, K) instead of (K, 4H).
+  fast step in fp32 and bf16, with a visual feature and without (skipped frame), and with
+  the weights stored (K, 4H) instead of the engine's (4H, K).
 
 Usage::
 
@@ -106,8 +106,11 @@ def lstm_variants(model) -> dict[str, Callable[[], object]]:
     cpu = torch.device("cpu")
     fast32 = FastLSTM(net.rnn, cfg.v_dim, torch.float32, cpu)
     fast16 = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu)
-    transposed = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu)
-    transposed.weights = [w.t().contiguous().t() for w in transposed.weights]  # (4H, K) rows
+    # the other layout: W.t() stored contiguous, (K, 4H), so that x @ W.t() reads it by rows
+    kmajor16 = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu)
+    kmajor16.weights = [w.t().contiguous().t() for w in kmajor16.weights]
+    kmajor32 = FastLSTM(net.rnn, cfg.v_dim, torch.float32, cpu)
+    kmajor32.weights = [w.t().contiguous().t() for w in kmajor32.weights]
     fv, fi = fused[:, 0, : cfg.v_dim], fused[:, 0, cfg.v_dim :]
     h, c = torch.zeros_like(state[0]), torch.zeros_like(state[1])
     return {
@@ -116,7 +119,8 @@ def lstm_variants(model) -> dict[str, Callable[[], object]]:
         "fast fp32, skipped": lambda: fast32.step(fi, h, c),
         "fast bf16, visual": lambda: fast16.step(fi, h, c, visual=fv),
         "fast bf16, skipped": lambda: fast16.step(fi, h, c),
-        "fast bf16, skipped, (4H, K) weights": lambda: transposed.step(fi, h, c),
+        "fast fp32, skipped, (K, 4H) weights": lambda: kmajor32.step(fi, h, c),
+        "fast bf16, skipped, (K, 4H) weights": lambda: kmajor16.step(fi, h, c),
     }
 
 

@@ -83,10 +83,9 @@ class FastEngine(DecideFirstEngine):
         layers, hidden = cfg.lstm_layers, cfg.lstm_hidden
         self._frames = [torch.zeros(3, h, w, dtype=torch.uint8, device=device) for _ in range(2)]
         self._current = 0  # index into _frames
-        self._pair32 = torch.zeros(1, 6, h, w, device=device).contiguous(
+        self._pair = torch.zeros(1, 6, h, w, device=device, dtype=self.torch_dtype).contiguous(
             memory_format=torch.channels_last
         )
-        self._pair = self._pair32 if dtype == "fp32" else self._pair32.to(self.torch_dtype)
         self._imu = torch.zeros(1, 1, 11, 6, device=device)
         self._fi = torch.zeros(1, cfg.i_dim, device=device)
         self._fv = torch.zeros(1, cfg.v_dim, device=device)
@@ -111,14 +110,16 @@ class FastEngine(DecideFirstEngine):
         self._frames[self._current].copy_(frame, non_blocking=True)
 
     def _fill_pair(self) -> None:
-        # x/255 - 0.5 in fp32 (as vsvio.data.preprocess.normalize), then one rounding to
-        # the engine's dtype; channels-last so that the first conv reads NHWC directly.
         prev, cur = self._frames[1 - self._current], self._frames[self._current]
-        self._pair32[0, :3].copy_(prev)
-        self._pair32[0, 3:].copy_(cur)
-        self._pair32.div_(255.0).sub_(0.5)
-        if self._pair is not self._pair32:
-            self._pair.copy_(self._pair32)
+        pair = self._pair  # channels-last, so that the first conv reads NHWC directly
+        pair[0, :3].copy_(prev)
+        pair[0, 3:].copy_(cur)
+        if pair.dtype == torch.float32:
+            pair.div_(255.0).sub_(0.5)  # the ops of vsvio.data.preprocess.normalize
+        else:
+            # (x - 127.5) / 255 = x/255 - 0.5: uint8 → bf16 and x - 127.5 are exact in bf16's
+            # 8 significant bits, so the division is the only rounding, on half the bytes
+            pair.sub_(127.5).div_(255.0)
 
     # ------------------------------------------------------- the four parts (static I/O)
 

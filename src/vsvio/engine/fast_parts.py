@@ -148,7 +148,9 @@ class FastLSTM:
         self.hidden, self.layers = rnn.hidden_size, rnn.num_layers
         self.visual_dim = visual_dim
         self.dtype = dtype
-        self.weights: list[torch.Tensor] = []  # (in + H, 4H): x @ W is a plain row-major GEMV
+        # (4H, in + H) row-major, used as ``x @ W.t()`` (nn.Linear's layout): measured 1.8x
+        # faster in bf16 than storing W.t() contiguous (bench/NOTES.md §4)
+        self.weights: list[torch.Tensor] = []
         self.biases: list[torch.Tensor] = []
         self.inputs: list[torch.Tensor] = []  # reused [x, h] rows
         with torch.no_grad():
@@ -157,12 +159,12 @@ class FastLSTM:
                 w_hh = getattr(rnn, f"weight_hh_l{layer}").detach().float()
                 bias = getattr(rnn, f"bias_ih_l{layer}") + getattr(rnn, f"bias_hh_l{layer}")
                 if layer == 0 and visual_dim:
-                    self.visual_weight = w_ih[:, :visual_dim].t().to(device, dtype).contiguous()
+                    self.visual_weight = w_ih[:, :visual_dim].to(device, dtype).contiguous()
                     w_ih = w_ih[:, visual_dim:]
-                joined = torch.cat([w_ih, w_hh], dim=1).t()
+                joined = torch.cat([w_ih, w_hh], dim=1)
                 self.weights.append(joined.to(device, dtype).contiguous())
                 self.biases.append(bias.detach().float().to(device)[None])
-                self.inputs.append(torch.zeros(1, joined.shape[0], device=device, dtype=dtype))
+                self.inputs.append(torch.zeros(1, joined.shape[1], device=device, dtype=dtype))
         self.gates = torch.zeros(1, 4 * self.hidden, device=device, dtype=dtype)
         self.gates32 = torch.zeros(1, 4 * self.hidden, device=device)
         self.tanh_c = torch.zeros(1, self.hidden, device=device)
@@ -191,10 +193,10 @@ class FastLSTM:
             n_in = row.shape[1] - hidden
             row[:, :n_in].copy_(x)
             row[:, n_in:].copy_(h[layer])
-            torch.mm(row, self.weights[layer], out=self.gates)
+            torch.mm(row, self.weights[layer].t(), out=self.gates)
             gates = torch.add(self.gates, self.biases[layer], out=self.gates32)
             if layer == 0 and visual is not None:
-                gates.add_(torch.mm(visual.to(self.dtype), self.visual_weight))
+                gates.add_(torch.mm(visual.to(self.dtype), self.visual_weight.t()))
             ifgo = gates.view(4, hidden)  # nn.LSTM's gate order: input, forget, cell, output
             ifgo[:2].sigmoid_()
             ifgo[2].tanh_()
