@@ -24,8 +24,10 @@ def bench(
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
 ) -> None:
-    """Streaming ms per frame at full, adaptive and imu-only vision; encoder and rest
-    measured apart; speed-up against the bound; encoder GFLOP/s against a matmul."""
+    """Time the streaming step: fps at full, adaptive and imu-only vision, encoder vs rest.
+
+    Also the speed-up against its bound (u·enc + rest) and the encoder's GFLOP/s against
+    a matmul timed in the same run."""
     from vsvio.bench import run_bench
 
     result = run_bench(
@@ -76,8 +78,10 @@ def export(
     out: Path = typer.Option(..., "--out", help="Folder to write (must not exist)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing folder."),
 ) -> None:
-    """Write visual_encoder.onnx, step.onnx and policy.onnx (+ vsvio_onnx.json) for
-    onnxruntime; the encoder is its own graph so that a runtime can skip it."""
+    """Export ONNX graphs for onnxruntime: visual_encoder, step and policy.
+
+    The encoder is its own graph so that a runtime can skip it; vsvio_onnx.json holds the
+    model config and the graphs' input and output names."""
     from vsvio.export import export_onnx, require_onnx
     from vsvio.model.checkpoint import load_checkpoint
 
