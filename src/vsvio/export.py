@@ -94,7 +94,8 @@ class StepGraph(nn.Module):
         p_visual = vision_probability(m.policy(fi, h[-1]))
         fused = m.fusion(feature[:, None], fi[:, None])
         out, (h_out, c_out) = m.pose_net.run(fused, (h, c))
-        return m.pose_net.regress(out)[:, 0], p_visual, h_out, c_out
+        pose = m._with_prior(m.pose_net.regress(out)[:, 0], imu)  # rotation_prior=gyro
+        return pose, p_visual, h_out, c_out
 
 
 class PolicyGraph(nn.Module):

@@ -4,7 +4,9 @@ It copies the trained weights once into :class:`~vsvio.engine.fast_parts.FastEnc
 :class:`~vsvio.engine.fast_parts.FastLSTM`, keeps the small parts (inertial encoder,
 policy, fusion, regressor) as fp32 modules, and reuses every buffer between steps: the two
 uint8 frames, the channels-last pair, the features and the state. A frame is normalised
-only when the encoder runs, so a skipped frame costs one uint8 copy.
+only when the encoder runs, so a skipped frame costs one uint8 copy. Under
+``rotation_prior=gyro`` the gyro's rotation is integrated on the CPU from the CPU samples and
+added to the regressed angles, as ``VIO.step`` does.
 
 On CUDA it can replay the four parts as CUDA graphs (one launch each instead of dozens of
 small kernels); the graphs read and write only the engine's fixed buffers. This path has
@@ -28,6 +30,7 @@ from vsvio.engine.base import DecideFirstEngine, torch_dtype
 from vsvio.engine.fast_parts import FastEncoder, FastLSTM
 from vsvio.errors import ModelError
 from vsvio.model.fusion import CatFusion
+from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.vio import VIO
 
 logger = logging.getLogger(__name__)
@@ -71,6 +74,7 @@ class FastEngine(DecideFirstEngine):
         self.torch_dtype = torch_dtype(dtype)
         self.image_size = tuple(cfg.image_size)
         self.split_visual = isinstance(model.fusion, CatFusion)
+        self.gyro_prior = cfg.rotation_prior == "gyro"
         with torch.no_grad():
             self.inertial = _frozen_copy(model.inertial_encoder, device)
             self.policy = _frozen_copy(model.policy, device)
@@ -152,6 +156,8 @@ class FastEngine(DecideFirstEngine):
     def begin(self, imu: torch.Tensor) -> None:
         self._imu[0, 0].copy_(imu, non_blocking=True)
         self._run("begin", self._begin_static)
+        if self.gyro_prior:  # on the CPU, from the CPU samples: outside any CUDA graph
+            self._prior = gyro_euler(imu)
 
     @torch.inference_mode()
     def logits(self) -> torch.Tensor:
@@ -167,7 +173,10 @@ class FastEngine(DecideFirstEngine):
     def update(self, visual: bool) -> np.ndarray:
         self._run("update_visual" if visual else "update_skip",
                   lambda: self._update_static(visual))  # fmt: skip
-        return self._pose[0].to("cpu", torch.float64).numpy()
+        pose = self._pose[0].cpu()
+        if self.gyro_prior:  # as VIO._with_prior: the gyro's angles plus the regressed ones
+            pose = torch.cat([pose[:3] + self._prior, pose[3:]])
+        return pose.to(torch.float64).numpy()
 
     # ------------------------------------------------------------------- CUDA graphs
 
