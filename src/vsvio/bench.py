@@ -112,16 +112,21 @@ def bf16_supported(device: str) -> bool:
 
 
 def load_model(source: str, device: str):
-    """A preset name (``paper``, ``tiny``: seeded random weights) or a checkpoint path."""
+    """A preset name (``paper``, ``tiny``: seeded random weights), a checkpoint path or a
+    shipped model's name (``vsvio models``)."""
+    from vsvio.errors import CheckpointError
     from vsvio.model import MODEL_PRESETS, build_model, load_checkpoint
+    from vsvio.model.zoo import resolve_checkpoint
 
     if source in MODEL_PRESETS:
         torch.manual_seed(0)
         return build_model(source, device=device).eval()
-    if not Path(source).is_file():
-        raise BenchError(f"--preset {source!r}: neither a preset "
-                         f"({', '.join(MODEL_PRESETS)}) nor a checkpoint file")  # fmt: skip
-    model, _ = load_checkpoint(source, device=device)
+    try:
+        path = resolve_checkpoint(source)
+    except CheckpointError as exc:
+        raise BenchError(f"--preset {source!r}: neither a preset ({', '.join(MODEL_PRESETS)}) "
+                         f"nor a checkpoint: {exc}") from None  # fmt: skip
+    model, _ = load_checkpoint(path, device=device)
     return model.eval()
 
 

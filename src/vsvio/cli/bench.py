@@ -12,7 +12,9 @@ from vsvio.cli._app import app, console, err_console
 
 @app.command()
 def bench(
-    preset: str = typer.Option("paper", "--preset", help="paper, tiny or a checkpoint (.pt)."),
+    preset: str = typer.Option(
+        "paper", "--preset", help="paper, tiny, a checkpoint or a shipped model."
+    ),
     frames: int = typer.Option(300, "--frames", help="Timed frames per decision pattern."),
     usage: float = typer.Option(0.2, "--usage", help="Share of frames using vision, 0 … 1."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
@@ -74,7 +76,7 @@ def bench_table(result: dict):
 
 @app.command()
 def export(
-    checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="Checkpoint (.pt) or shipped model."),
     out: Path = typer.Option(..., "--out", help="Folder to write (must not exist)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing folder."),
 ) -> None:
