@@ -11,23 +11,24 @@ folder, then measures for the tiny (64×208) and paper (256×512) model input si
 
 Usage::
 
-    .venv/bin/python bench/bench_loader.py [--frames 120] [--batch 16] [--workers 0 2]
+    .venv/bin/python bench/bench_loader.py [--frames 120] [--batch 16] [--workers 0 --workers 2]
 """
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+import typer
 from PIL import Image
 from rich.console import Console
 from rich.table import Table
 
-from vsvio.data.kitti import KITTIOdometry, write_imu_mat
+from vsvio.data.imu_io import write_imu_mat
+from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.windows import WindowDataset
 from vsvio.geometry import make_pose
 from vsvio.trajectory_io import write_kitti
@@ -96,34 +97,29 @@ def model_step_rate(batch: int) -> float:
     return batch / float(np.median(times[1:]))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=120)
-    parser.add_argument("--source-size", type=int, nargs=2, default=(376, 1241))
-    parser.add_argument("--batch", type=int, default=16)
-    parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
-    parser.add_argument("--windows", type=int, default=160, help="windows timed per figure")
-    parser.add_argument("--model-step", action="store_true")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch threads of the loading process (DataLoader workers always use 1)",
-    )
-    args = parser.parse_args()
+def main(
+    frames: int = typer.Option(120, help="Frames in the source sequence."),
+    source_size: tuple[int, int] = typer.Option((376, 1241), help="Source PNG height width."),
+    batch: int = typer.Option(16, help="Windows per batch."),
+    workers: list[int] = typer.Option([0, 2], help="DataLoader workers; repeat for several."),
+    windows: int = typer.Option(160, help="Windows timed per figure."),
+    model_step: bool = typer.Option(False, help="Also time one tiny-model training step."),
+    threads: int = typer.Option(
+        1, help="torch threads of the loading process (DataLoader workers always use 1)."
+    ),
+) -> None:
+    """Training-loader throughput: windows/s with and without the frame cache."""
     model_threads = torch.get_num_threads()
     # Per-window work is small tensor ops; on a busy machine extra intra-op threads only
     # contend (measured: 1 thread ~10x faster than 2 on a loaded 2-core box).
-    torch.set_num_threads(args.threads)
+    torch.set_num_threads(threads)
     console = Console()
-    table = Table(
-        title=f"WindowDataset throughput (source {args.source_size[0]}×{args.source_size[1]} PNG)"
-    )
+    table = Table(title=f"WindowDataset throughput (source {source_size[0]}×{source_size[1]} PNG)")
     for col in ("input size", "cache build (frames/s)", "loader", "workers", "windows/s"):
         table.add_column(col, justify="right")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "kitti"
-        write_source(root, args.frames, tuple(args.source_size))
+        write_source(root, frames, tuple(source_size))
         seqs = list(KITTIOdometry(root))
         for name, size in SIZES.items():
             cached = WindowDataset(seqs, size, cache_dir=Path(tmp) / "cache")
@@ -131,18 +127,18 @@ def main() -> None:
             cached.build_cache()
             build = len(seqs[0]) / (time.perf_counter() - start)
             label = f"{name} {size[0]}×{size[1]}"
-            for workers in args.workers:
-                rate = windows_per_second(cached, args.batch, workers, args.windows)
-                table.add_row(label, f"{build:.0f}", "cache", str(workers), f"{rate:.0f}")
+            for n_workers in workers:
+                rate = windows_per_second(cached, batch, n_workers, windows)
+                table.add_row(label, f"{build:.0f}", "cache", str(n_workers), f"{rate:.0f}")
             plain = WindowDataset(seqs, size)
-            rate = windows_per_second(plain, args.batch, args.workers[-1], args.batch * 3)
-            table.add_row(label, "-", "PNG decode", str(args.workers[-1]), f"{rate:.1f}")
-    if args.model_step:
+            rate = windows_per_second(plain, batch, workers[-1], batch * 3)
+            table.add_row(label, "-", "PNG decode", str(workers[-1]), f"{rate:.1f}")
+    if model_step:
         torch.set_num_threads(model_threads)
-        rate = model_step_rate(args.batch)
+        rate = model_step_rate(batch)
         table.add_row("tiny 64×208", "-", "model train step", "-", f"{rate:.0f} (consumed)")
     console.print(table)
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)

@@ -18,12 +18,12 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import typer
 from rich.console import Console
 from rich.table import Table
 
@@ -77,32 +77,27 @@ def bench_simulate(
         return frames / (time.perf_counter() - start)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=200, help="frames at 64x208")
-    parser.add_argument("--paper-frames", type=int, default=40, help="frames at 256x512")
-    parser.add_argument("--workers", type=int, default=2, help="processes for the parallel run")
-    parser.add_argument("--worlds", type=int, default=4, help="worlds (styles) to render")
-    parser.add_argument(
-        "--diversity", action="store_true", help="drawn styles (simulate --diversity)"
-    )
-    args = parser.parse_args()
-
-    kind = "drawn styles" if args.diversity else "nominal style"
-    table = Table(title=f"vsvio simulator, frames/s ({args.worlds} worlds, {kind})")
+def main(
+    frames: int = typer.Option(200, help="Frames at 64x208."),
+    paper_frames: int = typer.Option(40, help="Frames at 256x512."),
+    workers: int = typer.Option(2, help="Processes for the parallel run."),
+    worlds: int = typer.Option(4, help="Worlds (styles) to render."),
+    diversity: bool = typer.Option(False, help="Drawn styles (simulate --diversity)."),
+) -> None:
+    """Simulator speed: rendered frames per second at 256×512 and 64×208, and a full run."""
+    kind = "drawn styles" if diversity else "nominal style"
+    table = Table(title=f"vsvio simulator, frames/s ({worlds} worlds, {kind})")
     for column in ("resolution", "frames", "render (wall)", "render (CPU)", "simulate, 1 proc"):
         table.add_column(column, justify="right")
-    table.add_column(f"simulate, {args.workers} procs", justify="right")
+    table.add_column(f"simulate, {workers} procs", justify="right")
     for name, resolution in RESOLUTIONS.items():
-        frames = args.paper_frames if resolution[0] > 64 else args.frames
-        wall, cpu = bench_render(resolution, frames, args.worlds, args.diversity)
-        single = bench_simulate(resolution, frames, 1, args.diversity)
-        parallel = bench_simulate(resolution, frames, args.workers, args.diversity)
-        table.add_row(
-            name, str(frames), f"{wall:.1f}", f"{cpu:.1f}", f"{single:.1f}", f"{parallel:.1f}"
-        )
+        n = paper_frames if resolution[0] > 64 else frames
+        wall, cpu = bench_render(resolution, n, worlds, diversity)
+        single = bench_simulate(resolution, n, 1, diversity)
+        parallel = bench_simulate(resolution, n, workers, diversity)
+        table.add_row(name, str(n), f"{wall:.1f}", f"{cpu:.1f}", f"{single:.1f}", f"{parallel:.1f}")
     Console().print(table)
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)

@@ -25,13 +25,13 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+import typer
 from rich.console import Console
 from rich.table import Table
 
@@ -100,36 +100,38 @@ def bench_paper(batch: int, repeats: int, device: str, amp: str) -> list[tuple[s
     return rows
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=None, help="KITTI-layout root (00, 01)")
-    parser.add_argument("--epochs", type=int, default=3, help="tiny epochs per stage")
-    parser.add_argument("--paper-batch", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--device", default="cpu", help="device of the paper step")
-    parser.add_argument("--amp", choices=["off", "bf16", "fp16"], default="off")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    parser.add_argument("--skip-tiny", action="store_true")
-    parser.add_argument("--skip-paper", action="store_true")
-    args = parser.parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+def main(
+    data: Path | None = typer.Option(None, help="KITTI-layout root (00, 01); simulated if absent."),
+    epochs: int = typer.Option(3, help="Tiny epochs per stage."),
+    paper_batch: int = typer.Option(2, help="Windows per paper-preset step."),
+    repeats: int = typer.Option(3, help="Timed paper steps (after one warm-up step)."),
+    device: str = typer.Option("cpu", help="Device of the paper step."),
+    amp: str = typer.Option("off", help="Mixed precision of the paper step: off, bf16, fp16."),
+    threads: int | None = typer.Option(None, help="torch CPU threads."),
+    skip_tiny: bool = typer.Option(False, help="Skip the tiny end-to-end run."),
+    skip_paper: bool = typer.Option(False, help="Skip the paper-preset step."),
+) -> None:
+    """Training throughput: tiny-preset windows/s end to end, and a paper-preset step time."""
+    if amp not in ("off", "bf16", "fp16"):
+        raise typer.BadParameter(f"--amp {amp}: choose off, bf16 or fp16")
+    if threads is not None:
+        torch.set_num_threads(threads)
     console = Console()
     console.print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    if not args.skip_tiny:
+    if not skip_tiny:
         with tempfile.TemporaryDirectory() as tmp:
-            rows = bench_tiny(args.data, args.epochs, Path(tmp))
+            rows = bench_tiny(data, epochs, Path(tmp))
         table = Table(title="tiny preset, vsvio train on CPU (frame cache, batch 8)")
         for column in ("stage", "windows/s", "windows timed"):
             table.add_column(column, justify="right")
         for stage, rate, windows in rows:
             table.add_row(stage, f"{rate:.1f}", str(windows))
         console.print(table)
-    if not args.skip_paper:
-        rows = bench_paper(args.paper_batch, args.repeats, args.device, args.amp)
+    if not skip_paper:
+        rows = bench_paper(paper_batch, repeats, device, amp)
         table = Table(
-            title=f"paper preset, one training step ({args.device}, amp {args.amp}, "
-            f"batch {args.paper_batch} × 11 frames at 256×512)"
+            title=f"paper preset, one training step ({device}, amp {amp}, "
+            f"batch {paper_batch} × 11 frames at 256×512)"
         )
         for column in ("selection", "s/step", "s/window", "windows/s"):
             table.add_column(column, justify="right")
@@ -137,11 +139,11 @@ def main() -> None:
             table.add_row(
                 selection,
                 f"{seconds:.2f}",
-                f"{seconds / args.paper_batch:.2f}",
-                f"{args.paper_batch / seconds:.2f}",
+                f"{seconds / paper_batch:.2f}",
+                f"{paper_batch / seconds:.2f}",
             )
         console.print(table)
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)

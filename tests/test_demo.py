@@ -87,7 +87,7 @@ def test_demo_refuses_a_foreign_folder(tmp_path, capsys):
 def test_the_adaptive_run_in_the_usage_band_is_kept():
     from pathlib import Path
 
-    from vsvio.demo import Variant, matched_selections, pick_adaptive
+    from vsvio.demo import Variant, pick_adaptive
 
     def runs(*usages):
         return {f"a{i}": Variant(Path("x"), "learned", 0.1 * i, u) for i, u in enumerate(usages)}
@@ -95,6 +95,3 @@ def test_the_adaptive_run_in_the_usage_band_is_kept():
     assert pick_adaptive(runs(60.0, 31.0, 18.0)) == "a1"  # both inside: nearer 25 %
     assert pick_adaptive(runs(60.0, 12.0)) == "a1"  # none inside: nearest the middle
     assert pick_adaptive(runs(22.0)) == "a0"
-    # 25 % usage: a random coin of 0.25, or vision every 4th frame
-    assert matched_selections(25.0) == ("random:0.250", "regular:4")
-    assert matched_selections(0.0) == ("random:0.010", "regular:100")

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 import vsvio.draw as draw
+from vsvio.errors import PlotError
 
 
 @given(
@@ -42,7 +43,7 @@ def test_usage_in_bins_counts_and_percentages():
     assert counts.tolist() == [2, 2, 0, 0, 0, 0, 1]  # 0.7 and -0.1 fall outside, 0.1 → bin 1
     assert usage[0] == 50.0 and usage[1] == 50.0 and usage[6] == 100.0
     assert np.isnan(usage[2])
-    with pytest.raises(ValueError):
+    with pytest.raises(PlotError, match="3 decisions but"):
         draw.usage_in_bins(decisions[:3], values, edges)
 
 
@@ -93,6 +94,6 @@ def test_every_figure_is_written(tmp_path):
 
 
 def test_heatmap_rejects_wrong_length(tmp_path):
-    with pytest.raises(ValueError, match="one per frame gap"):
+    with pytest.raises(PlotError, match="one per frame gap"):
         draw.plot_speed_heatmap(tmp_path / "x.png", _path(10), np.ones(10))
     assert not (tmp_path / "x.png").exists()

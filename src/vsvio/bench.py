@@ -35,6 +35,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 
+from vsvio.conventions import IMU_WINDOW
 from vsvio.errors import VSVIOError
 from vsvio.model.selection import Selection
 
@@ -170,7 +171,7 @@ class _Timings:
         self.vio, self.engine, self.patterns = vio, engine, patterns
         rng = np.random.default_rng(seed)
         self.pool = rng.integers(0, 256, (16, *size, 3), dtype=np.uint8)  # fresh-looking frames
-        self.imu = rng.normal(size=(16, 11, 6)).astype(np.float32)
+        self.imu = rng.normal(size=(16, IMU_WINDOW, 6)).astype(np.float32)
         self.imu[:, :, 2] += 9.81
         self.frame_times: dict[str, list[float]] = {name: [] for name in patterns}
         self.round_ms: dict[str, list[float]] = {name: [] for name in patterns}

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from vsvio.atomic import atomic_write_text
-from vsvio.errors import VSVIOError
+from vsvio.errors import DemoError
 
 logger = logging.getLogger(__name__)
 
@@ -126,12 +126,12 @@ def _check_out_dir(out_dir: Path, force: bool) -> bool:
     if not (out_dir.exists() and any(out_dir.iterdir())):
         return False
     if not force:
-        raise VSVIOError(
+        raise DemoError(
             f"{out_dir}: folder exists and is not empty; use --force to replace a "
             "previous demo, or choose another --out"
         )
     if not (out_dir / MARKER).exists():
-        raise VSVIOError(f"{out_dir}: not a vsvio demo folder (no {MARKER}); refusing to delete it")
+        raise DemoError(f"{out_dir}: not a vsvio demo folder (no {MARKER}); refusing to delete it")
     return True
 
 
@@ -183,13 +183,7 @@ def _last_val_usage(result) -> float:
     for summary in reversed(result.state.history):
         if summary.get("val_usage") is not None:
             return float(summary["val_usage"])
-    raise VSVIOError("the adaptive run reported no validation usage")
-
-
-def matched_selections(usage: float) -> tuple[str, str]:
-    """``random:P`` and ``regular:N`` that use vision about ``usage`` % of the time."""
-    fraction = min(1.0, max(0.01, usage / 100.0))
-    return f"random:{fraction:.3f}", f"regular:{max(1, round(1.0 / fraction))}"
+    raise DemoError("the adaptive run reported no validation usage")
 
 
 def pick_adaptive(candidates: dict[str, Variant], band=USAGE_BAND) -> str:
@@ -259,7 +253,10 @@ def train_variants(
         first = first or name
     chosen = pick_adaptive(adaptive)
     usage = adaptive[chosen].val_usage
-    random_sel, regular_sel = matched_selections(usage)
+    from vsvio.model.selection import matched_selections
+
+    baselines = matched_selections(usage)
+    random_sel, regular_sel = baselines["random"], baselines["regular"]
     warmup = runs / first / f"{warmup_name}.pt"
     variants = {"adaptive": adaptive[chosen], **adaptive}
     timed(
@@ -344,7 +341,7 @@ def run_demo(
     flownet = None
     if not from_scratch:
         if PRETRAINED_ENCODER not in shipped_models():
-            raise VSVIOError(
+            raise DemoError(
                 f"this install ships no {PRETRAINED_ENCODER!r} encoder; run the demo with "
                 "--from-scratch, or regenerate the shipped models (bench/sim_models/README.md)"
             )

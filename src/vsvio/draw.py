@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.atomic import atomic_path
+from vsvio.errors import PlotError
 
 #: Bin edges of the paper's Figure 6: [0, 0.1) … [0.6, 0.7) rad/s and [0, 2) … [14, 16) m/s.
 ANGULAR_VELOCITY_EDGES = np.round(np.arange(0.0, 0.75, 0.1), 2)
@@ -69,7 +70,7 @@ def usage_in_bins(
     values = np.asarray(values, dtype=np.float64).reshape(-1)
     edges = np.asarray(edges, dtype=np.float64)
     if decisions.shape != values.shape:
-        raise ValueError(f"{decisions.shape[0]} decisions but {values.shape[0]} binned values")
+        raise PlotError(f"{decisions.shape[0]} decisions but {values.shape[0]} binned values")
     index = np.searchsorted(edges, values, side="right") - 1
     inside = (index >= 0) & (index < len(edges) - 1)
     counts = np.bincount(index[inside], minlength=len(edges) - 1)
@@ -165,7 +166,7 @@ def _path_heatmap(
     xy = _plane(poses, plane)
     values = np.asarray(values, dtype=np.float64).reshape(-1)
     if len(values) != len(xy) - 1:
-        raise ValueError(f"{len(values)} values for {len(xy)} poses; need one per frame gap")
+        raise PlotError(f"{len(values)} values for {len(xy)} poses; need one per frame gap")
     segments = np.stack([xy[:-1], xy[1:]], axis=1)
     vmin = float(np.nanmin(values)) if vmin is None else vmin
     vmax = float(np.nanmax(values)) if vmax is None else vmax

@@ -45,3 +45,11 @@ class TrainingError(VSVIOError):
 
 class EvaluationError(VSVIOError):
     """An evaluation whose methods, sequences or data do not fit."""
+
+
+class PlotError(VSVIOError):
+    """Arrays handed to a figure do not fit together (lengths, one value per frame gap)."""
+
+
+class DemoError(VSVIOError):
+    """A demo folder that is not the demo's to replace, or a run that produced no usage."""

@@ -39,8 +39,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from vsvio.conventions import IMU_WINDOW
 from vsvio.errors import VSVIOError
-from vsvio.model.config import IMU_WINDOW
 from vsvio.model.policy import vision_probability
 from vsvio.model.vio import VIO
 

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from vsvio.conventions import IMU_PER_FRAME, IMU_WINDOW, imu_samples
 from vsvio.data.preprocess import resize_uint8
 from vsvio.engine import StepEngine, build_engine
 from vsvio.errors import ModelError
 from vsvio.geometry import pose_from_vector
-from vsvio.model.config import IMU_WINDOW
 from vsvio.model.selection import Selection, parse_selection
 from vsvio.model.vio import VIO
 
@@ -175,8 +175,8 @@ class StreamingVIO:
         frames = torch.as_tensor(frames)
         imu = np.asarray(imu, dtype=np.float32)
         n = len(frames)
-        if imu.shape != (10 * (n - 1) + 1, 6):
-            raise ModelError(f"imu must be (10(N-1)+1, 6) = ({10 * (n - 1) + 1}, 6) for {n} "
+        if imu.shape != (imu_samples(n), 6):
+            raise ModelError(f"imu must be (10(N-1)+1, 6) = ({imu_samples(n)}, 6) for {n} "
                              f"frames, got {imu.shape}")  # fmt: skip
         out = {
             "rel_poses": np.zeros((n - 1, 6)),
@@ -187,7 +187,7 @@ class StreamingVIO:
         out["poses"][0] = self.pose
         self.push_resized(frames[0], None)
         for k in range(1, n):
-            r = self.push_resized(frames[k], imu[10 * (k - 1) : 10 * k + 1])
+            r = self.push_resized(frames[k], imu[IMU_PER_FRAME * (k - 1) : IMU_PER_FRAME * k + 1])
             out["rel_poses"][k - 1] = r.rel_pose
             out["poses"][k] = r.pose
             out["decisions"][k - 1] = int(r.used_visual)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsvio.conventions import FRAME_PERIOD_S
 from vsvio.errors import MetricError
 from vsvio.geometry import path_length, relative_poses, rotation_angle
 
@@ -22,7 +23,6 @@ logger = logging.getLogger(__name__)
 
 KITTI_LENGTHS: tuple[int, ...] = (100, 200, 300, 400, 500, 600, 700, 800)
 KITTI_STEP = 10  # first frames 0, 10, 20, … as in the devkit
-FRAME_PERIOD_S = 0.1  # the devkit's speed assumes 10 Hz
 
 
 @dataclass(frozen=True)

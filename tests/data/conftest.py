@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from vsvio.data.kitti import write_imu_mat
+from vsvio.data.imu_io import write_imu_mat
 from vsvio.geometry import make_pose
 from vsvio.trajectory_io import write_kitti
 

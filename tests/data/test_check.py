@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vsvio.cli import main
-from vsvio.data.kitti import read_imu_mat, write_imu_mat
+from vsvio.data.imu_io import read_imu_mat, write_imu_mat
 from vsvio.data.registry import DATASETS, build_dataset
 from vsvio.errors import DataError
 from vsvio.geometry import path_length

@@ -10,11 +10,12 @@ from scipy.spatial.transform import Rotation
 
 from helpers.euroc import write_euroc
 from vsvio.data.euroc import EuRoC
+from vsvio.data.frame_grid import frame_grid
 from vsvio.data.kitti import KITTIOdometry
-from vsvio.data.streams import frame_grid_ns
 from vsvio.errors import DataError
 from vsvio.geometry import make_pose
 
+K = np.arange(10)  # the 10 IMU samples of a frame gap
 T_BS = make_pose(
     Rotation.from_euler("xyz", [0.3, -1.2, 1.5]).as_matrix(), np.array([0.1, -0.05, 0.02])
 )
@@ -60,8 +61,9 @@ def test_imu_is_resampled_onto_the_frame_grid(tmp_path: Path) -> None:
     (root / "mav0/imu0").mkdir()
     (root / "mav0/imu0/data.csv").write_text("\n".join(rows) + "\n")
     seq = EuRoC(root)["seq"]
-    grid = (frame_grid_ns(frame_ns) - frame_ns[0]) * 1e-9
-    assert len(grid) == 41 and grid[30] == pytest.approx(0.151)
+    # 10 samples a gap, by hand: gaps of 50, 50, 51 and 49 ms
+    grid = 1e-3 * np.concatenate([0 + 5.0 * K, 50 + 5.0 * K, 100 + 5.1 * K, 151 + 4.9 * K, [200.0]])
+    np.testing.assert_allclose(frame_grid(frame_ns - frame_ns[0]), grid * 1e9, atol=1)
     np.testing.assert_allclose(seq.imu, grid[:, None] * [4, 5, 6, 1, 2, 3], atol=1e-12)
 
 

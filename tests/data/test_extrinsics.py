@@ -92,7 +92,7 @@ def test_calib_txt_extrinsic_turns_a_kitti_layout_imu(kitti_root: Path) -> None:
     r_vs = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     sensor_imu = rotate_imu(plain.imu, r_vs.T)
     t_cam_sensor = T_CAM_IMU @ make_pose(r_vs, np.zeros(3))
-    from vsvio.data.kitti import write_imu_mat
+    from vsvio.data.imu_io import write_imu_mat
 
     write_imu_mat(kitti_root / "imus/00.mat", sensor_imu)
     line = "T_cam_imu: " + " ".join(f"{v:.17g}" for v in t_cam_sensor[:3].reshape(-1))

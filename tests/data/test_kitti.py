@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from vsvio.data.kitti import IMU_KEY, KITTIOdometry, read_imu_mat, write_imu_mat
+from vsvio.data.imu_io import IMU_KEY, read_imu_mat, write_imu_mat
+from vsvio.data.kitti import KITTIOdometry
 from vsvio.errors import DataError
 from vsvio.trajectory_io import read_kitti, write_kitti
 

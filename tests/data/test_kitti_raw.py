@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from vsvio.cli import main
-from vsvio.data.kitti import KITTIOdometry, read_imu_mat
+from vsvio.data.imu_io import read_imu_mat
+from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.kitti_raw import (
     ACCEL_FIELDS,
     GYRO_FIELDS,

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.data.euroc import GT_FOLDER
+from vsvio.data.frame_grid import frame_grid
 from vsvio.data.sequence import Sequence
-from vsvio.data.streams import frame_grid_ns
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -96,7 +96,7 @@ def write_euroc(
 
         imu_dir = tmp / "mav0" / "imu0"
         imu_dir.mkdir()
-        imu_ns = frame_grid_ns(frame_ns)
+        imu_ns = frame_grid(frame_ns)
         rows = [
             "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
             "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"

@@ -94,3 +94,14 @@ def test_regular_spec_rejects_policy_schedule():
     assert Regular(2).schedule(0, 3, 1)[0].shape == (1, 3)
     with pytest.raises(ModelError, match="LSTM state"):
         Learned().schedule(0, 3, 1)
+
+
+def test_matched_selections_use_vision_as_often_as_the_usage():
+    from vsvio.model.selection import matched_selections
+
+    # 25 % usage: a random coin of 0.25, or vision every 4th frame
+    assert matched_selections(25.0) == {"random": "random:0.2500", "regular": "regular:4"}
+    assert matched_selections(40.0)["regular"] == "regular:2"  # round(2.5) = 2
+    # a floor of 1 %: a method that almost never looks still gets a finite schedule
+    assert matched_selections(0.0) == {"random": "random:0.0100", "regular": "regular:100"}
+    assert matched_selections(130.0)["random"] == "random:1.0000"

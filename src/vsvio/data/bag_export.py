@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from vsvio.data.frame_grid import frame_grid
 from vsvio.data.sequence import Sequence
-from vsvio.data.streams import frame_grid_ns
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -162,7 +162,7 @@ def export_bag(
 
     rel = sequence.timestamps - sequence.timestamps[0]
     frame_ns = int(start_ns) + np.round(rel * 1e9).astype(np.int64)
-    imu_ns = frame_grid_ns(frame_ns)
+    imu_ns = frame_grid(frame_ns)
     # One time-ordered stream of (ns, topic order, index): readers expect bag time to rise.
     events = [(int(ns), 1, i) for i, ns in enumerate(imu_ns)]
     events += [(int(ns), 0, i) for i, ns in enumerate(frame_ns)]

@@ -78,6 +78,7 @@ class FrameCache:
         """Decode and resize every frame into the cache file, unless it is already there."""
         from vsvio.atomic import atomic_path
         from vsvio.data.preprocess import resize_uint8
+        from vsvio.progress import ProgressBar
 
         if self.path.exists():
             return self.path
@@ -87,13 +88,9 @@ class FrameCache:
         self.cache_dir.mkdir(parents=True, exist_ok=True)
         with atomic_path(self.path) as tmp:
             out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(n, 3, h, w))
-            frames = range(n)
-            if progress:
-                from rich.progress import track
-
-                frames = track(frames, description=f"caching {self.sequence.name}")
-            for i in frames:
-                out[i] = resize_uint8(read_image(self.sequence.image_paths[i]), (h, w)).numpy()
+            with ProgressBar(progress) as bar:
+                for i in bar.track(range(n), f"caching {self.sequence.name}", total=n):
+                    out[i] = resize_uint8(read_image(self.sequence.image_paths[i]), (h, w)).numpy()
             out.flush()
             del out
         for stale in self.cache_dir.glob(f"{self._stem}-*.npy"):

@@ -301,7 +301,7 @@ def _write_sequence(
     from PIL import Image
 
     from vsvio.atomic import atomic_directory
-    from vsvio.data.kitti import write_imu_mat
+    from vsvio.data.imu_io import write_imu_mat
     from vsvio.data.sim.writer import format_calib
     from vsvio.trajectory_io import write_kitti
 

@@ -19,57 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME, Sequence, SequenceSet
+from vsvio.conventions import FRAME_PERIOD_S, IMU_PER_FRAME, imu_samples
+from vsvio.data.imu_io import read_imu_mat
+from vsvio.data.sequence import Sequence, SequenceSet
 from vsvio.errors import DataError, TrajectoryFormatError
 
 logger = logging.getLogger(__name__)
 
-IMU_KEY = "imu_data_interp"
-FRAME_PERIOD_S = 0.1  # KITTI's 10 Hz, used when times.txt is absent
 IMAGE_SUFFIXES = (".png",)
-
-
-def read_imu_mat(path: Path) -> np.ndarray:
-    """Read ``imus/NN.mat``.
-
-    Returns:
-        ``(M, 6)`` float64: ``ax ay az`` (m/s², vehicle frame) and ``wx wy wz`` (rad/s).
-
-    Raises:
-        DataError: naming the file when it is missing, unreadable, lacks the key, has the
-            wrong shape or holds non-finite values.
-    """
-    import scipy.io
-
-    path = Path(path)
-    if not path.exists():
-        raise DataError(f"{path}: no IMU file (build it from KITTI raw with `vsvio kitti-imu`)")
-    try:
-        content = scipy.io.loadmat(path)
-    except Exception as exc:  # scipy raises a zoo of types for a damaged file
-        raise DataError(f"{path}: cannot read MATLAB file ({exc})") from None
-    if IMU_KEY not in content:
-        keys = sorted(k for k in content if not k.startswith("__"))
-        raise DataError(f"{path}: no variable {IMU_KEY!r} (found {keys})")
-    imu = np.asarray(content[IMU_KEY], dtype=np.float64)
-    if imu.ndim != 2 or imu.shape[1] != 6:
-        raise DataError(f"{path}: {IMU_KEY} has shape {imu.shape}, expected (M, 6)")
-    bad = np.flatnonzero(~np.isfinite(imu).all(axis=1))
-    if bad.size:
-        raise DataError(f"{path}: non-finite IMU value in row {int(bad[0])}")
-    return imu
-
-
-def write_imu_mat(path: Path, imu: np.ndarray) -> None:
-    """Write ``imu`` ``(M, 6)`` in the shipped format (MAT 5, one float64 variable), atomically."""
-    import scipy.io
-
-    from vsvio.atomic import atomic_path
-
-    imu = np.ascontiguousarray(imu, dtype=np.float64)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as handle:  # a handle, so scipy does not append ".mat"
-            scipy.io.savemat(handle, {IMU_KEY: imu}, format="5", do_compression=False)
 
 
 def read_times(path: Path) -> np.ndarray:
@@ -144,6 +101,8 @@ def load_kitti_sequence(
     elif require_images:
         raise DataError(f"{image_dir}: image folder is missing")
 
+    if not imu_path.exists():
+        raise DataError(f"{imu_path}: no IMU file (build it from KITTI raw with `vsvio kitti-imu`)")
     imu = read_imu_mat(imu_path)
     if (len(imu) - 1) % IMU_PER_FRAME:
         raise DataError(
@@ -167,7 +126,7 @@ def load_kitti_sequence(
         source = f"{image_dir} has {n} images" if image_paths else f"{pose_path} has {n} poses"
         raise DataError(
             f"{imu_path}: {len(imu)} IMU rows fit {n_imu} frames, but {source} "
-            f"(expected {IMU_PER_FRAME * (n - 1) + 1} rows)"
+            f"(expected {imu_samples(n)} rows)"
         )
 
     times_path = seq_dir / "times.txt"
@@ -176,7 +135,7 @@ def load_kitti_sequence(
         if len(timestamps) != n:
             raise DataError(f"{times_path}: {len(timestamps)} timestamps for {n} frames")
     else:
-        timestamps = FRAME_PERIOD_S * np.arange(n)
+        timestamps = FRAME_PERIOD_S * np.arange(n)  # KITTI's 10 Hz
     calib_path = seq_dir / "calib.txt"
     calib = read_calib(calib_path) if calib_path.exists() else {}
     return Sequence(name, image_paths, imu, timestamps, poses, calib)

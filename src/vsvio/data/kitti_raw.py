@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME
+from vsvio.data.frame_grid import Dropout, resample_imu
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -47,25 +47,6 @@ ODOMETRY_DRIVES: dict[str, tuple[str, int, int]] = {
 OXTS_FIELDS = 30
 ACCEL_FIELDS = (11, 12, 13)  # ax ay az, vehicle frame (x forward, y left, z up), m/s²
 GYRO_FIELDS = (17, 18, 19)  # wx wy wz, vehicle frame, rad/s
-DROPOUT_FACTOR = 1.5  # a step longer than 1.5 nominal periods means samples are missing
-MAX_EDGE_S = 0.1  # image times may lie at most this far outside the OXTS span
-
-
-@dataclass
-class Dropout:
-    """A gap in the OXTS stream.
-
-    Attributes:
-        start_s: time of the last sample before the gap, seconds after the first image.
-        duration_s: time between the samples around the gap.
-        missing_samples: samples the nominal rate would have had in between.
-        frames: ``(first, last)`` odometry frame gaps whose IMU windows it touches.
-    """
-
-    start_s: float
-    duration_s: float
-    missing_samples: int
-    frames: tuple[int, int]
 
 
 @dataclass
@@ -136,70 +117,6 @@ def read_oxts(extract_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     return ns, imu
 
 
-def frame_grid(frame_t: np.ndarray) -> np.ndarray:
-    """``(N,)`` frame times → ``(10(N-1)+1,)`` sample times, 10 per interval, 10k at frame k."""
-    frac = np.arange(IMU_PER_FRAME) / IMU_PER_FRAME
-    inner = frame_t[:-1, None] + frac[None, :] * np.diff(frame_t)[:, None]
-    return np.concatenate([inner.reshape(-1), frame_t[-1:]])
-
-
-def resample_imu(
-    oxts_t: np.ndarray, oxts_imu: np.ndarray, frame_t: np.ndarray, where: str = "OXTS"
-) -> tuple[np.ndarray, list[Dropout], float, int]:
-    """Resample an irregular IMU stream onto the frame grid, linear in time.
-
-    Args:
-        oxts_t: ``(M,)`` sample times in seconds (any order; non-increasing ones are dropped).
-        oxts_imu: ``(M, 6)``.
-        frame_t: ``(N,)`` image times in seconds (same clock).
-        where: names the source in messages.
-
-    Returns:
-        ``(imu (10(N-1)+1, 6), dropouts, nominal period (s), dropped sample count)``.
-
-    Raises:
-        DataError: when the image times reach more than 0.1 s beyond the stream.
-    """
-    # A sample that goes back in time (or repeats one) would break np.interp; keep only the
-    # samples later than everything before them.
-    keep = np.ones(len(oxts_t), dtype=bool)
-    keep[1:] = oxts_t[1:] > np.maximum.accumulate(oxts_t)[:-1]
-    dropped = int((~keep).sum())
-    if dropped:
-        logger.warning("%s: dropped %d samples whose timestamps do not increase", where, dropped)
-    t, imu = oxts_t[keep], oxts_imu[keep]
-    if len(t) < 2:
-        raise DataError(f"{where}: fewer than 2 usable IMU samples")
-    if frame_t[0] < t[0] - MAX_EDGE_S or frame_t[-1] > t[-1] + MAX_EDGE_S:
-        raise DataError(
-            f"{where}: IMU covers {t[0]:.3f}…{t[-1]:.3f} s but the images span "
-            f"{frame_t[0]:.3f}…{frame_t[-1]:.3f} s"
-        )
-    grid = frame_grid(frame_t)
-    out = np.column_stack([np.interp(grid, t, imu[:, c]) for c in range(6)])
-
-    steps = np.diff(t)
-    nominal = float(np.median(steps))
-    dropouts = []
-    for i in np.flatnonzero(steps > DROPOUT_FACTOR * nominal):
-        gap_lo, gap_hi = t[i], t[i + 1]
-        if gap_hi < frame_t[0] or gap_lo > frame_t[-1]:
-            continue  # outside the odometry frame range: irrelevant to the output
-        first = int(
-            np.clip(np.searchsorted(frame_t, gap_lo, side="right") - 1, 0, len(frame_t) - 2)
-        )
-        last = int(np.clip(np.searchsorted(frame_t, gap_hi, side="left") - 1, 0, len(frame_t) - 2))
-        dropouts.append(
-            Dropout(
-                start_s=float(gap_lo - frame_t[0]),
-                duration_s=float(gap_hi - gap_lo),
-                missing_samples=int(round((gap_hi - gap_lo) / nominal)) - 1,
-                frames=(first, last),
-            )
-        )
-    return out, dropouts, nominal, dropped
-
-
 def drive_dirs(raw_root: Path, drive: str) -> tuple[Path, Path]:
     """``(extract folder, sync folder)`` of a raw drive such as ``2011_10_03_drive_0027``."""
     date = drive[:10]
@@ -221,7 +138,7 @@ def build_sequence_imu(
         DataError: unknown sequence, a drive missing from ``raw_root``, too few image
             timestamps, or an OXTS stream that does not cover the frames.
     """
-    from vsvio.data.kitti import write_imu_mat
+    from vsvio.data.imu_io import write_imu_mat
 
     raw_root = Path(raw_root)
     if sequence not in drives:

@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vsvio.conventions import IMU_PER_FRAME, imu_samples
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
-
-IMU_PER_FRAME = 10  # IMU intervals per frame gap: sample 10k falls on frame k
 
 
 def grey16_to_uint8(array: np.ndarray) -> np.ndarray:
@@ -132,7 +131,7 @@ class Sequence:
             )
         if n < 2:
             raise DataError(f"sequence {self.name}: needs at least 2 frames, has {n}")
-        expected = IMU_PER_FRAME * (n - 1) + 1
+        expected = imu_samples(n)
         if self.imu.ndim != 2 or self.imu.shape != (expected, 6):
             raise DataError(
                 f"sequence {self.name}: IMU has shape {self.imu.shape}, expected "

@@ -7,7 +7,7 @@ what vsvio's models read:
 
 * the frames kept are those inside the IMU's (and the ground truth's) time span;
 * the IMU is resampled linearly onto the frame grid, 10 intervals per frame gap, sample 10k
-  on frame k (:func:`frame_grid_ns`), so gap k → k+1 owns ``imu[10k : 10k+11]``;
+  on frame k (:func:`~vsvio.data.frame_grid.frame_grid`), so gap k → k+1 owns ``imu[10k : 10k+11]``;
 * the ground truth is interpolated to the frame times (linear position, slerp rotation).
 
 It also reports what a user needs to trust the result (dropped camera frames, IMU gaps) and
@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from vsvio.data.sequence import IMU_PER_FRAME
+from vsvio.data.frame_grid import frame_grid
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -163,14 +163,6 @@ class Aligned:
     report: AlignReport
 
 
-def frame_grid_ns(frame_ns: np.ndarray) -> np.ndarray:
-    """IMU sample times on the frame grid: 10 per gap, sample 10k at frame k. ``(10(N-1)+1,)``."""
-    start = frame_ns[:-1, None]
-    gap = (frame_ns[1:] - frame_ns[:-1])[:, None]
-    inner = start + (gap * np.arange(IMU_PER_FRAME)[None, :]) // IMU_PER_FRAME
-    return np.concatenate([inner.reshape(-1), frame_ns[-1:]])
-
-
 def interpolate_poses(gt: GroundTruth, at_ns: np.ndarray, ref_ns: int) -> np.ndarray:
     """GT poses ``(K, 4, 4)`` at ``at_ns`` (inside the GT span): linear position, slerp rotation."""
     from scipy.spatial.transform import Rotation, Slerp
@@ -291,7 +283,7 @@ def align(streams: SensorStreams, require_poses: bool = False) -> Aligned:
             worst.duration_s,
             worst.start_s,
         )
-    grid = (frame_grid_ns(used) - ref) * NS
+    grid = (frame_grid(used) - ref) * NS
     t_imu = (imu_ns - ref) * NS
     imu = np.column_stack([np.interp(grid, t_imu, streams.imu[:, i]) for i in range(6)])
 

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vsvio.conventions import IMU_PER_FRAME
 from vsvio.data.augment import Augment
 from vsvio.data.cache import FrameCache
-from vsvio.data.sequence import IMU_PER_FRAME, Sequence
+from vsvio.data.sequence import Sequence
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)

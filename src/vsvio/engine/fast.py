@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from vsvio.conventions import IMU_WINDOW
 from vsvio.engine.base import DecideFirstEngine, torch_dtype
 from vsvio.engine.fast_parts import FastEncoder, FastLSTM
 from vsvio.errors import ModelError
@@ -90,7 +91,7 @@ class FastEngine(DecideFirstEngine):
         self._pair = torch.zeros(1, 6, h, w, device=device, dtype=self.torch_dtype).contiguous(
             memory_format=torch.channels_last
         )
-        self._imu = torch.zeros(1, 1, 11, 6, device=device)
+        self._imu = torch.zeros(1, 1, IMU_WINDOW, 6, device=device)
         self._fi = torch.zeros(1, cfg.i_dim, device=device)
         self._fv = torch.zeros(1, cfg.v_dim, device=device)
         self._zero_fv = torch.zeros(1, 1, cfg.v_dim, device=device)

@@ -12,9 +12,10 @@ import os
 import numpy as np
 import torch
 
+from vsvio.conventions import IMU_WINDOW
 from vsvio.engine.base import DecideFirstEngine
 from vsvio.errors import ModelError
-from vsvio.model.config import IMU_WINDOW, ModelConfig
+from vsvio.model.config import ModelConfig
 
 
 class OnnxEngine(DecideFirstEngine):

@@ -22,9 +22,6 @@ POLICY_NORMS: tuple[str, ...] = ("batch", "layer")
 RotationPrior = Literal["none", "gyro"]
 ROTATION_PRIORS: tuple[str, ...] = ("none", "gyro")
 
-#: Samples per inertial window: 10 IMU samples per frame gap, both ends included.
-IMU_WINDOW = 11
-
 
 @dataclass
 class ModelConfig:

@@ -18,7 +18,8 @@ import json
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from vsvio.model.config import IMU_WINDOW, ModelConfig
+from vsvio.conventions import IMU_WINDOW
+from vsvio.model.config import ModelConfig
 
 #: Parts in the order a step runs them.
 PARTS = ("inertial_encoder", "policy", "visual_encoder", "fusion", "pose_lstm", "regressor")

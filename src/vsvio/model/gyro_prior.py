@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-from vsvio.model.config import IMU_WINDOW
+from vsvio.conventions import IMU_WINDOW
 
 #: Seconds between IMU samples: 10 intervals a 0.1 s frame gap.
 IMU_PERIOD_S = 0.1 / (IMU_WINDOW - 1)

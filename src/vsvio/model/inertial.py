@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from vsvio.model.config import IMU_WINDOW
+from vsvio.conventions import IMU_WINDOW
 
 
 class InertialEncoder(nn.Module):

@@ -29,8 +29,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from vsvio.conventions import IMU_WINDOW, imu_samples
 from vsvio.errors import ModelError
-from vsvio.model.config import IMU_WINDOW, ModelConfig, preset_config
+from vsvio.model.config import ModelConfig, preset_config
 from vsvio.model.fusion import build_fusion
 from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.inertial import InertialEncoder
@@ -330,8 +331,9 @@ class VIO(nn.Module):
             raise ModelError(f"images must be (B, T+1, 3, {h}, {w}) with T >= 1, got "
                              f"{tuple(images.shape)}")  # fmt: skip
         batch, steps = images.shape[0], images.shape[1] - 1
-        if tuple(imu.shape) != (batch, 10 * steps + 1, 6):
-            raise ModelError(f"imu must be (B, 10T+1, 6) = ({batch}, {10 * steps + 1}, 6) for "
+        samples = imu_samples(steps + 1)
+        if tuple(imu.shape) != (batch, samples, 6):
+            raise ModelError(f"imu must be (B, 10T+1, 6) = ({batch}, {samples}, 6) for "
                              f"{steps + 1} frames, got {tuple(imu.shape)}")  # fmt: skip
         return batch, steps
 

@@ -9,9 +9,10 @@
 from __future__ import annotations
 
 from vsvio.train.losses import LossParts, vio_loss
+from vsvio.train.runtime import amp_dtype
 from vsvio.train.stages import EpochPlan, Stage, StagePlan, gumbel_temperature
 from vsvio.train.state import TrainerState
-from vsvio.train.trainer import TrainResult, amp_dtype, train
+from vsvio.train.trainer import TrainResult, train
 
 __all__ = [
     "EpochPlan",

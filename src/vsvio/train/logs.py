@@ -1,4 +1,4 @@
-"""What a run reports: TensorBoard scalars, a text log, a rich progress bar.
+"""What a run reports: TensorBoard scalars, a text log, running loss means.
 
 Only rank 0 builds a :class:`RunLog` that writes anything; the other ranks get a silent one,
 so the trainer calls the same methods on every rank.
@@ -87,59 +87,6 @@ class RunLog:
         tb: TracebackType | None,
     ) -> None:
         self.close()
-
-
-class EpochProgress:
-    """A rich progress bar over one epoch's steps, with ETA and the running loss.
-
-    A no-op when ``enabled`` is false (other ranks, tests, non-interactive runs).
-    """
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-        self._progress: Any = None
-        self._task: Any = None
-
-    def start(self, description: str, total: int, completed: int = 0) -> None:
-        """Show a bar for ``total`` steps, ``completed`` of them done already (resume)."""
-        if not self.enabled:
-            return
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self._progress = Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("ETA"),
-            TimeRemainingColumn(),
-            TextColumn("loss {task.fields[loss]}"),
-            console=Console(stderr=True),
-            transient=True,
-        )
-        self._progress.start()
-        self._task = self._progress.add_task(
-            description, total=total, completed=completed, loss="…"
-        )
-
-    def advance(self, running_loss: float) -> None:
-        """One step done; show the running mean loss."""
-        if self._progress is not None:
-            self._progress.update(self._task, advance=1, loss=f"{running_loss:.4g}")
-
-    def stop(self) -> None:
-        """Remove the bar."""
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
 
 
 class Meter:

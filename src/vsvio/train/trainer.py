@@ -17,9 +17,7 @@ Run folder::
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +28,7 @@ from omegaconf import DictConfig
 
 import vsvio.train.distributed as ddp
 from vsvio.atomic import atomic_write_text
-from vsvio.config import model_config, to_yaml
+from vsvio.config import to_yaml
 from vsvio.errors import TrainingError
 from vsvio.train.checkpoints import (
     BEST,
@@ -42,16 +40,16 @@ from vsvio.train.checkpoints import (
     save_training_checkpoint,
 )
 from vsvio.train.data import build_loaders
-from vsvio.train.logs import EpochProgress, Meter, RunLog
-from vsvio.train.losses import vio_loss
-from vsvio.train.runtime import StopFlag, amp_dtype, build_optimizer, set_lr, set_policy_trainable
-from vsvio.train.stages import EpochPlan, StagePlan
-from vsvio.train.state import TrainerState, capture_rng, epoch_seed, restore_rng, seed_everything
+from vsvio.train.epoch import TrainContext, build_context, steps_per_epoch, train_epoch
+from vsvio.train.logs import Meter, RunLog
+from vsvio.train.runtime import StopFlag, set_lr
+from vsvio.train.stages import EpochPlan
+from vsvio.train.state import TrainerState
 from vsvio.train.validation import validate_model
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CONFIG_FILE", "TrainResult", "amp_dtype", "train"]
+__all__ = ["CONFIG_FILE", "TrainResult", "train"]
 
 
 @dataclass
@@ -69,138 +67,6 @@ class TrainResult:
     state: TrainerState
     model: Any
     interrupted: bool = False
-
-
-# ---------------------------------------------------------------------------------------
-# one epoch
-
-
-def train_epoch(
-    ctx: _Context, epoch: EpochPlan, state: TrainerState, stop: StopFlag
-) -> tuple[Meter, bool]:
-    """Train one epoch from ``state.step_in_epoch``; return its meter and whether it stopped."""
-    cfg, info = ctx.cfg, ctx.info
-    bs = int(cfg.train.batch_size)
-    ctx.sampler.set_epoch(epoch.epoch)
-    ctx.train_set.set_epoch(epoch.epoch)
-    ctx.sampler.set_start(state.step_in_epoch * bs)
-    ctx.generator.manual_seed(epoch_seed(cfg.train.seed, epoch.epoch, info.rank) + 17)
-    total = ctx.steps_per_epoch
-    meter = Meter()
-    if state.rng and state.step_in_epoch:
-        if len(state.rng) != info.world_size:
-            raise TrainingError(
-                f"the checkpoint stopped mid-epoch with {len(state.rng)} processes; "
-                f"resume it with the same number (got {info.world_size})"
-            )
-        restore_rng(state.rng[info.rank])
-        if len(state.meters) == info.world_size:
-            meter = Meter.from_dict(state.meters[info.rank])
-    else:
-        seed_everything(epoch_seed(cfg.train.seed, epoch.epoch, info.rank))
-    state.rng, state.meters = [], []
-    selection = epoch.stage.selection
-    ctx.progress.start(
-        f"epoch {epoch.epoch + 1}/{ctx.plan.total_epochs} {epoch.stage.name}",
-        total,
-        state.step_in_epoch,
-    )
-    ctx.model.train()
-    stopped = False
-    try:
-        for batch in ctx.loader:
-            if state.step_in_epoch >= total:
-                break
-            parts = train_step(ctx, batch, selection, epoch.temperature)
-            meter.add(parts, int(batch["poses"].shape[0]))
-            state.step_in_epoch += 1
-            state.global_step += 1
-            ctx.progress.advance(meter.mean("loss"))
-            if state.global_step % cfg.train.log_every == 0:
-                ctx.log.scalars(
-                    {f"step/{k}": v for k, v in parts.items()} | {"step/lr": epoch.stage.lr},
-                    state.global_step,
-                )
-            if ddp.any_rank(bool(stop), info):
-                stopped = state.step_in_epoch < total
-                if stopped:
-                    state.rng = [dict(s) for s in ddp.gather_objects(capture_rng(), info)]
-                    state.meters = [dict(m) for m in ddp.gather_objects(meter.to_dict(), info)]
-                break
-    finally:
-        ctx.progress.stop()
-    return meter, stopped
-
-
-def train_step(ctx: _Context, batch: dict, selection: str, temperature: float) -> dict[str, float]:
-    """One optimiser step on one batch; returns the loss parts as floats."""
-    device, lc = ctx.info.device, ctx.cfg.train.loss
-    images = batch["images"].to(device, non_blocking=True)
-    imu = batch["imu"].to(device, non_blocking=True)
-    target = batch["poses"].to(device, non_blocking=True)
-    autocast = (
-        torch.autocast(device.type, dtype=ctx.amp)
-        if ctx.amp is not None
-        else contextlib.nullcontext()
-    )
-    with autocast:
-        out = ctx.forward(images, imu, selection=selection, temperature=temperature)
-    parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, lc.usage_weight)
-    ctx.optimizer.zero_grad(set_to_none=True)
-    ctx.scaler.scale(parts.total).backward()
-    if ctx.cfg.train.grad_clip is not None:
-        ctx.scaler.unscale_(ctx.optimizer)
-        torch.nn.utils.clip_grad_norm_(ctx.trainable(), float(ctx.cfg.train.grad_clip))
-    ctx.scaler.step(ctx.optimizer)
-    ctx.scaler.update()
-    values = parts.detached()
-    loss = values.pop("total")
-    if not math.isfinite(loss):
-        raise TrainingError(f"the training loss became {loss}; lower the stage's lr")
-    return {"loss": loss, **values, "usage": 100.0 * values["penalty"]}
-
-
-@dataclass
-class _Context:
-    """Everything an epoch needs, built once per run (and re-wrapped per stage)."""
-
-    cfg: DictConfig
-    info: ddp.DistInfo
-    plan: StagePlan
-    model: Any
-    forward: Any
-    optimizer: torch.optim.Optimizer
-    scaler: Any
-    amp: torch.dtype | None
-    train_set: Any
-    sampler: Any
-    loader: Any
-    generator: torch.Generator
-    steps_per_epoch: int
-    val_sequences: list
-    log: RunLog
-    progress: EpochProgress
-
-    def trainable(self) -> list[torch.nn.Parameter]:
-        """Parameters that get gradients in this stage."""
-        return [p for p in self.model.parameters() if p.requires_grad]
-
-    def wrap_for_stage(self, stage_trainable: bool) -> None:
-        """Freeze/unfreeze the policy and rebuild the DDP/compile wrapper around the model.
-
-        DDP records which parameters need gradients when it is built, so a stage that
-        freezes or unfreezes the policy needs a fresh wrapper.
-        """
-        set_policy_trainable(self.model, stage_trainable)
-        forward = self.model
-        if self.info.distributed:
-            from torch.nn.parallel import DistributedDataParallel
-
-            ids = [self.info.device.index] if self.info.device.type == "cuda" else None
-            forward = DistributedDataParallel(self.model, device_ids=ids)
-        if self.cfg.train.compile:
-            forward = torch.compile(forward)
-        self.forward = forward
 
 
 # ---------------------------------------------------------------------------------------
@@ -246,7 +112,7 @@ def train(
         if info.is_main and not resume:
             atomic_write_text(run_dir / CONFIG_FILE, to_yaml(cfg))
         with RunLog(run_dir, enabled=info.is_main) as log:
-            ctx = _build(cfg, info, log, progress, data)
+            ctx = build_context(cfg, info, log, progress, data)
             state = _start_state(ctx, run_dir, resume, init_from)
             return _fit(ctx, state, run_dir)
     finally:
@@ -256,50 +122,7 @@ def train(
         ddp.teardown(info)
 
 
-def steps_per_epoch(cfg: DictConfig, train_set: Any, sampler: Any) -> int:
-    """Full batches per process and epoch (capped by ``train.max_steps_per_epoch``)."""
-    steps = len(sampler) // int(cfg.train.batch_size)
-    if cfg.train.max_steps_per_epoch is not None:
-        steps = min(steps, int(cfg.train.max_steps_per_epoch))
-    if steps < 1:
-        raise TrainingError(
-            f"{len(train_set)} training windows are fewer than one batch of "
-            f"{cfg.train.batch_size} per process; lower train.batch_size or data.stride"
-        )
-    return steps
-
-
-def _build(
-    cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool, data: tuple
-) -> _Context:
-    from vsvio.model import build_model, load_flownet
-
-    if cfg.train.deterministic:
-        torch.use_deterministic_algorithms(True, warn_only=True)
-        torch.backends.cudnn.benchmark = False
-    seed_everything(epoch_seed(cfg.train.seed, -1))  # the initial weights depend on the seed
-    model = build_model(model_config(cfg), device=info.device)
-    if cfg.train.flownet:
-        report = load_flownet(cfg.train.flownet, model)
-        logger.info("visual encoder initialised from %s: %s", cfg.train.flownet, report)
-    optimizer = build_optimizer(model, cfg)
-    amp = amp_dtype(cfg.train.amp, info.device)
-    scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
-    train_set, sampler, loader, generator, val_sequences = data
-    steps = steps_per_epoch(cfg, train_set, sampler)
-    logger.info(
-        "%d training windows, %d steps per epoch, %d process(es), device %s, amp %s",
-        len(train_set), steps, info.world_size, info.device, amp,
-    )  # fmt: skip
-    return _Context(
-        cfg=cfg, info=info, plan=StagePlan.from_config(cfg.train), model=model, forward=model,
-        optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
-        loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
-        log=log, progress=EpochProgress(progress and info.is_main),
-    )  # fmt: skip
-
-
-def _start_state(ctx: _Context, run_dir: Path, resume: bool, init_from: str | Path | None):
+def _start_state(ctx: TrainContext, run_dir: Path, resume: bool, init_from: str | Path | None):
     last = run_dir / LAST
     if resume and last.is_file():
         state = load_training_checkpoint(last, ctx.model, ctx.optimizer, ctx.scaler)
@@ -310,7 +133,7 @@ def _start_state(ctx: _Context, run_dir: Path, resume: bool, init_from: str | Pa
     return TrainerState(world_size=ctx.info.world_size)
 
 
-def _fit(ctx: _Context, state: TrainerState, run_dir: Path) -> TrainResult:
+def _fit(ctx: TrainContext, state: TrainerState, run_dir: Path) -> TrainResult:
     stop = StopFlag()
     wrapped_stage = None
     with stop.installed():
@@ -350,12 +173,12 @@ def _fit(ctx: _Context, state: TrainerState, run_dir: Path) -> TrainResult:
     return TrainResult(run_dir, state, ctx.model)
 
 
-def _validation_due(ctx: _Context, epoch: EpochPlan) -> bool:
+def _validation_due(ctx: TrainContext, epoch: EpochPlan) -> bool:
     last = epoch.epoch == ctx.plan.total_epochs - 1
     return bool(ctx.val_sequences) and ((epoch.epoch + 1) % ctx.cfg.train.val_every == 0 or last)
 
 
-def _epoch_summary(ctx: _Context, epoch: EpochPlan, meter: Meter, seconds: float) -> dict:
+def _epoch_summary(ctx: TrainContext, epoch: EpochPlan, meter: Meter, seconds: float) -> dict:
     keys = ("loss", "pose", "angle", "translation", "penalty", "usage")
     sums = torch.tensor([meter.sums.get(k, 0.0) for k in keys] + [meter.count], dtype=torch.float64)
     sums = ddp.sum_across(sums, ctx.info)
@@ -374,7 +197,7 @@ def _epoch_summary(ctx: _Context, epoch: EpochPlan, meter: Meter, seconds: float
     return summary
 
 
-def _log_epoch(ctx: _Context, s: dict, state: TrainerState) -> None:
+def _log_epoch(ctx: TrainContext, s: dict, state: TrainerState) -> None:
     tags = ("loss", "pose", "angle", "translation", "penalty", "usage", "temperature", "lr")
     values = {f"train/{k}": s[k] for k in tags}
     values.update({f"val/{k[4:]}": s.get(k) for k in ("val_t_rel", "val_r_rel", "val_usage",
@@ -394,7 +217,7 @@ def _log_epoch(ctx: _Context, s: dict, state: TrainerState) -> None:
     )  # fmt: skip
 
 
-def _checkpoints(ctx: _Context, epoch: EpochPlan, state: TrainerState, s: dict, run_dir: Path):
+def _checkpoints(ctx: TrainContext, epoch: EpochPlan, state: TrainerState, s: dict, run_dir: Path):
     metric_key = f"val_{state.best_metric}"
     if s.get("val_t_rel") is None and state.best_metric == "t_rel" and "val_t_rmse" in s:
         if state.best_value is None:  # no 100 m segment fits: rank by relative-pose RMSE

@@ -82,14 +82,6 @@ def test_interrupted_write_leaves_nothing_that_looks_finished(tmp_path, monkeypa
     assert leftovers == []
 
 
-def test_imu_file_is_byte_stable(tmp_path):
-    imu = np.arange(66, dtype=np.float64).reshape(11, 6)
-    writer.write_imu(tmp_path / "a.mat", imu)
-    writer.write_imu(tmp_path / "b.mat", imu)
-    assert (tmp_path / "a.mat").read_bytes() == (tmp_path / "b.mat").read_bytes()
-    assert b"vsvio" in (tmp_path / "a.mat").read_bytes()[:116]
-
-
 @pytest.mark.parametrize(
     "change, message",
     [

@@ -23,6 +23,7 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
+from vsvio.conventions import FRAME_PERIOD_S, IMU_PER_FRAME
 from vsvio.data.sim.extrinsics import IMU_HEIGHT, T_CAM_IMU, T_IMU_CAM
 from vsvio.data.sim.ground import GridGround, Ground, WaveGround
 from vsvio.data.sim.style import Motion
@@ -31,8 +32,8 @@ from vsvio.geometry import invert, make_pose
 
 logger = logging.getLogger(__name__)
 
-FRAME_RATE = 10.0  # Hz, KITTI
-IMU_RATE = 100.0  # Hz, KITTI OXTS
+FRAME_RATE = 1.0 / FRAME_PERIOD_S  # Hz, KITTI's 10
+IMU_RATE = FRAME_RATE * IMU_PER_FRAME  # Hz, KITTI OXTS's 100
 MAX_SPEED = 15.0  # m/s, the nominal top speed (a drawn Motion may go up to 20 m/s)
 MAX_YAW_RATE = 0.7  # rad/s
 BODY_ROLL = 0.008  # rad per m/s² of lateral acceleration (suspension)

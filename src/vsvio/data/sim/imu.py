@@ -13,11 +13,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from vsvio.data.frame_grid import frame_grid
 from vsvio.data.sim.drives import FRAME_RATE, IMU_RATE, Trajectory
 from vsvio.errors import SimulationError
 
 GRAVITY = 9.81  # m/s²
-SAMPLES_PER_FRAME = int(round(IMU_RATE / FRAME_RATE))
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class ImuNoise:
 
 def imu_times(frames: int) -> np.ndarray:
     """``(10(N-1)+1,)`` sample times (s) for ``frames`` frames: sample ``10k`` = frame ``k``."""
-    return np.arange(SAMPLES_PER_FRAME * (frames - 1) + 1) / IMU_RATE
+    return frame_grid(np.arange(frames) / FRAME_RATE)
 
 
 def synthesize_imu(trajectory: Trajectory, times: np.ndarray) -> np.ndarray:

@@ -8,13 +8,13 @@ import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from vsvio.conventions import imu_samples
 from vsvio.data.sim.diversity import draw_style
 from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
 from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
@@ -26,6 +26,7 @@ from vsvio.data.sim.world import World, build_world
 from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
 from vsvio.errors import SimulationError, TrajectoryFormatError
 from vsvio.geometry import invert, path_length
+from vsvio.progress import ProgressBar
 from vsvio.trajectory_io import read_kitti
 
 logger = logging.getLogger(__name__)
@@ -115,7 +116,7 @@ def simulate(
 
     written: list[Path] = []
     records: dict[str, dict] = {}
-    with _progress_bar(progress) as bar:
+    with ProgressBar(progress, transient=False) as bar:
         for index, name in enumerate(names):
             rng = np.random.default_rng([int(seed), index])
             style = Style()
@@ -230,28 +231,19 @@ def _load_trajectory(path: str | os.PathLike, frames: int | None) -> np.ndarray:
 
 
 def _load_imu(path: str | os.PathLike, frames: int) -> np.ndarray:
-    import scipy.io
+    """The first ``10(frames-1)+1`` rows of a given IMU file."""
+    from vsvio.data.imu_io import read_imu_mat
+    from vsvio.errors import DataError
 
-    path = Path(path)
     try:
-        mat = scipy.io.loadmat(path)
-    except FileNotFoundError:
-        raise SimulationError(f"{path}: no such IMU file") from None
-    except Exception as exc:  # scipy raises several unrelated types for a bad file
-        raise SimulationError(f"{path}: not a readable MATLAB file ({exc})") from None
-    if "imu_data_interp" not in mat:
-        keys = sorted(k for k in mat if not k.startswith("__"))
-        raise SimulationError(f"{path}: no variable 'imu_data_interp' (found {keys})")
-    data = np.asarray(mat["imu_data_interp"], dtype=np.float64)
-    need = 10 * (frames - 1) + 1
-    if data.ndim != 2 or data.shape[1] != 6:
-        raise SimulationError(f"{path}: imu_data_interp must be (M, 6), got {data.shape}")
+        data = read_imu_mat(path)
+    except DataError as exc:
+        raise SimulationError(str(exc)) from None
+    need = imu_samples(frames)
     if len(data) < need:
         raise SimulationError(
             f"{path}: {len(data)} IMU samples, {frames} frames need {need} (10 per frame gap + 1)"
         )
-    if not np.all(np.isfinite(data[:need])):
-        raise SimulationError(f"{path}: non-finite IMU samples")
     return data[:need]
 
 
@@ -356,11 +348,11 @@ def _render(
     poses: np.ndarray,
     settings: list[tuple],
     workers: int,
-    bar: object | None,
+    bar: ProgressBar,
     label: str,
 ) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
     """Render every frame, in ``workers`` processes when more than one."""
-    task = bar.add_task(label, total=len(poses)) if bar is not None else None
+    task = bar.add_task(label, total=len(poses))
     chunk = CHUNK_FRAMES
     starts = list(range(0, len(poses), chunk))
     results: dict[int, list] = {}
@@ -371,8 +363,7 @@ def _render(
                 results[start] = _render_frames(
                     poses[start : start + chunk], settings[start : start + chunk]
                 )
-                if bar is not None:
-                    bar.advance(task, len(results[start]))
+                bar.advance(task, len(results[start]))
         finally:
             _WORKER_RENDERER.clear()
     else:
@@ -391,34 +382,11 @@ def _render(
             }
             for future in as_completed(futures):
                 results[futures[future]] = future.result()
-                if bar is not None:
-                    bar.advance(task, len(results[futures[future]]))
+                bar.advance(task, len(results[futures[future]]))
     frames = [frame for start in starts for frame in results[start]]
     images = [rgb for rgb, _ in frames]
     depths = [z for _, z in frames] if job.with_depth else None
     return images, depths
-
-
-def _progress_bar(enabled: bool) -> object:
-    if not enabled:
-        return nullcontext(None)
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),  # stdout stays for results
-        transient=False,
-    )
 
 
 def _record(

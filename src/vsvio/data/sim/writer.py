@@ -7,7 +7,6 @@ renamed last, so an interrupted run never leaves a sequence that looks finished.
 
 from __future__ import annotations
 
-import io
 import logging
 import os
 import shutil
@@ -15,23 +14,20 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 from PIL import Image
 
-from vsvio.atomic import atomic_directory, atomic_path, atomic_write_text
+from vsvio.atomic import atomic_directory, atomic_write_text
+from vsvio.conventions import imu_samples
 from vsvio.data.flow_io import write_flow
+from vsvio.data.imu_io import write_imu_mat
 from vsvio.errors import SimulationError
 from vsvio.trajectory_io import write_kitti
 
 logger = logging.getLogger(__name__)
 
-IMU_KEY = "imu_data_interp"
 DEPTH_SCALE = 256.0  # KITTI depth PNGs: metres = value / 256, 0 = no depth
 PNG_LEVEL = 1  # zlib level: half the encoding time of the default 6 for 13 % larger files
 CALIB_ORDER = ("P0", "P1", "P2", "P3", "Tr")
-# savemat stamps the creation time into the 116-byte header text; a fixed text keeps the
-# file byte-identical across runs with the same seed.
-_MAT_HEADER = b"MATLAB 5.0 MAT-file, written by the vsvio simulator"
 
 
 def sequence_paths(root: str | os.PathLike, name: str) -> dict[str, Path]:
@@ -123,7 +119,7 @@ def write_sequence(
         if force and paths["sequence"].exists():
             shutil.rmtree(paths["sequence"])
         write_kitti(paths["poses"], poses)
-        write_imu(paths["imu"], imu)
+        write_imu_mat(paths["imu"], imu)
     logger.info("wrote sequence %s (%d frames) under %s", name, len(images), root)
     return paths["sequence"]
 
@@ -173,16 +169,6 @@ def format_calib(calib: dict[str, np.ndarray]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_imu(path: str | os.PathLike, imu: np.ndarray) -> None:
-    """Write ``imu`` as a MATLAB file with the key ``imu_data_interp``, atomically."""
-    buf = io.BytesIO()
-    scipy.io.savemat(buf, {IMU_KEY: np.asarray(imu, dtype=np.float64)})
-    data = bytearray(buf.getvalue())
-    data[:116] = _MAT_HEADER.ljust(116, b" ")
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(bytes(data))
-
-
 def write_config(root: str | os.PathLike, text: str) -> Path:
     """Write ``ROOT/sim.yaml`` atomically."""
     path = Path(root) / "sim.yaml"
@@ -215,9 +201,9 @@ def _validate(
             raise SimulationError(f"sequence {name}: image {i} is {image.shape}, image 0 {shape}")
     if poses.shape != (n, 4, 4):
         raise SimulationError(f"sequence {name}: poses {poses.shape} for {n} images")
-    if imu.shape != (10 * (n - 1) + 1, 6):
+    if imu.shape != (imu_samples(n), 6):
         raise SimulationError(
-            f"sequence {name}: IMU {imu.shape}, expected ({10 * (n - 1) + 1}, 6) for {n} frames"
+            f"sequence {name}: IMU {imu.shape}, expected ({imu_samples(n)}, 6) for {n} frames"
         )
     if times.shape != (n,):
         raise SimulationError(f"sequence {name}: {times.shape[0]} timestamps for {n} images")
