@@ -24,6 +24,32 @@ def _leaves(tree):
             yield from _leaves(value)
 
 
+METHODS = ("full", "adaptive", "random", "regular", "imu-only")
+
+
+def _table_rows(report: str, heading: str) -> list[list[str]]:
+    """The body cells of the first Markdown table after ``heading``."""
+    lines = report[report.index(heading) :].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    table = []
+    for line in lines[start + 2 :]:  # skip the header and the alignment row
+        if not line.startswith("|"):
+            break
+        table.append([cell.strip() for cell in line.strip("|").split("|")])
+    return table
+
+
+def _usage(demo, results, name: str) -> float:
+    """Visual usage (%) of a method from the decision files its runs wrote."""
+    used = []
+    for seed in results["methods"][name]["seeds"]:
+        for seq in results["sequences"]:
+            path = demo / "runs" / name / f"seed{seed}" / f"{seq}_decisions.csv"
+            with path.open() as handle:
+                used += [int(row["used_visual"]) for row in csv.DictReader(handle)]
+    return 100.0 * sum(used) / len(used)
+
+
 @pytest.fixture(scope="module")
 def quick_demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "demo_quick"
@@ -36,10 +62,15 @@ def test_quick_demo_writes_the_whole_report(quick_demo):
     report = (quick_demo / "report.md").read_text()
     for heading in ("Table 1", "Table 2", "Table 3"):
         assert heading in report
-    for method in ("full", "adaptive", "random", "regular", "imu-only"):
-        assert f"| {method}" in report or f"`{method}`" in report or method in report
     results = json.loads((quick_demo / "results.json").read_text())
-    assert list(results["methods"]) == ["full", "adaptive", "random", "regular", "imu-only"]
+    assert list(results["methods"]) == list(METHODS)
+    # Table 1 has one row per method, each with the usage its decision files give
+    rows = _table_rows(report, "## Table 1")
+    assert [row[0] for row in rows] == list(METHODS)
+    for row, name in zip(rows, METHODS, strict=True):
+        assert float(row[6].split(" ± ")[0]) == pytest.approx(
+            _usage(quick_demo, results, name), abs=0.051
+        )
     assert results["seeds"] == list(range(SCALES["quick"].seeds))
     plots = list(_leaves(results["plots"]))
     assert plots
@@ -60,13 +91,7 @@ def test_quick_demo_numbers_are_consistent(quick_demo):
         assert methods[name]["matched_to"]["method"] == "adaptive"
     # a reported usage is the mean of the decisions the runs wrote
     for name, entry in methods.items():
-        used = []
-        for seed in entry["seeds"]:
-            for seq in results["sequences"]:
-                path = quick_demo / "runs" / name / f"seed{seed}" / f"{seq}_decisions.csv"
-                with path.open() as handle:
-                    used += [int(row["used_visual"]) for row in csv.DictReader(handle)]
-        assert entry["mean"]["usage"] == pytest.approx(100.0 * sum(used) / len(used), abs=1e-6)
+        assert entry["mean"]["usage"] == pytest.approx(_usage(quick_demo, results, name), abs=1e-6)
     # every frame costs the rest of the model; vision adds the encoder on the frames that use it
     gflops = {name: m["mean"]["gflops"] for name, m in methods.items()}
     # (the adaptive run also pays for its policy, so at toy scale, where it may use vision on

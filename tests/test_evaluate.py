@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from PIL import Image
 
+from helpers.flops import TINY_ENCODER_FLOPS
 from vsvio.cli import main
 from vsvio.errors import EvaluationError
 from vsvio.evaluate import (
@@ -215,7 +217,9 @@ def test_run_sequence_full_and_imu_only(kitti_root, checkpoint):
     assert np.all((learned.probs[1:] >= 0) & (learned.probs[1:] <= 1))
     again = run_sequence(model, sequence, "learned", seed=3)
     assert np.array_equal(learned.decisions, again.decisions)  # seeded
-    assert run_gflops(full, model) > run_gflops(imu_only, model)
+    # the saving is the hand-counted encoder cost on every gap that skipped it
+    saved = run_gflops(full, model) - run_gflops(imu_only, model)
+    assert saved == pytest.approx((n - 2) / (n - 1) * TINY_ENCODER_FLOPS / 1e9, rel=1e-9)
 
 
 # --- end to end ----------------------------------------------------------------------
@@ -238,8 +242,13 @@ def test_evaluate_json_shape_and_files(evaluated):
     pngs = sorted((out / "plots").glob("*.png"))
     kinds = {p.name.split("_")[0] for p in pngs}
     assert kinds == {"trajectory", "speed", "usage", "decisions"}
+    plots = json.loads((out / "results.json").read_text())["plots"]
+    # usage figures only for the methods whose decisions vary, not for the matched baselines
+    assert set(plots["usage_heatmap"]) == set(plots["decisions"]) == {"learned", "random"}
+    assert set(plots["trajectory"]) == set(plots["speed"]) == {"00", "01"}
     for png in pngs:
-        assert png.stat().st_size > 5000
+        with Image.open(png) as image:
+            assert image.format == "PNG" and image.width > 300
         assert f"(plots/{png.name})" in report
     assert "## Table 3" in report and "| learned | random |" in report
 
@@ -250,13 +259,14 @@ def _decisions(path: Path) -> np.ndarray:
 
 
 @pytest.mark.slow  # shares one ~15-25 s end-to-end evaluation
-def test_report_numbers_are_consistent(evaluated, checkpoint):
-    from vsvio.model import load_checkpoint
-    from vsvio.model.flops import gflops_per_frame as model_gflops
-
+def test_report_numbers_are_consistent(evaluated):
     out, printed = evaluated
     results = json.loads((out / "results.json").read_text())
-    model, _ = load_checkpoint(checkpoint)
+    imu = printed["methods"]["imu"]
+    # GFLOPs are affine in usage with the hand-counted encoder cost as slope; a learned
+    # method pays the policy on top, the same amount on every run
+    base_gflops, base_usage = imu["mean"]["gflops"], imu["mean"]["usage"]
+    policy_cost = []
     for name, method in results["methods"].items():
         deterministic = method["deterministic"]
         assert len(method["seeds"]) == (1 if deterministic else 2)
@@ -264,19 +274,17 @@ def test_report_numbers_are_consistent(evaluated, checkpoint):
             path = out / "runs" / name / f"seed{row['seed']}" / f"{row['sequence']}_decisions.csv"
             decisions = _decisions(path)
             assert row["usage"] == pytest.approx(100.0 * decisions.mean())
-            policy = method["selection"].startswith("learned")
-            expected = model_gflops(model.config, decisions.mean(), policy=policy)
-            assert row["gflops"] == pytest.approx(expected)
+            expected = base_gflops + (row["usage"] - base_usage) / 100 * TINY_ENCODER_FLOPS / 1e9
+            if method["selection"].startswith("learned"):
+                policy_cost.append(row["gflops"] - expected)
+            else:
+                assert row["gflops"] == pytest.approx(expected, rel=1e-9)
         if deterministic:
             assert method["std"]["usage"] == 0.0
+    assert min(policy_cost) > 0 and max(policy_cost) - min(policy_cost) < 1e-9
     full = printed["methods"]["full"]
     assert full["mean"]["usage"] == 100.0
-    imu = printed["methods"]["imu"]
     assert imu["sequences"]["01"]["usage"]["mean"] == pytest.approx(100.0 / (FRAMES["01"] - 1))
-    # GFLOPs are linear in usage: the encoder's cost times the usage difference.
-    encoder = model_gflops(model.config, 1.0, False) - model_gflops(model.config, 0.0, False)
-    gap = full["mean"]["gflops"] - imu["mean"]["gflops"]
-    assert gap == pytest.approx(encoder * (100.0 - imu["mean"]["usage"]) / 100.0)
     matched = results["methods"]["learned@random"]
     assert matched["matched_to"]["method"] == "learned"
     p = float(matched["selection"].split(":")[1])
@@ -353,7 +361,9 @@ def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tm
         100.0 * np.mean([k % 2 == 0 for k in range(len(source) - 1)])
     )
     assert full["mean"]["t_rmse"] is not None and full["mean"]["ate"] is not None
-    assert (tmp_path / "out" / "plots" / "trajectory_SIM01.png").stat().st_size > 5000
+    assert results["plots"]["trajectory"] == {"SIM01": "plots/trajectory_SIM01.png"}
+    with Image.open(tmp_path / "out" / "plots" / "trajectory_SIM01.png") as image:
+        assert image.format == "PNG"
     assert "usage_heatmap" not in results["plots"]  # no method with varying decisions
 
 

@@ -3,8 +3,9 @@
 This is the only vsvio module that imports matplotlib (which figures a report holds, and
 of what, is :mod:`vsvio.evaluate.figures`). It never touches pyplot's global
 state: every figure is a :class:`matplotlib.figure.Figure` drawn on an Agg canvas, so plots
-work headless, in threads and in tests. Each function writes one PNG atomically and returns
-its path.
+work headless, in threads and in tests. Each figure has a ``*_figure`` function that draws
+it and returns the :class:`~matplotlib.figure.Figure` (what the tests inspect), and a
+``plot_*`` function that draws it into one PNG, atomically, and returns the path.
 
 Figures:
 
@@ -117,10 +118,19 @@ def plot_trajectories(
     plane: tuple[str, str] = ("x", "z"),
     title: str = "",
 ) -> Path:
+    """:func:`trajectory_figure` as a PNG at ``path``."""
+    return _save(trajectory_figure(estimates, ground_truth, plane, title), path)
+
+
+def trajectory_figure(
+    estimates: Mapping[str, np.ndarray],
+    ground_truth: np.ndarray | None = None,
+    plane: tuple[str, str] = ("x", "z"),
+    title: str = "",
+):
     """Top view of ground truth and every method's trajectory.
 
     Args:
-        path: PNG to write.
         estimates: method name → ``(N, 4, 4)`` poses (or ``(N, 3)`` positions), in metres.
         ground_truth: ``(N, 4, 4)`` reference poses, drawn dashed black; optional.
         plane: the two world axes to show, e.g. ``("x", "z")`` for KITTI camera poses.
@@ -138,7 +148,7 @@ def plot_trajectories(
     _style_top_view(ax, plane)
     ax.set_title(title or "trajectory (top view)")
     ax.legend(loc="best", fontsize=8, framealpha=0.85)
-    return _save(fig, path)
+    return fig
 
 
 def _colors(count: int) -> list:
@@ -149,7 +159,6 @@ def _colors(count: int) -> list:
 
 
 def _path_heatmap(
-    path: str | os.PathLike,
     poses: np.ndarray,
     values: np.ndarray,
     label: str,
@@ -185,7 +194,7 @@ def _path_heatmap(
     ax.legend(loc="best", fontsize=8)
     fig.colorbar(lines, ax=ax, label=label, shrink=0.85)
     ax.set_title(title)
-    return _save(fig, path)
+    return fig
 
 
 def plot_usage_heatmap(
@@ -196,6 +205,17 @@ def plot_usage_heatmap(
     plane: tuple[str, str] = ("x", "z"),
     title: str = "",
 ) -> Path:
+    """:func:`usage_heatmap_figure` as a PNG at ``path``."""
+    return _save(usage_heatmap_figure(poses, decisions, window, plane, title), path)
+
+
+def usage_heatmap_figure(
+    poses: np.ndarray,
+    decisions: np.ndarray,
+    window: int = USAGE_WINDOW,
+    plane: tuple[str, str] = ("x", "z"),
+    title: str = "",
+):
     """Visual usage along the path: moving average of ``(N-1,)`` decisions, in %.
 
     Args:
@@ -205,7 +225,6 @@ def plot_usage_heatmap(
     """
     usage = 100.0 * moving_average(decisions, window)
     return _path_heatmap(
-        path,
         poses,
         usage,
         label=f"visual usage (%), moving average over {window} frames",
@@ -224,9 +243,18 @@ def plot_speed_heatmap(
     plane: tuple[str, str] = ("x", "z"),
     title: str = "",
 ) -> Path:
+    """:func:`speed_heatmap_figure` as a PNG at ``path``."""
+    return _save(speed_heatmap_figure(poses, speed, plane, title), path)
+
+
+def speed_heatmap_figure(
+    poses: np.ndarray,
+    speed: np.ndarray,
+    plane: tuple[str, str] = ("x", "z"),
+    title: str = "",
+):
     """Speed along the path; ``speed`` is ``(N-1,)`` in m/s, one value per frame gap."""
     return _path_heatmap(
-        path,
         poses,
         speed,
         label="speed (m/s)",
@@ -245,6 +273,16 @@ def plot_usage_by_motion(
     speed_edges: np.ndarray = SPEED_EDGES,
     title: str = "",
 ) -> Path:
+    """:func:`usage_by_motion_figure` as a PNG at ``path``."""
+    return _save(usage_by_motion_figure(methods, angular_edges, speed_edges, title), path)
+
+
+def usage_by_motion_figure(
+    methods: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    angular_edges: np.ndarray = ANGULAR_VELOCITY_EDGES,
+    speed_edges: np.ndarray = SPEED_EDGES,
+    title: str = "",
+):
     """Usage against angular-velocity bins and speed bins (the paper's Figure 6).
 
     Args:
@@ -285,7 +323,7 @@ def plot_usage_by_motion(
     axes[1].legend(loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return fig
 
 
 def plot_decisions(
@@ -296,6 +334,17 @@ def plot_decisions(
     labels: Sequence[str] | None = None,
     title: str = "",
 ) -> Path:
+    """:func:`decisions_figure` as a PNG at ``path``."""
+    return _save(decisions_figure(decisions, probs, segments, labels, title), path)
+
+
+def decisions_figure(
+    decisions: np.ndarray,
+    probs: np.ndarray,
+    segments: Sequence[tuple[int, int]],
+    labels: Sequence[str] | None = None,
+    title: str = "",
+):
     """Decision pulses d_t and policy probabilities p_t over segments (the paper's Figure 5).
 
     Args:
@@ -336,4 +385,4 @@ def plot_decisions(
     axes[0].legend(loc="upper right", fontsize=8, ncols=2)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return fig

@@ -13,8 +13,6 @@ from vsvio.cli import main
 from vsvio.data.imu_io import read_imu_mat, write_imu_mat
 from vsvio.data.registry import DATASETS, build_dataset
 from vsvio.errors import DataError
-from vsvio.geometry import path_length
-from vsvio.trajectory_io import read_kitti
 
 
 def _check_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
@@ -39,7 +37,8 @@ def test_simulator_output_passes(sim_root: Path, capsys: pytest.CaptureFixture[s
     row = _check_json(capsys, str(sim_root))["sequences"]["00"]
     assert row["frames"] == 40 and row["imu_samples"] == 391 and row["has_gt"] is True
     assert row["image_size"] == [64, 208]
-    length = path_length(read_kitti(sim_root / "poses/00.txt"))[-1]
+    positions = np.loadtxt(sim_root / "poses/00.txt")[:, [3, 7, 11]]  # KITTI's t column
+    length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
     assert row["path_length_m"] == pytest.approx(length, abs=1e-3) and length > 0
     assert main(["data", "check", str(sim_root), "--sequences", "00"]) == 0
     table = capsys.readouterr().out
@@ -54,7 +53,9 @@ def test_euroc_with_ground_truth(kitti_root: Path, tmp_path: Path, capsys) -> No
     write_euroc(tmp_path / "MH_09", src)
     row = _check_json(capsys, str(tmp_path), "--dataset", "euroc")["sequences"]["MH_09"]
     assert row["has_gt"] is True and row["frames"] == len(src)
-    assert row["path_length_m"] == pytest.approx(src.path_length(), abs=1e-3)
+    positions = np.loadtxt(kitti_root / "poses/01.txt")[:, [3, 7, 11]]
+    length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
+    assert row["path_length_m"] == pytest.approx(length, abs=1e-3) and length > 0
 
 
 def _corrupt(root: Path, damage: str) -> str:

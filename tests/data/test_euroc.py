@@ -106,3 +106,69 @@ def test_bad_folders(tmp_path: Path) -> None:
     (tmp_path / "s/mav0/cam0").mkdir(parents=True)
     with pytest.raises(DataError, match="data.csv"):
         EuRoC(tmp_path)
+
+
+# A few rows in the real ASL format, written by hand. The ground truth's quaternion is
+# q_RS_w, q_RS_x, q_RS_y, q_RS_z (w first); cam0's T_BS maps camera to body coordinates.
+T0 = 1403636579_000000000  # ns, 19 digits like the real files
+GT_ROWS = """#timestamp,p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z [],v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1],b_w_RS_S_x [rad s^-1],b_w_RS_S_y [rad s^-1],b_w_RS_S_z [rad s^-1],b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]
+1403636579000000000,0.0,0.0,0.0,1.0,0.0,0.0,0.0,20.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0
+1403636579100000000,2.0,0.0,0.0,0.7071067811865476,0.7071067811865476,0.0,0.0,20.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0
+"""  # noqa: E501
+CAM_YAML = """%YAML:1.0
+sensor_type: camera
+comment: hand-written; 90 deg about z, then 1 m along the body's x
+T_BS:
+  cols: 4
+  rows: 4
+  data: [0.0, -1.0, 0.0, 1.0,
+         1.0, 0.0, 0.0, 0.0,
+         0.0, 0.0, 1.0, 0.0,
+         0.0, 0.0, 0.0, 1.0]
+rate_hz: 20
+resolution: [6, 4]
+camera_model: pinhole
+intrinsics: [458.654, 457.296, 367.215, 248.375] #fu, fv, cu, cv
+distortion_model: radial-tangential
+distortion_coefficients: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+"""
+
+
+def test_hand_written_ground_truth_rows(tmp_path: Path) -> None:
+    from PIL import Image
+
+    mav = tmp_path / "MH_hand" / "mav0"
+    (mav / "cam0" / "data").mkdir(parents=True)
+    lines = ["#timestamp [ns],filename"]
+    for k in range(3):  # 20 Hz: 0, 50, 100 ms
+        ns = T0 + 50_000_000 * k
+        Image.fromarray(np.full((4, 6), 40 * k, np.uint8)).save(mav / "cam0" / "data" / f"{ns}.png")
+        lines.append(f"{ns},{ns}.png")
+    (mav / "cam0" / "data.csv").write_text("\n".join(lines) + "\n")
+    (mav / "cam0" / "sensor.yaml").write_text(CAM_YAML)
+    (mav / "imu0").mkdir()
+    rows = ["#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"]  # fmt: skip
+    rows += [f"{T0 + 5_000_000 * i},0.1,0.2,0.3,9.8,0.0,-0.1" for i in range(21)]  # 200 Hz
+    (mav / "imu0" / "data.csv").write_text("\n".join(rows) + "\n")
+    (mav / "state_groundtruth_estimate0").mkdir()
+    (mav / "state_groundtruth_estimate0" / "data.csv").write_text(GT_ROWS)
+
+    seq = EuRoC(tmp_path / "MH_hand")["MH_hand"]
+    assert len(seq) == 3 and seq.imu.shape == (21, 6)
+    np.testing.assert_allclose(seq.imu, np.tile([9.8, 0.0, -0.1, 0.1, 0.2, 0.3], (21, 1)))
+    # Worked out on paper. Body rotation: identity at 0 ms, 90° about x at 100 ms (q = w, x),
+    # so 45° at 50 ms (slerp); position 0 → 2 m along x. Camera pose = T_WB · T_BS with
+    # T_BS = Rz(90°) and offset (1, 0, 0):
+    #   0 ms:   R = Rz(90)            = [[0,-1,0],[1,0,0],[0,0,1]],    t = (1, 0, 0)
+    #   50 ms:  R = Rx(45) Rz(90)     = [[0,-1,0],[c,0,-s],[s,0,c]],   t = (2, 0, 0)
+    #   100 ms: R = Rx(90) Rz(90)     = [[0,-1,0],[0,0,-1],[1,0,0]],   t = (3, 0, 0)
+    c = s = np.sqrt(0.5)
+    expected = np.array([
+        [[0, -1, 0, 1], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+        [[0, -1, 0, 2], [c, 0, -s, 0], [s, 0, c, 0], [0, 0, 0, 1]],
+        [[0, -1, 0, 3], [0, 0, -1, 0], [1, 0, 0, 0], [0, 0, 0, 1]],
+    ])  # fmt: skip
+    np.testing.assert_allclose(seq.poses, expected, atol=1e-12)
+    np.testing.assert_allclose(seq.timestamps - seq.timestamps[0], [0.0, 0.05, 0.1], atol=1e-9)
+    assert seq.calib["K"][0, 0] == pytest.approx(458.654)

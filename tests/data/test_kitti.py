@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+from helpers.kitti import planar_drive
 from vsvio.data.imu_io import IMU_KEY, read_imu_mat, write_imu_mat
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.errors import DataError
@@ -20,7 +21,9 @@ def test_loads_layout(kitti_root: Path) -> None:
     assert list(ds.sequences) == ["00", "01"] and len(ds) == 2
     seq = ds["00"]
     assert len(seq) == 24 and seq.imu.shape == (231, 6)
-    np.testing.assert_allclose(seq.poses, read_kitti(kitti_root / "poses/00.txt"))
+    poses, imu = planar_drive(24, seed=0)  # what the fixture wrote (poses with 9 decimals)
+    np.testing.assert_allclose(seq.poses, poses, atol=1e-9)
+    np.testing.assert_array_equal(seq.imu, imu)
     np.testing.assert_allclose(seq.timestamps, 0.1 * np.arange(24))
     assert list(KITTIOdometry(kitti_root, sequences=["01"]).sequences) == ["01"]
     with pytest.raises(DataError, match="'07'"):

@@ -12,18 +12,18 @@ import pytest
 from vsvio.cli import main
 from vsvio.data.imu_io import read_imu_mat
 from vsvio.data.kitti import KITTIOdometry
-from vsvio.data.kitti_raw import (
-    ACCEL_FIELDS,
-    GYRO_FIELDS,
-    ODOMETRY_DRIVES,
-    build_kitti_imu,
-    parse_timestamps,
-)
+from vsvio.data.kitti_raw import ODOMETRY_DRIVES, build_kitti_imu, parse_timestamps
 from vsvio.errors import DataError
 
 BASE = dt.datetime(2011, 9, 30, 12, 40, 11)
 TOLERANCE = np.array([2e-3, 2e-3, 2e-3, 2e-4, 2e-4, 2e-4])  # m/s², rad/s
 DROPOUTS = [(2.03, 7), (15.55, 9), (20.0, 3)]  # (start s, missing samples)
+# The 30 values of an OXTS line, in the order of the KITTI raw devkit's dataformat.txt.
+OXTS_COLUMNS = (
+    "lat lon alt roll pitch yaw vn ve vf vl vu ax ay az af al au wx wy wz wf wl wu "
+    "pos_accuracy vel_accuracy navstat numsats posmode velmode orimode"
+).split()
+IMU_COLUMNS = ("ax", "ay", "az", "wx", "wy", "wz")  # vsvio's channel order
 
 
 def _stamp(seconds: float) -> str:
@@ -68,11 +68,13 @@ def write_raw_drive(
     data = raw_root / date / f"{drive}_extract" / "oxts" / "data"
     data.mkdir(parents=True)
     (data.parent / "timestamps.txt").write_text("".join(_stamp(t) + "\n" for t in oxts_t))
+    assert len(OXTS_COLUMNS) == 30
     for i, row in enumerate(values):
-        fields = rng.normal(size=30)
-        fields[list(ACCEL_FIELDS)] = row[:3]
-        fields[list(GYRO_FIELDS)] = row[3:]
-        (data / f"{i:010d}.txt").write_text(" ".join(f"{v:.12g}" for v in fields) + "\n")
+        # every other field gets noise, so reading the wrong column cannot pass
+        fields = dict(zip(OXTS_COLUMNS, rng.normal(size=30), strict=True))
+        fields.update(zip(IMU_COLUMNS, row, strict=True))
+        line = " ".join(f"{fields[name]:.12g}" for name in OXTS_COLUMNS)
+        (data / f"{i:010d}.txt").write_text(line + "\n")
 
 
 def test_timestamps_parse_to_nanoseconds(tmp_path: Path) -> None:

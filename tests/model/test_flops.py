@@ -1,32 +1,31 @@
-"""FLOPs per part against sums written out from the layer sizes."""
+"""FLOPs per part against numbers counted by hand from the layer sizes (FLOPs = 2 × MACs)."""
 
 from __future__ import annotations
 
 import pytest
 
+from helpers.flops import TINY_CONV_MACS, TINY_CONVS, TINY_ENCODER_FLOPS
 from vsvio.model import MODEL_PRESETS, flops_per_step, gflops_per_frame
 from vsvio.model.flops import lstm_flops
-from vsvio.model.visual import FLOWNET_LAYERS
 
 
-def conv_macs(h: int, w: int, width: float = 1.0) -> float:
-    """Multiply-accumulates of conv1..conv6, layer by layer."""
-    total, c_in = 0.0, 6
-    for _, c_out, k, s in FLOWNET_LAYERS:
-        c_out = max(4, int(round(c_out * width)))
-        p = (k - 1) // 2
-        h, w = (h + 2 * p - k) // s + 1, (w + 2 * p - k) // s + 1
-        total += c_out * c_in * k * k * h * w
-        c_in = c_out
-    return total
+def test_the_hand_count_adds_up():
+    assert sum(c * i * k * k * h * w for _, c, i, k, h, w in TINY_CONVS) == TINY_CONV_MACS
+    assert TINY_ENCODER_FLOPS == 38_608_896
+
+
+def test_tiny_encoder_flops_match_the_hand_count():
+    flops = flops_per_step(MODEL_PRESETS["tiny"], used_visual=True)
+    assert flops["visual_encoder"] == TINY_ENCODER_FLOPS
 
 
 def test_paper_conv_part_is_7_75_gmac():
-    macs = conv_macs(256, 512)
-    assert macs == pytest.approx(7.747e9, rel=1e-3)
+    # conv1 … conv6 at width 1 on 256×512, by the rule above: 616 562 688 + 1 677 721 600
+    # + 1 677 721 600 + 1 207 959 552 + 603 979 776 + 1 207 959 552 + 301 989 888
+    # + 301 989 888 + 150 994 944 MACs; the head maps 1024 × 4 × 8 features to 512.
+    conv_macs, head_macs = 7_746_879_488, 1024 * 4 * 8 * 512
     flops = flops_per_step(MODEL_PRESETS["paper"], used_visual=True)
-    head = 2 * 32768 * 512
-    assert flops["visual_encoder"] == pytest.approx(2 * macs + head, rel=1e-9)
+    assert flops["visual_encoder"] == 2 * (conv_macs + head_macs)
 
 
 def test_lstm_counted_by_hand():
@@ -40,17 +39,20 @@ def test_skipping_removes_only_the_encoder():
     cfg = MODEL_PRESETS["tiny"]
     on, off = flops_per_step(cfg, True), flops_per_step(cfg, False)
     assert off["visual_encoder"] == 0
-    assert on["total"] - off["total"] == on["visual_encoder"]
-    assert on["visual_encoder"] == pytest.approx(
-        2 * conv_macs(64, 208, 0.125) + 2 * (128 * 1 * 4) * 64
-    )
+    assert on["total"] - off["total"] == TINY_ENCODER_FLOPS
     assert flops_per_step(cfg, True, policy=False)["policy"] == 0
     assert all(on[p] > 0 for p in ("inertial_encoder", "policy", "regressor"))
 
 
 def test_gflops_per_frame_is_linear_in_usage():
-    cfg = MODEL_PRESETS["paper"]
+    cfg = MODEL_PRESETS["tiny"]
     full, none, part = (gflops_per_frame(cfg, u) for u in (1.0, 0.0, 0.2))
-    assert full == pytest.approx(flops_per_step(cfg, True)["total"] / 1e9)
-    assert part == pytest.approx(none + 0.2 * (full - none))
+    assert full - none == pytest.approx(TINY_ENCODER_FLOPS / 1e9, rel=1e-12)
+    assert part - none == pytest.approx(0.2 * TINY_ENCODER_FLOPS / 1e9, rel=1e-12)
+
+
+def test_paper_saving_at_20_percent_usage_matches_the_paper():
+    # The paper gives 15.564 GFLOPs per frame for the full model, 15.527 of them visual.
+    cfg = MODEL_PRESETS["paper"]
+    full, part = gflops_per_frame(cfg, 1.0), gflops_per_frame(cfg, 0.2)
     assert 1 - part / full == pytest.approx(0.8 * 15.527 / 15.564, rel=1e-3)

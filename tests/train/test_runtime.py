@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -16,9 +18,28 @@ CPU = torch.device("cpu")
 def test_amp_modes_on_cpu():
     assert amp_dtype("off", CPU) is None
     assert amp_dtype("bf16", CPU) is torch.bfloat16
-    assert amp_dtype("auto", CPU) in (None, torch.bfloat16)
     with pytest.raises(TrainingError, match="CUDA"):
         amp_dtype("fp16", CPU)
+
+
+@pytest.mark.parametrize(
+    ("avx512_bf16", "amx", "expected"),
+    [(False, False, None), (True, False, torch.bfloat16), (False, True, torch.bfloat16)],
+)
+def test_auto_amp_follows_the_cpu_features(monkeypatch, avx512_bf16, amx, expected):
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    assert amp_dtype("auto", CPU) is expected
+
+
+def test_auto_amp_matches_this_machines_cpu_flags():
+    """The kernel's own list of CPU features, not torch's probes, says what auto must pick."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.exists():
+        pytest.skip("no /proc/cpuinfo on this system")
+    flags = set(cpuinfo.read_text().split())
+    native = bool({"avx512_bf16", "amx_tile"} & flags)
+    assert amp_dtype("auto", CPU) is (torch.bfloat16 if native else None)
 
 
 def test_policy_group_gets_its_lr_scale_and_can_be_frozen():

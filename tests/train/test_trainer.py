@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -172,14 +173,35 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(
     assert_same_weights(run / "last.pt", reference_run / "last.pt")
 
 
-def test_sigterm_saves_mid_epoch_and_resumes_exactly(reference_run, sim_root, cache_dir, tmp_path):
+STEPS_PER_EPOCH = 7  # 2 × 80-frame drives in 10-gap windows, batch 4
+SIGTERM_AFTER_STEP = 2 * STEPS_PER_EPOCH + 3  # three steps into epoch 3 (the first joint one)
+
+
+def test_sigterm_saves_mid_epoch_and_resumes_exactly(
+    reference_run, sim_root, cache_dir, tmp_path, monkeypatch
+):
+    """A real SIGTERM, sent by the process to itself right after a known step, so that the
+    stop always lands mid-epoch, however loaded the machine is."""
+    import vsvio.train.epoch as epoch_module
+
+    real_step, done = epoch_module.train_step, []
+
+    def step_then_sigterm(*args, **kwargs):
+        out = real_step(*args, **kwargs)
+        done.append(1)
+        if len(done) == SIGTERM_AFTER_STEP:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    monkeypatch.setattr(epoch_module, "train_step", step_then_sigterm)
     run = tmp_path / "stopped"
-    code = start_and_stop(resume_args(sim_root, cache_dir, run), run, signal.SIGTERM)
+    assert main(resume_args(sim_root, cache_dir, run)) == 130
+    monkeypatch.undo()
     state = trainer_state(run / "last.pt")
-    assert code == 130, "the run was not interrupted"
-    assert state["epoch"] in (2, 3, 4)
-    if state["step_in_epoch"]:  # stopped mid-epoch: the position and RNG states were saved
-        assert 0 < state["step_in_epoch"] < 7 and len(state["rng"]) == 1
+    reference = trainer_state(reference_run / "last.pt")
+    assert len(reference["history"]) * STEPS_PER_EPOCH == reference["global_step"]
+    assert (state["epoch"], state["step_in_epoch"]) == (2, 3)  # saved mid-epoch
+    assert state["global_step"] == SIGTERM_AFTER_STEP and len(state["rng"]) == 1
     resumed = run_cli("train", "--resume", str(run), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
     assert_same_weights(run / "last.pt", reference_run / "last.pt")
