@@ -1,8 +1,9 @@
 """The run config: model + data + training, as structured OmegaConf dataclasses.
 
-Defaults live in code (the dataclasses below). A preset YAML in ``vsvio/presets/`` overrides
-them, and ``--set a.b=c`` overrides the preset. Everything is validated in one place,
-:func:`validate`, and the resolved config is written as ``config.yaml`` into every run folder.
+Defaults live in code (the dataclasses of :mod:`vsvio.config_schema`). A preset YAML in
+``vsvio/presets/`` overrides them, and ``--set a.b=c`` overrides the preset. Everything is
+validated in one place, :func:`validate`, and the resolved config is written as
+``config.yaml`` into every run folder.
 
 The ``model`` section is the model helper's :class:`vsvio.model.config.ModelConfig`: its
 defaults come from the model preset named by ``model_preset`` and the preset YAML's ``model``
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -26,116 +26,8 @@ import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from vsvio.config_schema import RunConfig
 from vsvio.errors import ConfigError
-
-
-class AmpMode(str, enum.Enum):
-    """Mixed precision. ``auto``: bf16 on CPU where supported, fp16 on CUDA."""
-
-    off = "off"
-    auto = "auto"
-    bf16 = "bf16"
-    fp16 = "fp16"
-
-
-@dataclass
-class StageConfig:
-    """One training stage: ``epochs`` at a constant ``lr`` with one selection strategy."""
-
-    name: str = "stage"
-    epochs: int = 1
-    lr: float = 1e-4
-    selection: str = "learned"
-    policy_trainable: bool = True
-
-
-@dataclass
-class DataConfig:
-    """Where the training windows come from."""
-
-    dataset: str = "kitti"
-    root: str | None = None
-    imu_frame: str = "imu"  # "vehicle": rotate the IMU into KITTI's axes through T_cam_imu
-    train_sequences: list[str] = field(default_factory=list)
-    val_sequences: list[str] = field(default_factory=list)
-    window: int = 11  # frames per training window (window - 1 relative poses)
-    stride: int = 10  # frames between window starts
-    cache_dir: str | None = None  # pre-resized uint8 frame cache; None = decode PNGs
-    augment: bool = False
-    sample_weights: bool = False  # WindowDataset.sample_weights(): rotation-balanced draws
-    workers: int = 0
-
-
-@dataclass
-class OptimizerConfig:
-    """Adam.
-
-    ``policy_lr_scale`` multiplies the stage lr for the policy's parameters. The paper uses
-    1 over ~56k joint steps; a CPU-sized run has a few hundred steps, and Adam moves each
-    logit by about lr per step, so the tiny preset lets the policy learn faster.
-    """
-
-    betas: tuple[float, float] = (0.9, 0.999)
-    eps: float = 1e-8
-    weight_decay: float = 0.0
-    policy_lr_scale: float = 1.0
-
-
-@dataclass
-class LossConfig:
-    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``."""
-
-    angle_weight: float = 100.0
-    usage_weight: float = 3e-5  # the paper's λ
-
-
-@dataclass
-class TemperatureConfig:
-    """Gumbel temperature ``initial·exp(-decay·(epoch - warmup_epochs))``.
-
-    ``warmup_epochs`` is the number of epochs before the first stage whose selection is
-    ``learned``; before it the temperature stays at ``initial``.
-    """
-
-    initial: float = 5.0
-    decay: float = 0.05
-
-
-@dataclass
-class TrainConfig:
-    """The loop, its stages and everything the trainer needs to reproduce a run."""
-
-    stages: list[StageConfig] = field(default_factory=lambda: [StageConfig()])
-    batch_size: int = 16
-    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
-    temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
-    selection_override: str | None = None  # baseline: this selection in every stage
-    grad_clip: float | None = None  # max global L2 norm of the gradients
-    amp: AmpMode = AmpMode.off
-    compile: bool = False
-    seed: int = 0
-    deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
-    device: str = "cpu"
-    threads: int | None = None  # torch intra-op CPU threads; None = torch's default
-    flownet: str | None = None  # FlowNet-S checkpoint for the visual encoder
-    max_steps_per_epoch: int | None = None  # cap (smoke runs, benchmarks)
-    val_every: int = 1  # validate every k epochs (and after the last one)
-    val_selection: str | None = None  # None: the stage's own selection
-    val_seed: int = 0
-    log_every: int = 10  # TensorBoard scalars every k steps
-
-
-@dataclass
-class RunConfig:
-    """Everything one training run needs; saved as ``config.yaml`` in the run folder."""
-
-    preset: str = "tiny"
-    model_preset: str = "tiny"
-    model: Any = None  # a ModelConfig structured config, filled by :func:`load_config`
-    data: DataConfig = field(default_factory=DataConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
-
 
 # ---------------------------------------------------------------------------------------
 # presets and overrides

@@ -38,6 +38,7 @@ from vsvio.errors import TrainingError
 from vsvio.flow.loss import multiscale_epe
 from vsvio.flow.metrics import FlowScores, score_flow
 from vsvio.flow.network import FLOW_STRIDES, FlowNetS, build_flownet
+from vsvio.progress import ProgressBar
 from vsvio.train import distributed as ddp
 from vsvio.train.checkpoints import (
     CONFIG_FILE,
@@ -46,7 +47,7 @@ from vsvio.train.checkpoints import (
     load_training_checkpoint,
     save_training_checkpoint,
 )
-from vsvio.train.logs import EpochProgress, Meter, RunLog
+from vsvio.train.logs import Meter, RunLog
 from vsvio.train.runtime import StopFlag
 from vsvio.train.sampling import EpochSampler
 from vsvio.train.state import TrainerState, capture_rng, epoch_seed, restore_rng, seed_everything
@@ -95,7 +96,7 @@ class _Context:
     val_loader: DataLoader | None
     steps_per_epoch: int
     log: RunLog
-    progress: EpochProgress
+    progress: bool  # show a progress bar
 
 
 def pretrain_flow(
@@ -192,7 +193,7 @@ def _build(cfg, device, train_set, val_set, steps, log, progress) -> _Context:
         cfg=cfg, device=device, model=model, optimizer=optimizer,
         scaler=torch.amp.GradScaler(device.type, enabled=False), train_set=train_set,
         sampler=sampler, loader=loader, val_loader=val_loader, steps_per_epoch=steps, log=log,
-        progress=EpochProgress(progress),
+        progress=progress,
     )  # fmt: skip
 
 
@@ -248,10 +249,12 @@ def _train_epoch(
     else:
         seed_everything(epoch_seed(tc.seed, epoch))
     state.rng, state.meters = [], []
-    ctx.progress.start(f"epoch {epoch + 1}/{tc.epochs}", ctx.steps_per_epoch, state.step_in_epoch)
     ctx.model.train()
     stopped = False
-    try:
+    with ProgressBar(ctx.progress, fields=("loss",)) as bar:
+        task = bar.add_task(
+            f"epoch {epoch + 1}/{tc.epochs}", ctx.steps_per_epoch, completed=state.step_in_epoch
+        )
         for batch in ctx.loader:
             if state.step_in_epoch >= ctx.steps_per_epoch:
                 break
@@ -259,7 +262,7 @@ def _train_epoch(
             meter.add(values, int(batch["flow"].shape[0]))
             state.step_in_epoch += 1
             state.global_step += 1
-            ctx.progress.advance(meter.mean("loss"))
+            bar.advance(task, loss=f"{meter.mean('loss'):.4g}")
             if state.global_step % int(tc.log_every) == 0:
                 ctx.log.scalars({"step/loss": values["loss"], "step/lr": lr}, state.global_step)
             if stop:
@@ -267,8 +270,6 @@ def _train_epoch(
                 if stopped:
                     state.rng, state.meters = [capture_rng()], [meter.to_dict()]
                 break
-    finally:
-        ctx.progress.stop()
     return meter, stopped
 
 

@@ -13,7 +13,8 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from vsvio.config import RunConfig, to_dict, to_yaml
+from vsvio.config import to_dict, to_yaml
+from vsvio.config_schema import RunConfig
 from vsvio.errors import TrainingError
 from vsvio.train.stages import StagePlan
 from vsvio.train.state import TrainerState

@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +17,8 @@ from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajecto
 from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
 from vsvio.data.sim.flow import OCCLUSION_TOLERANCE, flow_from_depth
 from vsvio.data.sim.imu import ImuNoise, add_noise, imu_times, synthesize_imu
-from vsvio.data.sim.render import Renderer, RenderOptions
+from vsvio.data.sim.render import RenderOptions
+from vsvio.data.sim.render_jobs import RenderJob, render_frames, worker_count
 from vsvio.data.sim.style import Camera, Style
 from vsvio.data.sim.world import World, build_world
 from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
@@ -32,9 +30,6 @@ from vsvio.trajectory_io import read_kitti
 logger = logging.getLogger(__name__)
 
 STYLE_STREAM = 1  # sequence i draws its style from the seed sequence (seed, i, STYLE_STREAM)
-MAX_WORKERS = 4  # rendering processes at most
-PARALLEL_MIN_PIXELS = 4_000_000  # e.g. 300 frames of 64×208: below, one process is quicker
-CHUNK_FRAMES = 25  # frames per rendering task
 CONFIG_VERSION = 2  # 2: per-sequence styles (diversity)
 
 
@@ -75,9 +70,9 @@ def simulate(
         progress: show a rich progress bar.
         imu_noise: IMU noise parameters; OXTS-like defaults when ``None``.
         workers: rendering processes (forked; 1 renders in this process). ``None`` picks
-            one per CPU core (at most :data:`MAX_WORKERS`) for sequences of
-            :data:`PARALLEL_MIN_PIXELS` pixels or more, and 1 below that, where starting
-            processes costs more than it saves. The files do not depend on it.
+            one per CPU core for long sequences and 1 for short ones, where starting
+            processes costs more than it saves
+            (:func:`~vsvio.data.sim.render_jobs.worker_count`). The files do not depend on it.
         flow: also write ``flow_2``: the exact forward optical flow from frame t to t+1
             (KITTI flow PNGs, N-1 per sequence, named by t), computed from the rendered
             depth and the poses (see :func:`vsvio.data.sim.flow.flow_from_depth`).
@@ -134,12 +129,12 @@ def simulate(
                 poses = given_poses
             world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)), style=style)
             imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
-            job = _RenderJob(world, camera_matrix, (height, width), options, depth or flow)
-            images, depths = _render(
+            job = RenderJob(world, camera_matrix, (height, width), options, depth or flow)
+            images, depths = render_frames(
                 job,
                 world_poses,
                 _frame_settings(n_frames, noise, rng, style.camera),
-                _worker_count(workers, n_frames * height * width),
+                worker_count(workers, n_frames * height * width),
                 bar,
                 f"sequence {name}",
             )
@@ -267,17 +262,6 @@ def _make_imu(
     return add_noise(data, params, rng) if noise else data
 
 
-@dataclass(frozen=True)
-class _RenderJob:
-    """Everything a rendering process needs besides the poses (sent once per process)."""
-
-    world: World
-    camera_matrix: np.ndarray
-    resolution: tuple[int, int]
-    options: RenderOptions
-    with_depth: bool
-
-
 def _frame_settings(
     frames: int, noise: bool, rng: np.random.Generator, camera: Camera
 ) -> list[tuple]:
@@ -306,87 +290,6 @@ def _flows(
     """Flow ``t → t+1`` for every frame gap, computed as the writer asks for it."""
     for t in range(len(depths) - 1):
         yield flow_from_depth(depths[t], poses[t], poses[t + 1], camera_matrix, depths[t + 1])
-
-
-def _worker_count(workers: int | None, pixels: int) -> int:
-    if "fork" not in multiprocessing.get_all_start_methods():
-        return 1
-    if workers is not None:
-        return int(workers)
-    if pixels < PARALLEL_MIN_PIXELS:
-        return 1
-    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
-
-
-_WORKER_RENDERER: dict[str, object] = {}
-
-
-def _init_worker(job: _RenderJob) -> None:
-    # One renderer per process keeps its road tiles and k-d trees across chunks.
-    _WORKER_RENDERER["job"] = job
-    _WORKER_RENDERER["renderer"] = Renderer(
-        job.world, job.camera_matrix, job.resolution, job.options
-    )
-
-
-def _render_frames(
-    poses: np.ndarray, settings: list[tuple]
-) -> list[tuple[np.ndarray, np.ndarray | None]]:
-    renderer = _WORKER_RENDERER["renderer"]
-    with_depth = _WORKER_RENDERER["job"].with_depth
-    out = []
-    for pose, (exposure, sigma, noise_seed) in zip(poses, settings, strict=True):
-        rgb, z = renderer.render(
-            pose, exposure=exposure, noise_sigma=sigma, rng=np.random.default_rng(noise_seed)
-        )
-        out.append((rgb, z if with_depth else None))
-    return out
-
-
-def _render(
-    job: _RenderJob,
-    poses: np.ndarray,
-    settings: list[tuple],
-    workers: int,
-    bar: ProgressBar,
-    label: str,
-) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
-    """Render every frame, in ``workers`` processes when more than one."""
-    task = bar.add_task(label, total=len(poses))
-    chunk = CHUNK_FRAMES
-    starts = list(range(0, len(poses), chunk))
-    results: dict[int, list] = {}
-    if workers <= 1:
-        _init_worker(job)
-        try:
-            for start in starts:
-                results[start] = _render_frames(
-                    poses[start : start + chunk], settings[start : start + chunk]
-                )
-                bar.advance(task, len(results[start]))
-        finally:
-            _WORKER_RENDERER.clear()
-    else:
-        # fork, not spawn: spawn re-runs the caller's main module (a script without a
-        # __main__ guard, or `python -m vsvio`, would start over). The children only run
-        # numpy/scipy, so threads the parent may hold (torch's pool) are never touched there.
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(
-            workers, context, initializer=_init_worker, initargs=(job,)
-        ) as pool:
-            futures = {
-                pool.submit(
-                    _render_frames, poses[start : start + chunk], settings[start : start + chunk]
-                ): start
-                for start in starts
-            }
-            for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                bar.advance(task, len(results[futures[future]]))
-    frames = [frame for start in starts for frame in results[start]]
-    images = [rgb for rgb, _ in frames]
-    depths = [z for _, z in frames] if job.with_depth else None
-    return images, depths
 
 
 def _record(
