@@ -170,5 +170,6 @@ def test_hand_written_ground_truth_rows(tmp_path: Path) -> None:
         [[0, -1, 0, 3], [0, 0, -1, 0], [1, 0, 0, 0], [0, 0, 0, 1]],
     ])  # fmt: skip
     np.testing.assert_allclose(seq.poses, expected, atol=1e-12)
-    np.testing.assert_allclose(seq.timestamps - seq.timestamps[0], [0.0, 0.05, 0.1], atol=1e-9)
+    # seconds since 1970 in float64 resolve 0.24 µs at 1.4e9 s
+    np.testing.assert_allclose(seq.timestamps - seq.timestamps[0], [0.0, 0.05, 0.1], atol=5e-7)
     assert seq.calib["K"][0, 0] == pytest.approx(458.654)
