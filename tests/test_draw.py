@@ -116,15 +116,17 @@ def test_usage_by_motion_bar_heights():
 
 
 def test_decisions_figure_one_panel_per_segment():
-    decisions = np.array([1, 0, 0, 1, 1, 0, 1, 0])
+    decisions = np.array([1, 1, 0, 0, 1, 0, 0, 0])
     probs = np.linspace(0.1, 0.8, 8)
     fig = draw.decisions_figure(decisions, probs, [(0, 4), (4, 8)], ["turn", "straight"])
     first, second = fig.axes
     step, prob = first.lines
-    np.testing.assert_array_equal(step.get_ydata(), [1, 0, 0, 1])
+    np.testing.assert_array_equal(step.get_xdata(), [0, 1, 2, 3])
+    np.testing.assert_array_equal(step.get_ydata(), [1, 1, 0, 0])
     np.testing.assert_allclose(prob.get_ydata(), probs[:4])
+    np.testing.assert_array_equal(second.lines[0].get_ydata(), [1, 0, 0, 0])
     assert first.get_title(loc="left") == "frame gaps 0–3 · turn · usage 50 %"
-    assert second.get_title(loc="left") == "frame gaps 4–7 · straight · usage 50 %"
+    assert second.get_title(loc="left") == "frame gaps 4–7 · straight · usage 25 %"
     no_probs = draw.decisions_figure(decisions, np.full(8, np.nan), [])
     (only,) = no_probs.axes
     assert [line.get_label() for line in only.lines] == ["decision $d_t$"]  # no p_t line

@@ -89,7 +89,10 @@ def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_
         joint = [h for h in result.state.history if h["stage"] == "joint"]
         assert len(joint) == 3 and result.state.history[0]["stage"] == "warmup"
         usage[lam] = joint[-1]["usage"]
-    assert usage[1.0] < usage[0.0], usage
+    # λ = 1 is ~300× the tiny preset's λ: the penalty outweighs the pose loss and usage falls
+    # to its floor (a 10-gap window always uses vision on its first gap: 10 %), while λ = 0
+    # keeps vision on (measured: 100 % against 10 %). Demand at least half of that gap.
+    assert usage[1.0] < usage[0.0] - 45, usage
 
 
 def test_init_from_refuses_a_different_history(tiny_run, sim_root, tmp_path):
