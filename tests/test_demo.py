@@ -112,7 +112,7 @@ def test_demo_refuses_a_foreign_folder(tmp_path, capsys):
 def test_the_adaptive_run_in_the_usage_band_is_kept():
     from pathlib import Path
 
-    from vsvio.demo import Variant, pick_adaptive
+    from vsvio.variants import Variant, pick_adaptive
 
     def runs(*usages):
         return {f"a{i}": Variant(Path("x"), "learned", 0.1 * i, u) for i, u in enumerate(usages)}

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import typer
 
-from vsvio.demo import DemoScale, Variant, method_list, train_variants
+from vsvio.demo import method_list
+from vsvio.variants import DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
@@ -242,7 +243,7 @@ def main(
                               timings=timings)  # fmt: skip
     # The same full-modality run without flow pretraining: the pretraining's effect.
     scratch = SCALE.__class__(**{**SCALE.__dict__, "lambdas": ()})
-    from vsvio.demo import run_config, train_or_resume
+    from vsvio.variants import run_config, train_or_resume
 
     t2 = time.perf_counter()
     cfg = run_config(

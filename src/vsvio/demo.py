@@ -15,8 +15,9 @@ The recipe reads like the paper's experiment section:
 4. write ``report.md`` with the paper's tables and plots.
 
 ``--from-scratch`` trains the encoder from random weights instead (the path before flow
-pretraining). The recipe that makes the shipped models (``bench/sim_models/``) runs the same
-:func:`train_variants` at a larger scale.
+pretraining). How the four variants are trained is :mod:`vsvio.variants`; the recipe that
+makes the shipped models (``bench/sim_models/``) runs the same
+:func:`~vsvio.variants.train_variants` at a larger scale.
 """
 
 from __future__ import annotations
@@ -25,41 +26,17 @@ import json
 import logging
 import shutil
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from vsvio.atomic import atomic_write_text
 from vsvio.errors import DemoError
+from vsvio.variants import DemoScale, Variant, train_variants
 
 logger = logging.getLogger(__name__)
 
 MARKER = "demo.json"  # written last; marks a folder as a finished (or started) demo
 PRETRAINED_ENCODER = "sim-tiny-flownet"  # the shipped flow-pretrained tiny encoder
-#: The visual usage the adaptive variant aims for (the paper's ~20 %; issue band 15–35 %).
-USAGE_BAND = (15.0, 35.0)
-
-
-@dataclass(frozen=True)
-class DemoScale:
-    """How big a run of the recipe is. ``standard`` fits 15 minutes on 2 CPU cores.
-
-    Attributes:
-        lambdas: usage penalties to try for the adaptive variant; they share one warm-up,
-            and the one whose validation usage lands in :data:`USAGE_BAND` (or nearest to its
-            middle) is kept. Empty: the preset's λ only.
-    """
-
-    train: tuple[str, ...]
-    val: tuple[str, ...]
-    test: tuple[str, ...]
-    frames: int  # per training and validation drive, 10 Hz
-    test_frames: int  # per test drive: long enough for KITTI's 100 m segments
-    resolution: tuple[int, int]
-    seeds: int
-    train_overrides: tuple[str, ...] = field(default_factory=tuple)
-    lambdas: tuple[float, ...] = field(default_factory=tuple)
-    train_seed: int = 0  # simulator seed of the training and validation drives
-    test_seed: int = 1  # simulator seed of the test drives: worlds of their own
 
 
 SCALES: dict[str, DemoScale] = {
@@ -98,16 +75,6 @@ SCALES: dict[str, DemoScale] = {
         ),
     ),
 }
-
-
-@dataclass
-class Variant:
-    """One trained variant: what to evaluate and how it was made."""
-
-    checkpoint: Path
-    selection: str
-    usage_weight: float | None = None  # λ, for the adaptive variants
-    val_usage: float | None = None  # % on the validation drives at the end of training
 
 
 @dataclass
@@ -150,127 +117,6 @@ def simulate_drives(scale: DemoScale, root: Path, flow: bool = False, progress: 
             root, names=names, frames=frames, resolution=scale.resolution, seed=seed,
             progress=progress, workers=None, flow=with_flow,
         )  # fmt: skip
-
-
-def run_config(scale: DemoScale, data_root: Path, cache: Path, device: str, extra=()):
-    """The tiny preset on ``scale``'s drives, with ``extra`` overrides last."""
-    from vsvio.config import load_config
-
-    overrides = [
-        f"data.root={data_root}",
-        f"data.train_sequences=[{','.join(scale.train)}]",
-        f"data.val_sequences=[{','.join(scale.val)}]",
-        f"data.cache_dir={cache}",
-        f"train.device={device}",
-        *scale.train_overrides,
-        *extra,
-    ]
-    return load_config("tiny", overrides)
-
-
-def _fixed_after_warmup(cfg, selection: str) -> list[str]:
-    """Overrides that keep the warm-up stage and give every later stage ``selection``."""
-    out = []
-    for stage in list(cfg.train.stages)[1:]:
-        out += [
-            f"train.stages.{stage.name}.selection={selection}",
-            f"train.stages.{stage.name}.policy_trainable=false",
-        ]
-    return out
-
-
-def _last_val_usage(result) -> float:
-    for summary in reversed(result.state.history):
-        if summary.get("val_usage") is not None:
-            return float(summary["val_usage"])
-    raise DemoError("the adaptive run reported no validation usage")
-
-
-def pick_adaptive(candidates: dict[str, Variant], band=USAGE_BAND) -> str:
-    """The adaptive run whose validation usage lies in ``band`` (nearest its middle)."""
-    middle = sum(band) / 2.0
-    inside = {k: v for k, v in candidates.items() if band[0] <= v.val_usage <= band[1]}
-    pool = inside or candidates
-    return min(pool, key=lambda k: abs(pool[k].val_usage - middle))
-
-
-def train_or_resume(cfg, run_dir: Path, init_from: Path | None = None, progress: bool = False):
-    """:func:`vsvio.train.train`, continuing ``run_dir`` if an earlier call was cut short."""
-    from vsvio.errors import TrainingError
-    from vsvio.train import train
-
-    if (run_dir / "last.pt").is_file():
-        result = train(cfg, run_dir, resume=True, progress=progress)
-    else:
-        if run_dir.exists():
-            shutil.rmtree(run_dir)  # started but killed before its first checkpoint
-        result = train(cfg, run_dir, init_from=init_from, progress=progress)
-    if result.interrupted:  # SIGINT/SIGTERM: stop the recipe, do not train the next run
-        raise TrainingError(f"{run_dir}: interrupted; run the same command again to continue")
-    return result
-
-
-def train_variants(
-    scale: DemoScale,
-    data_root: Path,
-    cache: Path,
-    runs: Path,
-    device: str = "cpu",
-    flownet: str | None = None,
-    progress: bool = False,
-    timings: dict[str, float] | None = None,
-) -> dict[str, Variant]:
-    """Train adaptive (one run per λ, sharing a warm-up), full, random and regular.
-
-    Args:
-        flownet: encoder initialisation for every run (``train.flownet``), or ``None``.
-
-    Returns:
-        ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>`` for
-        every λ tried; the ``adaptive`` entry is the one :func:`pick_adaptive` chose.
-    """
-    timings = {} if timings is None else timings
-    init = [f"train.flownet={flownet}"] if flownet else []
-
-    def timed(name: str, cfg, init_from: Path | None = None):
-        logger.info("training %s", name)
-        t0 = time.perf_counter()
-        result = train_or_resume(cfg, runs / name, init_from=init_from, progress=progress)
-        timings[f"train {name}"] = time.perf_counter() - t0
-        return result
-
-    base = run_config(scale, data_root, cache, device, init)
-    warmup_name = base.train.stages[0].name
-    lambdas = scale.lambdas or (float(base.train.loss.usage_weight),)
-    adaptive: dict[str, Variant] = {}
-    first = None
-    for lam in lambdas:
-        name = f"adaptive-{lam:g}"
-        cfg = run_config(scale, data_root, cache, device, [*init, f"train.loss.usage_weight={lam}"])
-        warmup = None if first is None else runs / first / f"{warmup_name}.pt"
-        result = timed(name, cfg, init_from=warmup)
-        adaptive[name] = Variant(runs / name / "last.pt", "learned", lam, _last_val_usage(result))
-        first = first or name
-    chosen = pick_adaptive(adaptive)
-    usage = adaptive[chosen].val_usage
-    from vsvio.model.selection import matched_selections
-
-    baselines = matched_selections(usage)
-    random_sel, regular_sel = baselines["random"], baselines["regular"]
-    warmup = runs / first / f"{warmup_name}.pt"
-    variants = {"adaptive": adaptive[chosen], **adaptive}
-    timed(
-        "full",
-        run_config(scale, data_root, cache, device, [*init, "train.selection_override=full"]),
-    )
-    variants["full"] = Variant(runs / "full" / "last.pt", "full")
-    for name, selection in (("random", random_sel), ("regular", regular_sel)):
-        cfg = run_config(
-            scale, data_root, cache, device, [*init, *_fixed_after_warmup(base, selection)]
-        )
-        timed(name, cfg, init_from=warmup)
-        variants[name] = Variant(runs / name / "last.pt", selection, val_usage=usage)
-    return variants
 
 
 def method_list(variants: dict[str, Variant], shipped: bool = False) -> list[tuple]:

@@ -1,11 +1,12 @@
-"""The frame grid (10 IMU samples a frame gap) and resampling a stream onto it, by hand."""
+"""The frame grid (10 IMU samples a frame gap) and KITTI raw's resampling onto it, by hand."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from vsvio.data.frame_grid import frame_grid, resample_imu
+from vsvio.data.frame_grid import frame_grid
+from vsvio.data.kitti_raw import resample_imu
 from vsvio.errors import DataError
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.data.frame_grid import Dropout, resample_imu
+from vsvio.data.frame_grid import frame_grid
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -47,6 +47,25 @@ ODOMETRY_DRIVES: dict[str, tuple[str, int, int]] = {
 OXTS_FIELDS = 30
 ACCEL_FIELDS = (11, 12, 13)  # ax ay az, vehicle frame (x forward, y left, z up), m/s²
 GYRO_FIELDS = (17, 18, 19)  # wx wy wz, vehicle frame, rad/s
+DROPOUT_FACTOR = 1.5  # a step longer than 1.5 nominal periods means samples are missing
+MAX_EDGE_S = 0.1  # image times may lie at most this far outside the OXTS span
+
+
+@dataclass
+class Dropout:
+    """A gap in the OXTS stream.
+
+    Attributes:
+        start_s: time of the last sample before the gap, seconds after the first image.
+        duration_s: time between the samples around the gap.
+        missing_samples: samples the nominal rate would have had in between.
+        frames: ``(first, last)`` odometry frame gaps whose IMU windows it touches.
+    """
+
+    start_s: float
+    duration_s: float
+    missing_samples: int
+    frames: tuple[int, int]
 
 
 @dataclass
@@ -115,6 +134,65 @@ def read_oxts(extract_dir: Path) -> tuple[np.ndarray, np.ndarray]:
         if not np.isfinite(imu[i]).all():
             raise DataError(f"{path}: non-finite IMU value")
     return ns, imu
+
+
+def resample_imu(
+    imu_t: np.ndarray, imu: np.ndarray, frame_t: np.ndarray, where: str = "IMU"
+) -> tuple[np.ndarray, list[Dropout], float, int]:
+    """Resample an irregular IMU stream onto the frame grid, linear in time.
+
+    Gaps in the stream are bridged by that same linear interpolation and reported.
+
+    Args:
+        imu_t: ``(M,)`` sample times in seconds (any order; non-increasing ones are dropped).
+        imu: ``(M, C)`` samples (KITTI raw and EuRoC: ``(M, 6)`` ``ax ay az wx wy wz``).
+        frame_t: ``(N,)`` image times in seconds (same clock).
+        where: names the source in messages.
+
+    Returns:
+        ``(imu (10(N-1)+1, C), dropouts, nominal period (s), dropped sample count)``.
+
+    Raises:
+        DataError: when the image times reach more than 0.1 s beyond the stream.
+    """
+    # A sample that goes back in time (or repeats one) would break np.interp; keep only the
+    # samples later than everything before them.
+    keep = np.ones(len(imu_t), dtype=bool)
+    keep[1:] = imu_t[1:] > np.maximum.accumulate(imu_t)[:-1]
+    dropped = int((~keep).sum())
+    if dropped:
+        logger.warning("%s: dropped %d samples whose timestamps do not increase", where, dropped)
+    t, imu = imu_t[keep], imu[keep]
+    if len(t) < 2:
+        raise DataError(f"{where}: fewer than 2 usable IMU samples")
+    if frame_t[0] < t[0] - MAX_EDGE_S or frame_t[-1] > t[-1] + MAX_EDGE_S:
+        raise DataError(
+            f"{where}: IMU covers {t[0]:.3f}…{t[-1]:.3f} s but the images span "
+            f"{frame_t[0]:.3f}…{frame_t[-1]:.3f} s"
+        )
+    grid = frame_grid(frame_t)
+    out = np.column_stack([np.interp(grid, t, imu[:, c]) for c in range(imu.shape[1])])
+
+    steps = np.diff(t)
+    nominal = float(np.median(steps))
+    dropouts = []
+    for i in np.flatnonzero(steps > DROPOUT_FACTOR * nominal):
+        gap_lo, gap_hi = t[i], t[i + 1]
+        if gap_hi < frame_t[0] or gap_lo > frame_t[-1]:
+            continue  # outside the odometry frame range: irrelevant to the output
+        first = int(
+            np.clip(np.searchsorted(frame_t, gap_lo, side="right") - 1, 0, len(frame_t) - 2)
+        )
+        last = int(np.clip(np.searchsorted(frame_t, gap_hi, side="left") - 1, 0, len(frame_t) - 2))
+        dropouts.append(
+            Dropout(
+                start_s=float(gap_lo - frame_t[0]),
+                duration_s=float(gap_hi - gap_lo),
+                missing_samples=int(round((gap_hi - gap_lo) / nominal)) - 1,
+                frames=(first, last),
+            )
+        )
+    return out, dropouts, nominal, dropped
 
 
 def drive_dirs(raw_root: Path, drive: str) -> tuple[Path, Path]:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 import vsvio.data.sim.texture as tx
-from vsvio.data.sim.world import KERB, PAVEMENT_END, Kind, World
+from vsvio.data.sim.road import KERB, PAVEMENT_END
+from vsvio.data.sim.world import Kind, World
 
 CLOUD_HEIGHT = 600.0  # m above the camera's world origin
 SKY = -1
