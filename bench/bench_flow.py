@@ -13,13 +13,13 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+import typer
 from rich.console import Console
 from rich.table import Table
 
@@ -49,31 +49,31 @@ def loader_rate(root: Path) -> float:
     return len(train_set) / (time.perf_counter() - started)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=None, help="root with flow_2")
-    parser.add_argument("--epochs", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=1)
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+def main(
+    data: Path | None = typer.Option(None, help="Root with flow_2; simulated when absent."),
+    epochs: int = typer.Option(3, help="Pretraining epochs to time."),
+    threads: int = typer.Option(1, help="torch CPU threads."),
+) -> None:
+    """pretrain-flow pairs/s: the loader alone, with PNG decode, and with the frame cache."""
+    torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        root = args.data
+        root = data
         if root is None:
             from vsvio.data.sim import simulate
 
             root = work / "sim"
             simulate(root, names=["00", "01"], frames=121, resolution=(64, 208), flow=True)
-        table = Table(title=f"vsvio pretrain-flow, tiny preset, {args.threads} thread(s)")
+        table = Table(title=f"vsvio pretrain-flow, tiny preset, {threads} thread(s)")
         for column in ("what", "pairs/s", "pairs per epoch"):
             table.add_column(column)
         table.add_row("loader only (decode, resize, augment)", f"{loader_rate(root):.1f}", "")
         for cache in (False, True):
-            rate, pairs = run(root, work, args.epochs, cache, args.threads)
+            rate, pairs = run(root, work, epochs, cache, threads)
             label = "train, frame cache" if cache else "train, PNG decode"
             table.add_row(label, f"{rate:.1f}", str(pairs))
         Console().print(table)
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)

@@ -21,7 +21,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import copy
 import statistics
 import time
@@ -29,6 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+import typer
 from rich.console import Console
 from rich.table import Table
 
@@ -130,25 +130,27 @@ def matmul_ms(n: int = 2048) -> Callable[[], object]:
     return lambda: a @ b
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("encoder", "lstm", "all"), default="all")
-    parser.add_argument("--rounds", type=int, default=8)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--compile", action="store_true", help="also torch.compile (slow)")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+def main(
+    part: str = typer.Option("all", help="encoder, lstm or all."),
+    rounds: int = typer.Option(8, help="Interleaved rounds per variant."),
+    threads: int = typer.Option(2, help="torch CPU threads."),
+    compile: bool = typer.Option(False, help="Also torch.compile (slow)."),
+) -> None:
+    """Per-part step timings of the fast engine's variants, interleaved."""
+    if part not in ("encoder", "lstm", "all"):
+        raise typer.BadParameter(f"--part {part}: choose encoder, lstm or all")
+    torch.set_num_threads(threads)
     console = Console()
     load = " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    console.print(f"{args.threads} threads · load average {load}")
+    console.print(f"{threads} threads · load average {load}")
     torch.manual_seed(0)
     model = build_model("paper").eval()
     flops = part_flops(model.config)["visual_encoder"]
     with torch.inference_mode():
-        if args.part in ("encoder", "all"):
-            variants = encoder_variants(model, args.compile)
+        if part in ("encoder", "all"):
+            variants = encoder_variants(model, compile)
             variants["bf16 matmul 2048²"] = matmul_ms()
-            result = interleaved(variants, args.rounds, 3)
+            result = interleaved(variants, rounds, 3)
             mm = 2 * 2048**3 / result.pop("bf16 matmul 2048²") / 1e9
             table = Table(title=f"paper encoder, 256x512 (bf16 matmul: {mm:.0f} GFLOP/s)")
             for col in ("variant", "ms", "vs fp32", "GFLOP/s", "% of matmul"):
@@ -159,8 +161,8 @@ def main() -> None:
                 table.add_row(name, f"{1e3 * sec:.2f}", f"{base / sec:.2f}x", f"{rate:.0f}",
                               f"{100 * rate / mm:.0f}")  # fmt: skip
             console.print(table)
-        if args.part in ("lstm", "all"):
-            result = interleaved(lstm_variants(model), args.rounds, 20)
+        if part in ("lstm", "all"):
+            result = interleaved(lstm_variants(model), rounds, 20)
             table = Table(title="paper LSTM step (2x1024), batch 1")
             for col in ("variant", "ms", "vs reference"):
                 table.add_column(col, justify="right")
@@ -173,4 +175,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)

@@ -13,9 +13,10 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
+from pathlib import Path
 
 import numpy as np
+import typer
 from PIL import Image
 
 from vsvio.cli.simulate import parse_resolution
@@ -51,32 +52,32 @@ def world_frames(
     ]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", help="PNG to write")
-    parser.add_argument("--resolution", default="64x208", help="HEIGHTxWIDTH")
-    parser.add_argument("--worlds", type=int, default=8)
-    parser.add_argument("--seed", type=int, default=0, help="first seed")
-    parser.add_argument("--frames", default="10,50", help="frame indices along each drive")
-    parser.add_argument("--no-diversity", dest="diversity", action="store_false")
-    args = parser.parse_args()
-    resolution = parse_resolution(args.resolution)
-    frames = [int(k) for k in args.frames.split(",")]
+def main(
+    out: Path = typer.Argument(..., help="PNG to write."),
+    resolution: str = typer.Option("64x208", help="HEIGHTxWIDTH."),
+    worlds: int = typer.Option(8, help="Worlds (seeds) in the sheet, one row each."),
+    seed: int = typer.Option(0, help="First seed."),
+    frames: str = typer.Option("10,50", help="Frame indices along each drive."),
+    diversity: bool = typer.Option(True, help="Drawn styles (--no-diversity: the nominal look)."),
+) -> None:
+    """A contact sheet of simulated worlds: a few frames of one drive per seed."""
+    size = parse_resolution(resolution)
+    indices = [int(k) for k in frames.split(",")]
     rows = []
-    for seed in range(args.seed, args.seed + args.worlds):
-        images = world_frames(seed, resolution, frames, args.diversity)
-        for k, image in zip(frames, images, strict=True):
+    for world_seed in range(seed, seed + worlds):
+        images = world_frames(world_seed, size, indices, diversity)
+        for k, image in zip(indices, images, strict=True):
             grey = image.astype(np.float64).mean(axis=2)
             gradient = np.abs(np.diff(grey, axis=1)).mean()
             print(
-                f"seed {seed} frame {k}: mean {grey.mean():.0f}, std {grey.std():.1f}, "
+                f"seed {world_seed} frame {k}: mean {grey.mean():.0f}, std {grey.std():.1f}, "
                 f"gradient {gradient:.2f} DN/px"
             )
         row = np.concatenate([np.pad(im, ((0, 0), (0, 2), (0, 0))) for im in images], axis=1)
         rows.append(np.pad(row, ((0, 2), (0, 0), (0, 0))))
-    Image.fromarray(np.concatenate(rows, axis=0)).save(args.out)
-    print(f"wrote {args.out}")
+    Image.fromarray(np.concatenate(rows, axis=0)).save(out)
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":
-    main()
+    typer.run(main)
