@@ -10,13 +10,13 @@ variant and, for the encoder, GFLOP/s against a bf16 matmul timed in the same ro
   with ``--compile``, ``torch.compile`` (inductor, freezing) of the bf16 channels-last
   module (it takes about a minute to compile on 2 cores).
 * **lstm** (2×1024 LSTM step at batch 1): ``PoseLSTM._single_step`` (the reference), the
-  fast step in fp32 and bf16, with a visual feature and without (skipped frame), and with
-  the weights stored (K, 4H) instead of the engine's (4H, K).
+  fast step in fp32 and bf16, with a visual feature and without (skipped frame), and bf16
+  with ``torch.mv`` instead of packed oneDNN weights.
 
 Usage::
 
     .venv/bin/python bench/bench_step_parts.py [--part encoder|lstm|all] [--rounds 8]
-        [--threads 2] [--compile]
+        [--threads 2] [--compile] [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -38,6 +38,11 @@ from vsvio.model import build_model, part_flops
 CL = torch.channels_last
 
 
+#: The clock of :func:`interleaved`: wall time, or (``--clock cpu``) this thread's CPU time,
+#: which on a loaded machine still measures a 1-thread variant's own work.
+CLOCK = time.perf_counter
+
+
 def interleaved(variants: dict[str, Callable[[], object]], rounds: int, calls: int):
     """Median seconds per call of each variant, timed round-robin."""
     times: dict[str, list[float]] = {name: [] for name in variants}
@@ -47,9 +52,9 @@ def interleaved(variants: dict[str, Callable[[], object]], rounds: int, calls: i
     for _ in range(rounds):
         for name, fn in variants.items():
             for _ in range(calls):
-                tick = time.perf_counter()
+                tick = CLOCK()
                 fn()
-                times[name].append(time.perf_counter() - tick)
+                times[name].append(CLOCK() - tick)
     return {name: statistics.median(values) for name, values in times.items()}
 
 
@@ -64,7 +69,7 @@ def encoder_variants(model, compile_too: bool) -> dict[str, Callable[[], object]
     enc_bf_cl = copy.deepcopy(enc_bf).to(memory_format=CL)
     x_bf_cl = x_bf.contiguous(memory_format=CL)
     cpu = torch.device("cpu")
-    plain = FastEncoder(enc, torch.bfloat16, cpu, pack=False)
+    plain = FastEncoder(enc, torch.bfloat16, cpu, pack=False)  # convs and head unpacked
     packed = FastEncoder(enc, torch.bfloat16, cpu, pack=True)
     packed32 = FastEncoder(enc, torch.float32, cpu, pack=True)
 
@@ -82,7 +87,7 @@ def encoder_variants(model, compile_too: bool) -> dict[str, Callable[[], object]
         "bf16 autocast, channels-last": autocast(enc_cl, x_cl),
         "bf16 converted": lambda: enc_bf(x_bf),
         "bf16 converted, channels-last": lambda: enc_bf_cl(x_bf_cl),
-        "fast bf16: folded BN, F.conv2d": lambda: plain(x_bf_cl),
+        "fast bf16: folded BN, F.conv2d, mv head": lambda: plain(x_bf_cl),
         "fast bf16: folded BN, packed (engine)": lambda: packed(x_bf_cl),
         "fast fp32: folded BN, packed (engine)": lambda: packed32(x_cl),
     }
@@ -106,11 +111,7 @@ def lstm_variants(model) -> dict[str, Callable[[], object]]:
     cpu = torch.device("cpu")
     fast32 = FastLSTM(net.rnn, cfg.v_dim, torch.float32, cpu)
     fast16 = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu)
-    # the other layout: W.t() stored contiguous, (K, 4H), so that x @ W.t() reads it by rows
-    kmajor16 = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu)
-    kmajor16.weights = [w.t().contiguous().t() for w in kmajor16.weights]
-    kmajor32 = FastLSTM(net.rnn, cfg.v_dim, torch.float32, cpu)
-    kmajor32.weights = [w.t().contiguous().t() for w in kmajor32.weights]
+    mv16 = FastLSTM(net.rnn, cfg.v_dim, torch.bfloat16, cpu, pack=False)
     fv, fi = fused[:, 0, : cfg.v_dim], fused[:, 0, cfg.v_dim :]
     h, c = torch.zeros_like(state[0]), torch.zeros_like(state[1])
     return {
@@ -119,8 +120,7 @@ def lstm_variants(model) -> dict[str, Callable[[], object]]:
         "fast fp32, skipped": lambda: fast32.step(fi, h, c),
         "fast bf16, visual": lambda: fast16.step(fi, h, c, visual=fv),
         "fast bf16, skipped": lambda: fast16.step(fi, h, c),
-        "fast fp32, skipped, (K, 4H) weights": lambda: kmajor32.step(fi, h, c),
-        "fast bf16, skipped, (K, 4H) weights": lambda: kmajor16.step(fi, h, c),
+        "fast bf16, skipped, torch.mv (not packed)": lambda: mv16.step(fi, h, c),
     }
 
 
@@ -135,14 +135,23 @@ def main(
     rounds: int = typer.Option(8, help="Interleaved rounds per variant."),
     threads: int = typer.Option(2, help="torch CPU threads."),
     compile: bool = typer.Option(False, help="Also torch.compile (slow)."),
+    clock: str = typer.Option(
+        "wall", help="wall, or cpu: this thread's CPU time with 1 thread (for a loaded machine)."
+    ),
 ) -> None:
     """Per-part step timings of the fast engine's variants, interleaved."""
     if part not in ("encoder", "lstm", "all"):
         raise typer.BadParameter(f"--part {part}: choose encoder, lstm or all")
+    if clock not in ("wall", "cpu"):
+        raise typer.BadParameter(f"--clock {clock}: choose wall or cpu")
+    if clock == "cpu":
+        global CLOCK
+        CLOCK = time.thread_time
+        threads = 1
     torch.set_num_threads(threads)
     console = Console()
     load = " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    console.print(f"{threads} threads · load average {load}")
+    console.print(f"{threads} threads · {clock} clock · load average {load}")
     torch.manual_seed(0)
     model = build_model("paper").eval()
     flops = part_flops(model.config)["visual_encoder"]

@@ -11,8 +11,8 @@ makes them fast on this project's CPU (measurements in ``bench/NOTES.md``):
   every call, which costs most on the deep, weight-heavy layers. In bf16 this runs on
   AMX where the CPU has it.
 * **LSTM**: one matrix-vector product per layer over ``[x, h]`` with ``[W_ih | W_hh]``
-  (the weights read once, in the engine's dtype; batch 1 is bound by memory, so bf16
-  halves it), the gate arithmetic in fp32, state updated in place. With concatenation
+  (the weights read once, in the engine's dtype, packed for oneDNN in bf16), the gate
+  arithmetic in fp32, state updated in place. With concatenation
   fusion, layer 0's columns for the visual feature are a separate matrix that a skipped
   frame never reads: its visual feature is zero.
 """
@@ -78,6 +78,38 @@ class _ConvLayer:
                              _LEAKY_SLOPE)  # fmt: skip
 
 
+class MatVec:
+    """``x @ W.t() (+ b)`` for one row ``x (1, K)``, the shape of every linear in the step.
+
+    On the CPU in bf16 the weights are packed once for oneDNN's inner product
+    (``torch.ops.mkldnn._linear_pointwise``): at batch 1 that is 1.7x faster than
+    ``F.linear`` for the encoder's 512x32768 head and 1.5x for the LSTM's matrices, where
+    plain bf16 matmuls are no faster than fp32 (bench/NOTES.md §4). Elsewhere ``torch.mv``.
+
+    Args:
+        weight: ``(N, K)`` in the dtype and on the device to run.
+        bias: ``(N,)`` of the same dtype, or ``None``.
+        pack: allow the packed oneDNN path (``False``: always ``torch.mv``).
+    """
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None, pack: bool = True):
+        self.weight, self.bias = weight.contiguous(), bias
+        self.packed = False
+        if pack and weight.device.type == "cpu" and weight.dtype == torch.bfloat16:
+            if hasattr(torch.ops.mkldnn, "_reorder_linear_weight") and mkldnn_packing_available():
+                try:
+                    self.weight = torch.ops.mkldnn._reorder_linear_weight(self.weight, 1)
+                    self.packed = True
+                except RuntimeError as exc:
+                    logger.warning("oneDNN linear packing failed (%s); using torch.mv", exc)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        if self.packed:
+            return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, "none", [], "")
+        y = torch.mv(self.weight, x[0])
+        return (y if self.bias is None else y.add_(self.bias))[None]
+
+
 class FastEncoder:
     """The visual encoder for inference: folded BN, one dtype, channels-last, packed.
 
@@ -101,6 +133,7 @@ class FastEncoder:
         device = torch.device(device)
         if pack is None:
             pack = device.type == "cpu" and mkldnn_packing_available()
+        pack = bool(pack)
         h, w = encoder.image_size
         shape = [1, 6, h, w]
         self.layers: list[_ConvLayer] = []
@@ -119,16 +152,15 @@ class FastEncoder:
             # it in memory, so flattening is a view instead of a copy.
             c, oh, ow = shape[1:]
             head = encoder.visual_head.weight.detach().view(-1, c, oh, ow).permute(0, 2, 3, 1)
-            self.head_weight = head.reshape(head.shape[0], -1).to(device, dtype).contiguous()
-            self.head_bias = encoder.visual_head.bias.detach().to(device, dtype)
+            head = head.reshape(head.shape[0], -1).to(device, dtype)
+            self.head = MatVec(head, encoder.visual_head.bias.detach().to(device, dtype), pack)
         self.packed = all(layer.packed for layer in self.layers)
 
     def __call__(self, pairs: torch.Tensor) -> torch.Tensor:
         x = pairs
         for layer in self.layers:
             x = layer(x)
-        return F.linear(x.permute(0, 2, 3, 1).reshape(x.shape[0], -1), self.head_weight,
-                        self.head_bias)  # fmt: skip
+        return self.head(x.permute(0, 2, 3, 1).reshape(1, -1))
 
 
 class FastLSTM:
@@ -140,17 +172,21 @@ class FastLSTM:
             start of layer 0's input; its columns become a separate matrix (0: none).
         dtype: the weights' dtype (the gate arithmetic and the state stay fp32).
         device: where to run.
+        pack: allow packed oneDNN matrix-vector products (see :class:`MatVec`).
     """
 
     def __init__(
-        self, rnn: nn.LSTM, visual_dim: int, dtype: torch.dtype, device: torch.device
+        self,
+        rnn: nn.LSTM,
+        visual_dim: int,
+        dtype: torch.dtype,
+        device: torch.device,
+        pack: bool = True,
     ) -> None:
         self.hidden, self.layers = rnn.hidden_size, rnn.num_layers
         self.visual_dim = visual_dim
         self.dtype = dtype
-        # (4H, in + H) row-major, used as ``x @ W.t()`` (nn.Linear's layout): measured 1.8x
-        # faster in bf16 than storing W.t() contiguous (bench/NOTES.md §4)
-        self.weights: list[torch.Tensor] = []
+        self.weights: list[MatVec] = []  # [W_ih | W_hh] (4H, in + H) per layer
         self.biases: list[torch.Tensor] = []
         self.inputs: list[torch.Tensor] = []  # reused [x, h] rows
         with torch.no_grad():
@@ -159,13 +195,12 @@ class FastLSTM:
                 w_hh = getattr(rnn, f"weight_hh_l{layer}").detach().float()
                 bias = getattr(rnn, f"bias_ih_l{layer}") + getattr(rnn, f"bias_hh_l{layer}")
                 if layer == 0 and visual_dim:
-                    self.visual_weight = w_ih[:, :visual_dim].to(device, dtype).contiguous()
+                    self.visual_weight = MatVec(w_ih[:, :visual_dim].to(device, dtype), None, pack)
                     w_ih = w_ih[:, visual_dim:]
                 joined = torch.cat([w_ih, w_hh], dim=1)
-                self.weights.append(joined.to(device, dtype).contiguous())
+                self.weights.append(MatVec(joined.to(device, dtype), None, pack))
                 self.biases.append(bias.detach().float().to(device)[None])
                 self.inputs.append(torch.zeros(1, joined.shape[1], device=device, dtype=dtype))
-        self.gates = torch.zeros(1, 4 * self.hidden, device=device, dtype=dtype)
         self.gates32 = torch.zeros(1, 4 * self.hidden, device=device)
         self.tanh_c = torch.zeros(1, self.hidden, device=device)
 
@@ -193,10 +228,9 @@ class FastLSTM:
             n_in = row.shape[1] - hidden
             row[:, :n_in].copy_(x)
             row[:, n_in:].copy_(h[layer])
-            torch.mm(row, self.weights[layer].t(), out=self.gates)
-            gates = torch.add(self.gates, self.biases[layer], out=self.gates32)
+            gates = torch.add(self.weights[layer](row), self.biases[layer], out=self.gates32)
             if layer == 0 and visual is not None:
-                gates.add_(torch.mm(visual.to(self.dtype), self.visual_weight.t()))
+                gates.add_(self.visual_weight(visual.to(self.dtype)))
             ifgo = gates.view(4, hidden)  # nn.LSTM's gate order: input, forget, cell, output
             ifgo[:2].sigmoid_()
             ifgo[2].tanh_()
