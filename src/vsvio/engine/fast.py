@@ -1,12 +1,13 @@
 """The fast torch engine: the streaming step for deployment, in fp32 or bf16.
 
 It copies the trained weights once into :class:`~vsvio.engine.fast_parts.FastEncoder` and
-:class:`~vsvio.engine.fast_parts.FastLSTM`, keeps the small parts (inertial encoder,
-policy, fusion, regressor) as fp32 modules, and reuses every buffer between steps: the two
+:class:`~vsvio.engine.fast_parts.FastLSTM`, turns the small parts (inertial encoder,
+policy, regressor) into fp32 functional ops with BatchNorm folded
+(:mod:`vsvio.engine.fast_small`), and reuses every buffer between steps: the two
 uint8 frames, the channels-last pair, the features and the state. A frame is normalised
 only when the encoder runs, so a skipped frame costs one uint8 copy. Under
-``rotation_prior=gyro`` the gyro's rotation is integrated on the CPU from the CPU samples and
-added to the regressed angles, as ``VIO.step`` does.
+``rotation_prior=gyro`` the gyro's rotation is integrated on the CPU (numpy, float64) from
+the CPU samples and added to the regressed angles, as ``VIO.step`` does.
 
 On CUDA it can replay the four parts as CUDA graphs (one launch each instead of dozens of
 small kernels); the graphs read and write only the engine's fixed buffers. This path has
@@ -28,10 +29,10 @@ import torch
 
 from vsvio.conventions import IMU_WINDOW
 from vsvio.engine.base import DecideFirstEngine, torch_dtype
-from vsvio.engine.fast_parts import FastEncoder, FastLSTM
+from vsvio.engine.fast_parts import PACK_MIN_WEIGHTS, FastEncoder, FastLSTM
+from vsvio.engine.fast_small import folded_ops, gyro_euler_numpy, run_ops
 from vsvio.errors import ModelError
 from vsvio.model.fusion import CatFusion
-from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.vio import VIO
 
 logger = logging.getLogger(__name__)
@@ -77,21 +78,26 @@ class FastEngine(DecideFirstEngine):
         self.split_visual = isinstance(model.fusion, CatFusion)
         self.gyro_prior = cfg.rotation_prior == "gyro"
         with torch.no_grad():
-            self.inertial = _frozen_copy(model.inertial_encoder, device)
-            self.policy = _frozen_copy(model.policy, device)
+            inertial = _frozen_copy(model.inertial_encoder, device)
+            self._inertial_ops = folded_ops([*inertial.encoder_conv])
+            self._inertial_proj = folded_ops([inertial.proj])
+            self._policy_ops = folded_ops(_frozen_copy(model.policy, device).net)
+            self._regressor_ops = folded_ops(_frozen_copy(model.pose_net.regressor, device))
             self.fusion = _frozen_copy(model.fusion, device)
-            self.regressor = _frozen_copy(model.pose_net.regressor, device)
             self.encoder = FastEncoder(model.visual_encoder, self.torch_dtype, device)
-            self.lstm = FastLSTM(model.pose_net.rnn, cfg.v_dim if self.split_visual else 0,
-                                 self.torch_dtype, device)  # fmt: skip
+            # bf16 pays for the LSTM only when its weights are big enough to be bound by
+            # memory (the paper's 2x1024: 2.2x); the tiny preset's 96 units stay fp32
+            rnn = model.pose_net.rnn
+            big = sum(p.numel() for p in rnn.parameters()) >= PACK_MIN_WEIGHTS
+            self.lstm = FastLSTM(rnn, cfg.v_dim if self.split_visual else 0,
+                                 self.torch_dtype if big else torch.float32, device)  # fmt: skip
         h, w = self.image_size
         layers, hidden = cfg.lstm_layers, cfg.lstm_hidden
         self._frames = [torch.zeros(3, h, w, dtype=torch.uint8, device=device) for _ in range(2)]
         self._current = 0  # index into _frames
-        self._pair = torch.zeros(1, 6, h, w, device=device, dtype=self.torch_dtype).contiguous(
-            memory_format=torch.channels_last
-        )
-        self._imu = torch.zeros(1, 1, IMU_WINDOW, 6, device=device)
+        self._pair_nchw = torch.zeros(1, 6, h, w, device=device, dtype=self.torch_dtype)
+        self._pair = self._pair_nchw.contiguous(memory_format=torch.channels_last)
+        self._imu = torch.zeros(1, IMU_WINDOW, 6, device=device)
         self._fi = torch.zeros(1, cfg.i_dim, device=device)
         self._fv = torch.zeros(1, cfg.v_dim, device=device)
         self._zero_fv = torch.zeros(1, 1, cfg.v_dim, device=device)
@@ -115,24 +121,30 @@ class FastEngine(DecideFirstEngine):
         self._frames[self._current].copy_(frame, non_blocking=True)
 
     def _fill_pair(self) -> None:
+        # Normalise in NCHW (contiguous slices), then one NCHW → NHWC conversion for the
+        # channels-last first conv: 1.6x faster than writing the interleaved NHWC buffer
+        # directly, which PyTorch does element by element (bench/NOTES.md §7).
         prev, cur = self._frames[1 - self._current], self._frames[self._current]
-        pair = self._pair  # channels-last, so that the first conv reads NHWC directly
-        pair[0, :3].copy_(prev)
-        pair[0, 3:].copy_(cur)
-        if pair.dtype == torch.float32:
-            pair.div_(255.0).sub_(0.5)  # the ops of vsvio.data.preprocess.normalize
+        nchw = self._pair_nchw
+        nchw[0, :3].copy_(prev)
+        nchw[0, 3:].copy_(cur)
+        if nchw.dtype == torch.float32:
+            nchw.div_(255.0).sub_(0.5)  # the ops of vsvio.data.preprocess.normalize
         else:
             # (x - 127.5) / 255 = x/255 - 0.5: uint8 → bf16 and x - 127.5 are exact in bf16's
             # 8 significant bits, so the division is the only rounding, on half the bytes
-            pair.sub_(127.5).div_(255.0)
+            nchw.sub_(127.5).div_(255.0)
+        self._pair.copy_(nchw)
 
     # ------------------------------------------------------- the four parts (static I/O)
 
     def _begin_static(self) -> None:
-        self._fi.copy_(self.inertial(self._imu)[:, 0])
+        x = run_ops(self._inertial_ops, self._imu.transpose(1, 2))  # conv over time
+        self._fi.copy_(run_ops(self._inertial_proj, x.flatten(1)))
 
     def _logits_static(self) -> None:
-        self._logits.copy_(self.policy(self._fi, self._h[-1]))
+        x = torch.cat([self._fi, self._h[-1]], dim=-1)
+        self._logits.copy_(run_ops(self._policy_ops, x))
 
     def _encode_static(self) -> None:
         self._fv.copy_(self.encoder(self._pair))
@@ -145,7 +157,7 @@ class FastEngine(DecideFirstEngine):
             fv3 = self._fv[:, None] if visual else self._zero_fv
             fused = self.fusion(fv3, self._fi[:, None])[:, 0]
             top = self.lstm.step(fused, self._h, self._c)
-        self._pose.copy_(self.regressor(top))
+        self._pose.copy_(run_ops(self._regressor_ops, top))
 
     def _run(self, name: str, fn: Callable[[], None]) -> None:
         graph = self._graphs.get(name)
@@ -155,10 +167,10 @@ class FastEngine(DecideFirstEngine):
 
     @torch.inference_mode()
     def begin(self, imu: torch.Tensor) -> None:
-        self._imu[0, 0].copy_(imu, non_blocking=True)
+        self._imu[0].copy_(imu, non_blocking=True)
         self._run("begin", self._begin_static)
         if self.gyro_prior:  # on the CPU, from the CPU samples: outside any CUDA graph
-            self._prior = gyro_euler(imu)
+            self._prior = gyro_euler_numpy(imu.numpy())
 
     @torch.inference_mode()
     def logits(self) -> torch.Tensor:
@@ -174,10 +186,10 @@ class FastEngine(DecideFirstEngine):
     def update(self, visual: bool) -> np.ndarray:
         self._run("update_visual" if visual else "update_skip",
                   lambda: self._update_static(visual))  # fmt: skip
-        pose = self._pose[0].cpu()
+        pose = self._pose[0].to("cpu", torch.float64).numpy()
         if self.gyro_prior:  # as VIO._with_prior: the gyro's angles plus the regressed ones
-            pose = torch.cat([pose[:3] + self._prior, pose[3:]])
-        return pose.to(torch.float64).numpy()
+            pose[:3] += self._prior
+        return pose
 
     # ------------------------------------------------------------------- CUDA graphs
 

@@ -30,6 +30,8 @@ from vsvio.model.visual import VisualEncoder
 logger = logging.getLogger(__name__)
 
 _LEAKY_SLOPE = 0.1  # FlowNet-S's LeakyReLU
+#: Weights below this many elements stay unpacked (:class:`MatVec`).
+PACK_MIN_WEIGHTS = 1 << 20
 
 
 def fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
@@ -95,7 +97,10 @@ class MatVec:
     def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None, pack: bool = True):
         self.weight, self.bias = weight.contiguous(), bias
         self.packed = False
-        if pack and weight.device.type == "cpu" and weight.dtype == torch.bfloat16:
+        # small matrices (the tiny preset's) are faster through torch.mv: a oneDNN call costs
+        # ~50 us of fixed overhead
+        big = weight.numel() >= PACK_MIN_WEIGHTS
+        if pack and big and weight.device.type == "cpu" and weight.dtype == torch.bfloat16:
             if hasattr(torch.ops.mkldnn, "_reorder_linear_weight") and mkldnn_packing_available():
                 try:
                     self.weight = torch.ops.mkldnn._reorder_linear_weight(self.weight, 1)
