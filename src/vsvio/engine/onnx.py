@@ -56,6 +56,10 @@ class OnnxEngine(DecideFirstEngine):
         options.intra_op_num_threads = int(threads or torch.get_num_threads())
         options.inter_op_num_threads = 1
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        # Each session has its own thread pool, and an idle pool's threads spin for a while
+        # after every run: three sessions on two cores then fight each other (measured: a
+        # 1.5 ms step graph took 14 ms in the stream). No spinning.
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.sessions = {key: ort.InferenceSession(data, options, providers=providers)
                          for key, data in graphs.items()}  # fmt: skip
         self.config = config
