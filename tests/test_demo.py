@@ -79,6 +79,13 @@ def test_quick_demo_writes_the_whole_report(quick_demo):
         assert path in report
     marker = json.loads((quick_demo / MARKER).read_text())
     assert marker["done"] and marker["timings"]["total"] > 0
+    # the goals are judged on the same figures as the tables, and written into the report
+    goals = {g["goal"]: g for g in results["goals"]}
+    full, imu = (results["methods"][m]["mean"]["t_rel"] for m in ("full", "imu-only"))
+    expected = None if full is None or not imu else full / imu <= 0.6  # toy drives may be <100 m
+    assert goals["full ≤ 0.6× imu-only"]["met"] == expected
+    assert "### The demo's goals" in report
+    assert all(g["goal"] in report for g in results["goals"])
 
 
 @pytest.mark.slow
@@ -120,3 +127,24 @@ def test_the_adaptive_run_in_the_usage_band_is_kept():
     assert pick_adaptive(runs(60.0, 31.0, 18.0)) == "a1"  # both inside: nearer 25 %
     assert pick_adaptive(runs(60.0, 12.0)) == "a1"  # none inside: nearest the middle
     assert pick_adaptive(runs(22.0)) == "a0"
+
+
+def test_demo_goals_are_judged_by_hand_worked_figures():
+    from vsvio.demo import demo_goals, goal_lines
+
+    def results(**t_rel):
+        return {"methods": {k.replace("_", "-"): {"mean": {"t_rel": v}} for k, v in t_rel.items()}}
+
+    # full 5 / imu 10 = 0.5 (≤ 0.6); adaptive 6 / full 5 = 1.2 (≤ 1.2, the limit itself);
+    # adaptive 6 < random 7 but not < regular 6; 14 min ≤ 15
+    goals = demo_goals(results(full=5.0, adaptive=6.0, random=7.0, regular=6.0, imu_only=10.0),
+                       14 * 60)  # fmt: skip
+    assert [g["met"] for g in goals] == [True, True, True, False, True]
+    assert goals[0]["value"].startswith("0.50×")
+    lines = goal_lines(goals)
+    assert sum("**missed**" in line for line in lines) == 1
+    assert any("docs/generalization.md" in line for line in lines)
+    # a method that produced no score is "not measured", never met
+    goals = demo_goals(results(full=None, adaptive=6.0, random=7.0, regular=8.0, imu_only=10.0),
+                       16 * 60)  # fmt: skip
+    assert [g["met"] for g in goals] == [None, None, True, True, False]

@@ -35,6 +35,11 @@ from vsvio.variants import DemoScale, Variant, train_variants
 
 logger = logging.getLogger(__name__)
 
+# The demo's goals (issue 11): what `make demo` must show on a fresh clone, within 15 min.
+TIME_LIMIT_S = 15 * 60
+FULL_VS_IMU_MAX = 0.6  # full modality's t_rel at most this times IMU only's
+ADAPTIVE_VS_FULL_MAX = 1.2  # the adaptive policy's t_rel at most this times full's
+
 MARKER = "demo.json"  # written last; marks a folder as a finished (or started) demo
 PRETRAINED_ENCODER = "sim-tiny-flownet"  # the shipped flow-pretrained tiny encoder
 
@@ -179,6 +184,7 @@ def run_demo(
     from vsvio.data.registry import build_dataset
     from vsvio.evaluate import evaluate_methods
     from vsvio.model.zoo import shipped_models
+    from vsvio.report import write_report
 
     scale_name = "quick" if quick else "standard"
     scale = SCALES[scale_name]
@@ -219,6 +225,11 @@ def run_demo(
     )  # fmt: skip
     timings["evaluate"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - start
+    # The goals are judged on the finished figures, so the report is written again with them
+    # (the same tables, one more section of notes, "goals" in results.json).
+    results["goals"] = demo_goals(results, timings["total"])
+    results["notes"] += ["", *goal_lines(results["goals"])]
+    write_report(results, out_dir)
     usage = variants["adaptive"].val_usage
     marker.update(done=True, timings=timings, usage_target=usage)
     atomic_write_text(out_dir / MARKER, json.dumps(marker, indent=2))
@@ -265,4 +276,61 @@ def _notes(scale, variants, timings, flownet, methods) -> list[str]:
         f"- time: simulation {timings.get('simulate', 0):.0f} s, training "
         f"{train_time:.0f} s in all.",
     ]
+    return lines
+
+
+def demo_goals(results: dict, total_s: float) -> list[dict]:
+    """The demo's goals judged on its results: one ``{"goal", "value", "met"}`` per goal.
+
+    Args:
+        results: :func:`vsvio.evaluate.evaluate_methods`'s results, with the methods
+            ``full``, ``adaptive``, ``random``, ``regular`` and ``imu-only``.
+        total_s: the demo's wall-clock time in seconds.
+
+    Returns:
+        A list of goals; ``value`` is the measured figure as text, ``met`` a bool, or None
+        when a t_rel is missing (a run that produced no score).
+    """
+    t_rel = {name: entry["mean"].get("t_rel") for name, entry in results["methods"].items()}
+
+    def ratio(a: str, b: str, limit: float, text: str) -> dict:
+        if t_rel.get(a) is None or not t_rel.get(b):
+            return {"goal": text, "value": "not measured", "met": None}
+        r = t_rel[a] / t_rel[b]
+        return {"goal": text, "value": f"{r:.2f}× ({t_rel[a]:.2f} % / {t_rel[b]:.2f} %)",
+                "met": r <= limit}  # fmt: skip
+
+    def better(b: str) -> dict:
+        text = f"adaptive better than {b} at matched usage"
+        if t_rel.get("adaptive") is None or t_rel.get(b) is None:
+            return {"goal": text, "value": "not measured", "met": None}
+        return {"goal": text, "value": f"{t_rel['adaptive']:.2f} % vs {t_rel[b]:.2f} %",
+                "met": t_rel["adaptive"] < t_rel[b]}  # fmt: skip
+
+    return [
+        ratio("full", "imu-only", FULL_VS_IMU_MAX, f"full ≤ {FULL_VS_IMU_MAX}× imu-only"),
+        ratio("adaptive", "full", ADAPTIVE_VS_FULL_MAX, f"adaptive ≤ {ADAPTIVE_VS_FULL_MAX}× full"),
+        better("random"),
+        better("regular"),
+        {
+            "goal": f"within {TIME_LIMIT_S // 60} minutes",
+            "value": f"{total_s / 60:.1f} min",
+            "met": total_s <= TIME_LIMIT_S,
+        },  # fmt: skip
+    ]
+
+
+def goal_lines(goals: list[dict]) -> list[str]:
+    """Markdown lines for the report: each goal with its figure, met or missed."""
+    verdict = {True: "**met**", False: "**missed**", None: "not measured"}
+    lines = ["### The demo's goals (t_rel, mean over the test drives and seeds)", ""]
+    lines += [f"- {g['goal']}: {verdict[g['met']]}, {g['value']}" for g in goals]
+    if any(g["met"] is False for g in goals):
+        lines += [
+            "",
+            "A goal missed is reported, not hidden. Why the adaptive policy at this scale "
+            "stays far from full modality and close to random and regular skipping (long test "
+            "drives, translation drift between visual frames, a policy whose probability "
+            "barely follows the motion) is measured in `docs/generalization.md`.",
+        ]
     return lines

@@ -79,3 +79,19 @@ def test_every_installed_model_loads():
         else:
             model, ckpt = load_checkpoint(name)
             assert list(model.config.image_size) == list(shipped.info["image_size"]), name
+
+
+def test_models_table_shows_every_name_and_selection_whole(capsys):
+    """`vsvio models` on an 80-column terminal: the names and selections a user copies into
+    `NAME=CKPT:SELECTION` are printed whole, never cut with an ellipsis."""
+    from vsvio.cli import main
+
+    models = shipped_models()
+    if not models:
+        pytest.skip("this install ships no pretrained models")
+    assert main(["models"]) == 0
+    out = capsys.readouterr().out
+    assert "…" not in out
+    for name, shipped in models.items():
+        assert name in out
+        assert str(shipped.info.get("selection") or "") in out

@@ -138,34 +138,29 @@ def models_cmd(
     if not models:
         console.print("this install ships no pretrained models", highlight=False)
         return
+    # One shared "trained on" goes under the table, so that the table fits 80 columns.
+    trained_on = {str(m.info.get("trained_on", "")) for m in models.values()}
+    shared = len(trained_on) == 1
+    columns = ["name", "preset, image", "selection", "usage %", "t_rel %"]
     table = Table(title="shipped models", caption="t_rel: the reference test drives (see notes)")
-    for column in (
-        "name",
-        "kind",
-        "preset",
-        "image",
-        "selection",
-        "usage %",
-        "t_rel %",
-        "trained on",
-    ):
-        table.add_column(
-            column, justify="right" if column.endswith("%") else "left", no_wrap=column == "name"
-        )
+    for column in columns if shared else [*columns, "trained on"]:
+        table.add_column(column, justify="right" if column.endswith("%") else "left",
+                         no_wrap=column != "trained on")  # fmt: skip
     for name, model in models.items():
         info = model.info
         size = info.get("image_size")
-        table.add_row(
+        preset = str(info.get("preset", ""))
+        row = [
             name,
-            model.kind,
-            str(info.get("preset", "")),
-            f"{size[0]}x{size[1]}" if size else "",
-            str(info.get("selection", "")),
+            f"{preset} {size[0]}x{size[1]}" if size else preset,
+            str(info.get("selection") or f"({model.kind})"),
             _number(info.get("usage")),
             _number(info.get("t_rel")),
-            str(info.get("trained_on", "")),
-        )
+        ]
+        table.add_row(*row if shared else [*row, str(info.get("trained_on", ""))])
     console.print(table)
+    if shared and trained_on != {""}:
+        console.print(f"all trained on {trained_on.pop()}", highlight=False)
     notes = {m.info.get("notes") for m in models.values()} - {None, ""}
     for note in sorted(notes):
         console.print(note, highlight=False)
