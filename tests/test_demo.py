@@ -127,6 +127,8 @@ def test_the_adaptive_run_in_the_usage_band_is_kept():
     assert pick_adaptive(runs(60.0, 31.0, 18.0)) == "a1"  # both inside: nearer 25 %
     assert pick_adaptive(runs(60.0, 12.0)) == "a1"  # none inside: nearest the middle
     assert pick_adaptive(runs(22.0)) == "a0"
+    # a benchmark aiming at the paper's ~20 %: band 10–30 %, nearest its middle
+    assert pick_adaptive(runs(50.6, 26.0, 17.0), (10.0, 30.0)) == "a2"
 
 
 def test_demo_goals_are_judged_by_hand_worked_figures():
@@ -148,3 +150,28 @@ def test_demo_goals_are_judged_by_hand_worked_figures():
     goals = demo_goals(results(full=None, adaptive=6.0, random=7.0, regular=8.0, imu_only=10.0),
                        16 * 60)  # fmt: skip
     assert [g["met"] for g in goals] == [None, None, True, True, False]
+
+
+def test_method_list_with_sweep_scores_every_lambda_and_matches_the_kept_one():
+    from pathlib import Path
+
+    from vsvio.demo import method_list
+    from vsvio.variants import Variant
+
+    lam = {
+        f"adaptive-{u:g}": Variant(Path(f"{u:g}.pt"), "learned", u, use)
+        for u, use in ((3e-4, 50.0), (6e-4, 21.0), (1e-3, 9.0))
+    }
+    variants = {
+        "adaptive": lam["adaptive-0.0006"],
+        **lam,
+        "full": Variant(Path("full.pt"), "full"),
+        "random": Variant(Path("random.pt"), "random:0.21"),
+        "regular": Variant(Path("regular.pt"), "regular:5"),
+    }
+    methods = {m[0]: m for m in method_list(variants, sweep=True)}
+    assert set(methods) == {"full", *lam, "random", "regular", "imu-only"}
+    assert methods["random"][3] == {"method": "adaptive-0.0006", "usage": 21.0}
+    assert methods["imu-only"][1] == Path("0.0006.pt")
+    plain = {m[0] for m in method_list(variants)}
+    assert plain == {"full", "adaptive", "random", "regular", "imu-only"}

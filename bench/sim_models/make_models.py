@@ -22,7 +22,7 @@ from pathlib import Path
 import typer
 
 from vsvio.demo import method_list
-from vsvio.variants import DemoScale, Variant, train_variants
+from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
@@ -38,16 +38,7 @@ SCALE = DemoScale(
     test_frames=0,
     resolution=(64, 208),
     seeds=10,
-    train_overrides=(
-        "data.augment=true",
-        "data.stride=10",
-        "train.stages.warmup.epochs=6",
-        "train.stages.joint.epochs=4",
-        "train.stages.finetune.epochs=2",
-        "train.val_every=4",
-        # one thread: the LSTM's small ops stall on a second, busy core
-        "train.threads=1",
-    ),
+    train_overrides=BENCH_SCHEDULE,
     lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
     train_seed=100,
 )

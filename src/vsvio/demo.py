@@ -124,17 +124,27 @@ def simulate_drives(scale: DemoScale, root: Path, flow: bool = False, progress: 
         )  # fmt: skip
 
 
-def method_list(variants: dict[str, Variant], shipped: bool = False) -> list[tuple]:
+def method_list(
+    variants: dict[str, Variant], shipped: bool = False, sweep: bool = False
+) -> list[tuple]:
     """The methods to evaluate: the four variants, IMU only and (optionally) the shipped
-    models, with the baselines matched to the adaptive run's usage for Table 3."""
-    usage = variants["adaptive"].val_usage
-    target = {"method": "adaptive", "usage": usage}
+    models, with the baselines matched to the adaptive run's usage for Table 3.
+
+    With ``sweep``, every λ run is scored under its own name (``adaptive-<λ>``) instead of
+    the kept one alone as ``adaptive``, and the baselines name the kept run as their match.
+    """
+    kept = variants["adaptive"]
+    adaptive = [("adaptive", kept)]
+    if sweep:
+        adaptive = [(n, v) for n, v in variants.items() if n.startswith("adaptive-")]
+    kept_name = next(n for n, v in adaptive if v.checkpoint == kept.checkpoint)
+    target = {"method": kept_name, "usage": kept.val_usage}
     methods = [
         ("full", variants["full"].checkpoint, "full", None),
-        ("adaptive", variants["adaptive"].checkpoint, "learned", None),
+        *[(name, v.checkpoint, "learned", None) for name, v in adaptive],
         ("random", variants["random"].checkpoint, variants["random"].selection, target),
         ("regular", variants["regular"].checkpoint, variants["regular"].selection, target),
-        ("imu-only", variants["adaptive"].checkpoint, "imu-only", None),
+        ("imu-only", kept.checkpoint, "imu-only", None),
     ]
     if shipped:
         methods += shipped_methods()

@@ -21,6 +21,21 @@ logger = logging.getLogger(__name__)
 #: The visual usage the adaptive variant aims for (the paper's ~20 %; issue band 15–35 %).
 USAGE_BAND = (15.0, 35.0)
 
+#: The paper's three-stage schedule scaled down to a 2-core CPU, shared by the recipes that
+#: train the shipped models (bench/sim_models) and the KITTI-motion benchmark
+#: (bench/kitti_sim): 11-frame windows at stride 10, augmented; warm-up 6 epochs (lr 1e-3,
+#: random 50 %), joint 4 (lr 3e-4), fine-tune 2 (lr 1e-5), batch 8.
+BENCH_SCHEDULE = (
+    "data.augment=true",
+    "data.stride=10",
+    "train.stages.warmup.epochs=6",
+    "train.stages.joint.epochs=4",
+    "train.stages.finetune.epochs=2",
+    "train.val_every=4",
+    # one thread: the LSTM's small ops stall on a second, busy core
+    "train.threads=1",
+)
+
 
 @dataclass(frozen=True)
 class DemoScale:
@@ -30,6 +45,7 @@ class DemoScale:
         lambdas: usage penalties to try for the adaptive variant; they share one warm-up,
             and the one whose validation usage lands in :data:`USAGE_BAND` (or nearest to its
             middle) is kept. Empty: the preset's λ only.
+        usage_band: the band (and, by its middle, the target) of that choice, in %.
     """
 
     train: tuple[str, ...]
@@ -43,6 +59,7 @@ class DemoScale:
     lambdas: tuple[float, ...] = field(default_factory=tuple)
     train_seed: int = 0  # simulator seed of the training and validation drives
     test_seed: int = 1  # simulator seed of the test drives: worlds of their own
+    usage_band: tuple[float, float] = USAGE_BAND  # the kept λ's validation usage (%)
 
 
 @dataclass
@@ -154,7 +171,7 @@ def train_variants(
         result = timed(name, cfg, init_from=warmup)
         adaptive[name] = Variant(runs / name / "last.pt", "learned", lam, _last_val_usage(result))
         first = first or name
-    chosen = pick_adaptive(adaptive)
+    chosen = pick_adaptive(adaptive, scale.usage_band)
     usage = adaptive[chosen].val_usage
     from vsvio.model.selection import matched_selections
 

@@ -1,0 +1,259 @@
+"""The accuracy benchmark on real KITTI motion: render, train, evaluate, commit.
+
+A camera is rendered along the real KITTI ground-truth routes of 00 01 02 04 06 08 09 at
+64×208, keeping each drive's real 100 Hz IMU (``vsvio simulate --trajectory … --imu …``).
+The tiny preset trains on 00 01 02 04 08 from the shipped flow-pretrained encoder
+(``sim-tiny-flownet``) with :func:`vsvio.variants.train_variants` (the code of the shipped
+models' recipe, bench/sim_models/make_models.py): adaptive at three λ sharing one warm-up,
+full modality, and random and regular skipping at the usage of the λ nearest 20 %. Everything
+is evaluated on 06 and 09 with 10 seeds through ``vsvio evaluate``'s pipeline, and again on
+06 and 09 rendered in new worlds (same motion, new world).
+
+Run from the repository root (bench/kitti_sim/README.md says how long it takes)::
+
+    python bench/kitti_sim/make_kitti_sim.py --work kitti_sim_work
+
+Every step writes into ``--work`` and is skipped when its output is complete; a training run
+resumes where it stopped, so an interrupted recipe is continued by running the same command
+again. ``--commit`` (the default) then copies the weights (model only) into
+``bench/kitti_sim/checkpoints/`` with ``manifest.json``, each run's ``config.yaml`` and
+``train.log`` into ``bench/kitti_sim/runs/`` and the reports into ``bench/kitti_sim/results/``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import typer
+
+from vsvio.demo import PRETRAINED_ENCODER, method_list
+from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+KITTI = REPO.parent / "shared" / "data" / "kitti"  # ../shared/data/kitti from the repo root
+
+TRAIN = ("00", "01", "02", "04", "08")
+TEST = ("06", "09")
+VAL = "90"  # the first 600 frames of 00's route in a world of its own (no test drive used)
+RESOLUTION = (64, 208)  # the shipped encoder's size; see the README for the measured costs
+SEED_BASE = 1200  # sequence NN renders its world from seed SEED_BASE + NN
+NEW_WORLD_SEED_BASE = 1300  # the same test routes in new worlds
+
+SCALE = DemoScale(
+    train=TRAIN,
+    val=(VAL,),
+    test=TEST,
+    frames=0,  # every pose of each route
+    test_frames=0,
+    resolution=RESOLUTION,
+    seeds=10,
+    train_overrides=BENCH_SCHEDULE,
+    lambdas=(3e-4, 6e-4, 1e-3),
+    # The paper's operating point is ~20 % usage: keep the λ whose validation usage is
+    # nearest 20 % (within 10–30 %).
+    usage_band=(10.0, 30.0),
+)
+NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep the recipe near 100 minutes
+
+
+@dataclass(frozen=True)
+class Render:
+    """One ``vsvio simulate`` call: a KITTI route with its real IMU, rendered as ``name``."""
+
+    root: str  # folder under --work
+    name: str
+    route: str  # the KITTI sequence whose poses and IMU are used
+    seed: int
+    frames: int | None = None  # the first poses only; None: all of them
+
+    def command(self, kitti: str = "KITTI", work: str = "WORK") -> str:
+        """The equivalent command line (the README quotes these)."""
+        frames = f" --frames {self.frames}" if self.frames else ""
+        return (
+            f"vsvio simulate {work}/{self.root} --trajectory {kitti}/poses/{self.route}.txt "
+            f"--imu {kitti}/imus/{self.route}.mat --sequence-id {self.name} --seed {self.seed} "
+            f"--resolution {RESOLUTION[0]}x{RESOLUTION[1]}{frames} --workers 1"
+        )
+
+
+RENDERS = (
+    *(Render("data", s, s, SEED_BASE + int(s)) for s in (*TRAIN, *TEST)),
+    Render("data", VAL, "00", SEED_BASE + int(VAL), frames=600),
+    *(Render("data_new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
+)
+
+logger = logging.getLogger("kitti_sim")
+
+
+def _render(work: Path, kitti: Path) -> None:
+    from vsvio.data.sim import simulate
+    from vsvio.data.sim.writer import sequence_paths
+
+    for job in RENDERS:
+        paths = sequence_paths(work / job.root, job.name)
+        if paths["imu"].is_file() and paths["sequence"].is_dir():
+            continue  # the IMU file is written last: the sequence is complete
+        logger.info("rendering: %s", job.command(str(kitti), str(work)))
+        simulate(
+            work / job.root, names=[job.name], frames=job.frames, resolution=RESOLUTION,
+            seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt",
+            imu=kitti / "imus" / f"{job.route}.mat", workers=1, force=True,
+        )  # fmt: skip
+
+
+def _evaluate(out: Path, root: Path, variants: dict[str, Variant], seeds: int, title: str) -> dict:
+    from vsvio.data.registry import build_dataset
+    from vsvio.evaluate import evaluate_methods
+
+    if (out / "results.json").is_file():
+        return json.loads((out / "results.json").read_text())
+    shutil.rmtree(out, ignore_errors=True)
+    methods = method_list(variants, sweep=True)
+    # IMU only scored with the full model too: the adaptive one has learned to go without.
+    methods.append(("imu-only-full", variants["full"].checkpoint, "imu-only", None))
+    dataset = build_dataset("kitti", root, list(TEST))
+    return evaluate_methods(methods, dataset, list(TEST), seeds, out, matched=False, title=title)
+
+
+def usage_by_motion(eval_dir: Path, root: Path, results: dict) -> dict:
+    """Each learned method's usage (%) in the bottom and top quartile of angular velocity
+    and of speed, pooled over the test drives and seeds (what paper Fig. 6 shows)."""
+    import numpy as np
+
+    from vsvio.data.registry import build_dataset
+    from vsvio.evaluate.figures import gap_angular_velocity, gap_speed
+    from vsvio.evaluate.methods import method_slug
+
+    dataset = build_dataset("kitti", root, list(results["sequences"]))
+    out = {}
+    for name, method in results["methods"].items():
+        if method["selection"] != "learned":
+            continue
+        used, omega, speed = [], [], []
+        for seq in results["sequences"]:
+            sequence = dataset.sequences[seq]
+            w = gap_angular_velocity(sequence.imu)
+            v = gap_speed(sequence.poses, sequence.timestamps)
+            for seed in method["seeds"]:
+                csv = eval_dir / "runs" / method_slug(name) / f"seed{seed}" / f"{seq}_decisions.csv"
+                d = np.loadtxt(csv, delimiter=",", skiprows=1, usecols=1)
+                # the first gap always uses vision: leave it out of the statistics
+                used.append(d[1:])
+                omega.append(w[1:])
+                speed.append(v[1:])
+        used, omega, speed = (np.concatenate(x) for x in (used, omega, speed))
+        row = {}
+        for key, q in (("angular_velocity", omega), ("speed", speed)):
+            low, high = np.quantile(q, [0.25, 0.75])
+            row[key] = {
+                "bottom_quartile_usage": float(100 * used[q <= low].mean()),
+                "top_quartile_usage": float(100 * used[q >= high].mean()),
+                "correlation": float(np.corrcoef(used, q)[0, 1]),
+            }
+        out[name] = row
+    return out
+
+
+def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
+    """Weights (no optimiser), manifest, runs' config.yaml/train.log and the reports."""
+    from vsvio.model import load_checkpoint, save_checkpoint
+
+    ckpt_dir = HERE / "checkpoints"
+    ckpt_dir.mkdir(exist_ok=True)
+    kept = variants["adaptive"].checkpoint
+    names = [n for n in variants if n.startswith("adaptive-")] + ["full", "random", "regular"]
+    manifest = {}
+    for name in names:
+        variant = variants[name]
+        model, _ = load_checkpoint(variant.checkpoint)
+        save_checkpoint(ckpt_dir / f"{name}.pt", model, meta={
+            "recipe": "bench/kitti_sim/make_kitti_sim.py", "trained_on": f"KITTI routes "
+            f"{' '.join(TRAIN)} rendered at {RESOLUTION[0]}x{RESOLUTION[1]}, real IMU",
+            "usage_weight": variant.usage_weight})  # fmt: skip
+        mean = results["methods"][name]["mean"]
+        manifest[name] = {
+            "file": f"{name}.pt",
+            "selection": variant.selection,
+            "lambda": variant.usage_weight,
+            "kept": variant.checkpoint == kept,
+            "usage": mean["usage"], "t_rel": mean["t_rel"], "r_rel": mean["r_rel"],
+        }  # fmt: skip
+        target = HERE / "runs" / name
+        target.mkdir(parents=True, exist_ok=True)
+        for file in ("config.yaml", "train.log"):
+            shutil.copy(variant.checkpoint.parent / file, target / file)
+    text = json.dumps({"models": manifest}, indent=2) + "\n"
+    (ckpt_dir / "manifest.json").write_text(text)
+    for src, dst in (("eval", "results"), ("eval_new_world", "results/new_world")):
+        if not (work / src / "results.json").is_file():
+            continue
+        (HERE / dst).mkdir(parents=True, exist_ok=True)
+        for file in ("results.json", "results.csv", "report.md", "motion.json"):
+            if (work / src / file).is_file():
+                shutil.copy(work / src / file, HERE / dst / file)
+        if (work / src / "plots").is_dir():
+            shutil.copytree(work / src / "plots", HERE / dst / "plots", dirs_exist_ok=True)
+    shutil.copy(work / "timings.json", HERE / "results" / "timings.json")
+
+
+def main(
+    work: Path = typer.Option(Path("kitti_sim_work"), "--work", help="Working folder."),
+    kitti: Path = typer.Option(KITTI, "--kitti", help="KITTI poses/ and imus/ folder."),
+    commit: bool = typer.Option(True, "--commit/--no-commit", help="Copy results into bench/."),
+) -> None:
+    """Render along the real KITTI routes, train the variants, evaluate, commit the results."""
+    import torch
+
+    from vsvio.cli._app import setup_logging
+
+    # One thread for evaluation too (training sets its own): the machine's two cores are
+    # shared, and the small per-frame ops only wait on a second busy core.
+    torch.set_num_threads(1)
+    setup_logging()
+    logging.getLogger("kitti_sim").setLevel(logging.INFO)
+    work.mkdir(parents=True, exist_ok=True)
+    timings_path = work / "timings.json"
+    # wall-clock seconds each step spent, summed over interrupted and resumed invocations
+    timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
+
+    def step(name: str, t0: float) -> None:
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+        timings_path.write_text(json.dumps(timings, indent=2) + "\n")
+
+    t0 = time.perf_counter()
+    _render(work, kitti)
+    step("render", t0)
+    t0 = time.perf_counter()
+    spent: dict[str, float] = {}
+    try:
+        variants = train_variants(
+            SCALE, work / "data", work / "cache", work / "runs", flownet=PRETRAINED_ENCODER,
+            timings=spent,
+        )  # fmt: skip
+    finally:
+        for name, seconds in spent.items():
+            timings[name] = timings.get(name, 0.0) + seconds
+        step("train (all)", t0)
+    for root, out, seeds, title in (
+        ("data", "eval", SCALE.seeds, "KITTI motion, rendered camera: test drives 06 and 09"),
+        ("data_new_world", "eval_new_world", NEW_WORLD_SEEDS,
+         "KITTI motion, rendered camera: 06 and 09 in new worlds"),
+    ):  # fmt: skip
+        t0 = time.perf_counter()
+        results = _evaluate(work / out, work / root, variants, seeds, title)
+        motion = usage_by_motion(work / out, work / root, results)
+        (work / out / "motion.json").write_text(json.dumps(motion, indent=2) + "\n")
+        step(f"evaluate {out}", t0)
+    if commit:
+        _commit(work, variants, json.loads((work / "eval" / "results.json").read_text()))
+    logger.info("done: %s", json.dumps(timings))
+
+
+if __name__ == "__main__":
+    typer.run(main)
