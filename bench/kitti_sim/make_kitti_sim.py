@@ -44,6 +44,7 @@ VAL = "90"  # the first 600 frames of 00's route in a world of its own (no test 
 RESOLUTION = (64, 208)  # the shipped encoder's size; see the README for the measured costs
 SEED_BASE = 1200  # sequence NN renders its world from seed SEED_BASE + NN
 NEW_WORLD_SEED_BASE = 1300  # the same test routes in new worlds
+WORKERS = 2  # rendering processes; the files do not depend on it
 
 SCALE = DemoScale(
     train=TRAIN,
@@ -53,7 +54,14 @@ SCALE = DemoScale(
     test_frames=0,
     resolution=RESOLUTION,
     seeds=10,
-    train_overrides=BENCH_SCHEDULE,
+    # The shared schedule with the tiny preset's own epochs (warm-up 4, joint 3, fine-tune
+    # 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
+    train_overrides=(
+        *BENCH_SCHEDULE,
+        "train.stages.warmup.epochs=4",
+        "train.stages.joint.epochs=3",
+        "train.stages.finetune.epochs=1",
+    ),
     lambdas=(3e-4, 6e-4, 1e-3),
     # The paper's operating point is ~20 % usage: keep the λ whose validation usage is
     # nearest 20 % (within 10–30 %).
@@ -67,6 +75,7 @@ class Render:
     """One ``vsvio simulate`` call: a KITTI route with its real IMU, rendered as ``name``."""
 
     root: str  # folder under --work
+    stage: str  # "train" (training + validation), "test" or "new_world": when it is needed
     name: str
     route: str  # the KITTI sequence whose poses and IMU are used
     seed: int
@@ -78,24 +87,26 @@ class Render:
         return (
             f"vsvio simulate {work}/{self.root} --trajectory {kitti}/poses/{self.route}.txt "
             f"--imu {kitti}/imus/{self.route}.mat --sequence-id {self.name} --seed {self.seed} "
-            f"--resolution {RESOLUTION[0]}x{RESOLUTION[1]}{frames} --workers 1"
+            f"--resolution {RESOLUTION[0]}x{RESOLUTION[1]}{frames} --workers {WORKERS}"
         )
 
 
 RENDERS = (
-    *(Render("data", s, s, SEED_BASE + int(s)) for s in (*TRAIN, *TEST)),
-    Render("data", VAL, "00", SEED_BASE + int(VAL), frames=600),
-    *(Render("data_new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
+    *(Render("data", "train", s, s, SEED_BASE + int(s)) for s in TRAIN),
+    Render("data", "train", VAL, "00", SEED_BASE + int(VAL), frames=600),
+    *(Render("data", "test", s, s, SEED_BASE + int(s)) for s in TEST),
+    *(Render("data_new_world", "new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
 )
 
 logger = logging.getLogger("kitti_sim")
 
 
-def _render(work: Path, kitti: Path) -> None:
+def _render(work: Path, kitti: Path, stage: str) -> None:
+    """Every :data:`RENDERS` job of ``stage`` not yet complete (rendered only when needed)."""
     from vsvio.data.sim import simulate
     from vsvio.data.sim.writer import sequence_paths
 
-    for job in RENDERS:
+    for job in (j for j in RENDERS if j.stage == stage):
         paths = sequence_paths(work / job.root, job.name)
         if paths["imu"].is_file() and paths["sequence"].is_dir():
             continue  # the IMU file is written last: the sequence is complete
@@ -103,7 +114,7 @@ def _render(work: Path, kitti: Path) -> None:
         simulate(
             work / job.root, names=[job.name], frames=job.frames, resolution=RESOLUTION,
             seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt",
-            imu=kitti / "imus" / f"{job.route}.mat", workers=1, force=True,
+            imu=kitti / "imus" / f"{job.route}.mat", workers=WORKERS, force=True,
         )  # fmt: skip
 
 
@@ -227,8 +238,8 @@ def main(
         timings_path.write_text(json.dumps(timings, indent=2) + "\n")
 
     t0 = time.perf_counter()
-    _render(work, kitti)
-    step("render", t0)
+    _render(work, kitti, "train")
+    step("render train", t0)
     t0 = time.perf_counter()
     spent: dict[str, float] = {}
     try:
@@ -240,18 +251,22 @@ def main(
         for name, seconds in spent.items():
             timings[name] = timings.get(name, 0.0) + seconds
         step("train (all)", t0)
-    for root, out, seeds, title in (
-        ("data", "eval", SCALE.seeds, "KITTI motion, rendered camera: test drives 06 and 09"),
-        ("data_new_world", "eval_new_world", NEW_WORLD_SEEDS,
+    for stage, root, out, seeds, title in (
+        ("test", "data", "eval", SCALE.seeds,
+         "KITTI motion, rendered camera: test drives 06 and 09"),
+        ("new_world", "data_new_world", "eval_new_world", NEW_WORLD_SEEDS,
          "KITTI motion, rendered camera: 06 and 09 in new worlds"),
     ):  # fmt: skip
+        t0 = time.perf_counter()
+        _render(work, kitti, stage)
+        step(f"render {stage}", t0)
         t0 = time.perf_counter()
         results = _evaluate(work / out, work / root, variants, seeds, title)
         motion = usage_by_motion(work / out, work / root, results)
         (work / out / "motion.json").write_text(json.dumps(motion, indent=2) + "\n")
         step(f"evaluate {out}", t0)
-    if commit:
-        _commit(work, variants, json.loads((work / "eval" / "results.json").read_text()))
+        if commit:  # after each evaluation, so that the main results land first
+            _commit(work, variants, json.loads((work / "eval" / "results.json").read_text()))
     logger.info("done: %s", json.dumps(timings))
 
 
