@@ -98,7 +98,7 @@ RENDERS = (
     *(Render("data_new_world", "new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
 )
 
-logger = logging.getLogger("kitti_sim")
+logger = logging.getLogger("vsvio.bench.kitti_sim")  # under "vsvio": its handler prints it
 
 
 def _render(work: Path, kitti: Path, stage: str) -> None:
@@ -227,7 +227,6 @@ def main(
     # shared, and the small per-frame ops only wait on a second busy core.
     torch.set_num_threads(1)
     setup_logging()
-    logging.getLogger("kitti_sim").setLevel(logging.INFO)
     work.mkdir(parents=True, exist_ok=True)
     timings_path = work / "timings.json"
     # wall-clock seconds each step spent, summed over interrupted and resumed invocations
