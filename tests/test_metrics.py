@@ -105,12 +105,21 @@ def test_sim3_alignment_removes_scale_error():
     assert ate_rmse(gt, est, "none") > ate_rmse(gt, est, "se3")
 
 
-def test_ate_on_a_straight_line_falls_back_to_origin_alignment():
-    # Umeyama is degenerate for collinear positions; the metric must still answer
+def test_ate_on_a_straight_line_is_null_not_another_alignment():
+    # Umeyama is degenerate for collinear positions: the SE(3) figure does not exist, and the
+    # origin-aligned one is reported under its own name
     gt = drive(yaw_rate=0.0)
     est = gt.copy()
     est[:, 0, 3] += 1.0
-    assert ate_rmse(gt, est, "se3") == pytest.approx(0.0, abs=1e-9)
+    assert np.isnan(ate_rmse(gt, est, "se3")) and np.isnan(ate_rmse(gt, est, "sim3"))
+    assert ate_rmse(gt, est, "origin") == pytest.approx(0.0, abs=1e-9)
+    result = trajectory_metrics(gt, est)
+    assert result["ate_rmse"] is None and result["ate_origin_rmse"] == pytest.approx(0, abs=1e-9)
+    curved = drive(n=300, yaw_rate=0.02)
+    shifted = curved.copy()
+    shifted[:, 0, 3] += 2.0
+    assert ate_rmse(curved, shifted, "none") == pytest.approx(2.0)
+    assert ate_rmse(curved, shifted, "origin") == pytest.approx(0.0, abs=1e-9)
 
 
 def test_rotation_rmse_in_degrees():

@@ -161,7 +161,13 @@ def ate_rmse(gt: np.ndarray, est: np.ndarray, alignment: str = "se3") -> float:
     """Absolute trajectory error (RMSE of positions, m) through evo.
 
     Args:
-        alignment: ``"se3"`` (Umeyama rigid), ``"sim3"`` (with scale) or ``"none"``.
+        alignment: ``"se3"`` (Umeyama rigid), ``"sim3"`` (with scale), ``"origin"`` (the
+            first poses made to coincide) or ``"none"``.
+
+    Returns:
+        The RMSE in metres; NaN when an ``se3``/``sim3`` alignment is undetermined
+        (collinear or too few positions), since no other alignment may stand in under
+        that name.
     """
     from evo.core import metrics as evo_metrics
     from evo.core.geometry import GeometryException
@@ -170,18 +176,19 @@ def ate_rmse(gt: np.ndarray, est: np.ndarray, alignment: str = "se3") -> float:
     gt = np.asarray(gt, dtype=np.float64)
     est = np.asarray(est, dtype=np.float64)
     _check_pair(gt, est)
-    if alignment not in ("se3", "sim3", "none"):
-        raise MetricError(f"unknown ATE alignment {alignment!r}: use se3, sim3 or none")
+    if alignment not in ("se3", "sim3", "origin", "none"):
+        raise MetricError(f"unknown ATE alignment {alignment!r}: use se3, sim3, origin or none")
     ref = PosePath3D(poses_se3=list(gt))
     traj = PosePath3D(poses_se3=list(est))
-    if alignment != "none":
+    if alignment == "origin":
+        traj.align_origin(ref)
+    elif alignment != "none":
         try:
             traj.align(ref, correct_scale=alignment == "sim3")
         except GeometryException:
-            # Collinear or too few positions: rotation about the line is undetermined, so
-            # only the first poses are made to coincide.
-            logger.warning("ATE: Umeyama alignment is degenerate; aligning the first poses")
-            traj.align_origin(ref)
+            # Collinear or too few positions: the rotation about the line is undetermined.
+            logger.warning("ATE (%s): the alignment is degenerate; reported as null", alignment)
+            return float("nan")
     ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
     ape.process_data((ref, traj))
     return float(ape.get_statistic(evo_metrics.StatisticsType.rmse))
@@ -199,8 +206,9 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> dict:
     """Every trajectory metric of one sequence as a JSON-ready dict.
 
     Keys: ``t_rel`` (%), ``r_rel`` (deg/100m), ``segments``, ``t_rmse`` (m), ``r_rmse``
-    (deg), ``ate_rmse`` (m, SE(3)-aligned), ``ate_sim3_rmse`` (m), ``per_length``.
-    NaN (no segment fits) becomes ``None``.
+    (deg), ``ate_rmse`` (m, SE(3)-aligned), ``ate_sim3_rmse`` (m, Sim(3)-aligned),
+    ``ate_origin_rmse`` (m, first poses aligned), ``per_length``. NaN (no segment fits, or
+    an undetermined alignment) becomes ``None``.
     """
     score = kitti_score(kitti_segment_errors(gt, est))
     t_rmse, r_rmse = relative_pose_rmse(gt, est)
@@ -212,6 +220,7 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> dict:
         "r_rmse": r_rmse,
         "ate_rmse": ate_rmse(gt, est, "se3"),
         "ate_sim3_rmse": ate_rmse(gt, est, "sim3"),
+        "ate_origin_rmse": ate_rmse(gt, est, "origin"),
         "per_length": {str(k): v for k, v in score.per_length.items()},
     }
     return json_ready(out)

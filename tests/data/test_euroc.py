@@ -173,3 +173,68 @@ def test_hand_written_ground_truth_rows(tmp_path: Path) -> None:
     # seconds since 1970 in float64 resolve 0.24 µs at 1.4e9 s
     np.testing.assert_allclose(seq.timestamps - seq.timestamps[0], [0.0, 0.05, 0.1], atol=5e-7)
     assert seq.calib["K"][0, 0] == pytest.approx(458.654)
+
+
+def tiny_euroc(root: Path, frames: int = 6) -> Path:
+    """A 20 Hz camera list and a 200 Hz IMU spanning it (no ground truth)."""
+    from PIL import Image
+
+    cam = root / "mav0/cam0"
+    (cam / "data").mkdir(parents=True)
+    frame_ns = 10**18 + np.arange(frames) * 50 * 10**6
+    lines = ["#timestamp [ns],filename"]
+    for ns in frame_ns:
+        Image.fromarray(np.zeros((4, 6), np.uint8)).save(cam / "data" / f"{ns}.png")
+        lines.append(f"{ns},{ns}.png")
+    (cam / "data.csv").write_text("\n".join(lines) + "\n")
+    imu_ns = 10**18 + np.arange(10 * frames) * 5 * 10**6
+    (root / "mav0/imu0").mkdir()
+    rows = ["#timestamp,wx,wy,wz,ax,ay,az"] + [f"{n},0,0,0,0,0,9.81" for n in imu_ns]
+    (root / "mav0/imu0/data.csv").write_text("\n".join(rows) + "\n")
+    return root
+
+
+def edit_camera_list(root: Path, edit) -> None:
+    csv = root / "mav0/cam0/data.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join(edit(lines)) + "\n")
+
+
+def test_a_file_name_that_disagrees_with_its_timestamp_names_the_line(tmp_path: Path) -> None:
+    root = tiny_euroc(tmp_path / "seq")
+    assert len(EuRoC(root)["seq"]) == 6
+
+    def swap(lines):  # rows 2 and 3 point at each other's images
+        a, b = lines[2].split(","), lines[3].split(",")
+        lines[2], lines[3] = f"{a[0]},{b[1]}", f"{b[0]},{a[1]}"
+        return lines
+
+    edit_camera_list(root, swap)
+    with pytest.raises(DataError, match=r"data.csv:3: file '\d+.png' is not named by its times"):
+        EuRoC(root)
+
+
+def test_a_frame_listed_twice_names_both_lines(tmp_path: Path) -> None:
+    root = tiny_euroc(tmp_path / "seq")
+    edit_camera_list(root, lambda lines: [*lines[:4], lines[3], *lines[4:]])
+    with pytest.raises(DataError, match=r"data.csv:5: frame \d+ is listed twice \(first on line 4"):
+        EuRoC(root)
+
+
+def test_a_frame_of_another_size_is_refused(tmp_path: Path) -> None:
+    from PIL import Image
+
+    root = tiny_euroc(tmp_path / "seq")
+    first = sorted((root / "mav0/cam0/data").iterdir())[2]
+    Image.fromarray(np.zeros((4, 7), np.uint8)).save(first)
+    with pytest.raises(DataError, match=f"{first.name}: 7×4 L, but"):
+        EuRoC(root)
+
+
+def test_a_dropped_frame_is_warned_about_with_its_index(tmp_path: Path, caplog) -> None:
+    root = tiny_euroc(tmp_path / "seq", frames=8)
+    edit_camera_list(root, lambda lines: [*lines[:4], *lines[5:]])  # frame 3 of 8 is gone
+    with caplog.at_level("WARNING", logger="vsvio.data.euroc"):
+        seq = EuRoC(root)["seq"]
+    assert len(seq) == 7
+    assert "frame 3 comes 0.1 s after frame 2" in caplog.text

@@ -11,7 +11,7 @@ import scipy.io
 
 from helpers.kitti import planar_drive
 from vsvio.data.imu_io import IMU_KEY, read_imu_mat, write_imu_mat
-from vsvio.data.kitti import KITTIOdometry
+from vsvio.data.kitti import KITTIOdometry, read_times
 from vsvio.errors import DataError
 from vsvio.trajectory_io import read_kitti, write_kitti
 
@@ -38,14 +38,58 @@ def test_missing_pose_file_is_inference_data(kitti_root: Path) -> None:
         KITTIOdometry(kitti_root, require_poses=True)
 
 
-def test_times_default_and_calib(kitti_root: Path) -> None:
-    (kitti_root / "sequences/00/times.txt").unlink()
+def test_calib_is_read(kitti_root: Path) -> None:
     rows = [f"P{i}: " + " ".join(str(float(v)) for v in range(12)) for i in range(4)]
     (kitti_root / "sequences/00/calib.txt").write_text("\n".join(rows + ["Tr: " + "1 " * 12]))
     seq = KITTIOdometry(kitti_root)["00"]
-    np.testing.assert_allclose(seq.timestamps, 0.1 * np.arange(24))
+    assert seq.times_measured
     assert set(seq.calib) == {"P0", "P1", "P2", "P3", "Tr"}
     np.testing.assert_array_equal(seq.calib["P2"], np.arange(12.0).reshape(3, 4))
+
+
+def test_a_repeated_calib_key_names_both_lines(kitti_root: Path) -> None:
+    row = "P2: " + " ".join(["1.0"] * 12)
+    (kitti_root / "sequences/00/calib.txt").write_text(f"{row}\n\nP0: {'0 ' * 12}\n{row}\n")
+    with pytest.raises(DataError, match=r"calib.txt:4: P2 is given twice \(first on line 1\)"):
+        KITTIOdometry(kitti_root, sequences=["00"])
+
+
+def test_missing_times_is_an_error_not_an_invented_clock(kitti_root: Path) -> None:
+    (kitti_root / "sequences/00/times.txt").unlink()
+    with pytest.raises(DataError, match="00/times.txt: missing"):
+        KITTIOdometry(kitti_root, sequences=["00"])
+
+
+@pytest.mark.parametrize(
+    ("times", "message"),
+    [
+        ([0.0, 0.1, 0.2, 0.4, 0.5], "frame 3 comes 0.2 s after frame 2"),  # a dropped frame
+        ([0.0, 0.1, 0.12, 0.22, 0.32], "frame 2 comes 0.02 s after frame 1"),
+        ([0.0, 0.1, 0.1, 0.2, 0.3], r"times.txt:3: timestamps do not increase"),
+    ],
+)
+def test_uneven_frame_times_name_the_frame(tmp_path: Path, times, message) -> None:
+    path = tmp_path / "times.txt"
+    path.write_text("".join(f"{t}\n" for t in times))
+    with pytest.raises(DataError, match=message):
+        read_times(path)
+
+
+def test_small_jitter_in_frame_times_is_accepted(tmp_path: Path) -> None:
+    times = 0.1036 * np.arange(50) + np.random.default_rng(0).uniform(-0.004, 0.004, 50)
+    path = tmp_path / "times.txt"
+    path.write_text("".join(f"{t:.6e}\n" for t in times))
+    np.testing.assert_allclose(read_times(path), times, atol=1e-6)
+
+
+def test_unknown_sequence_lists_the_ones_that_exist(kitti_root: Path) -> None:
+    with pytest.raises(DataError, match="no sequence '07'; the dataset has 00, 01"):
+        KITTIOdometry(kitti_root, sequences=["00", "07"])
+
+
+def test_a_hidden_partial_folder_is_not_a_sequence(kitti_root: Path) -> None:
+    (kitti_root / "sequences/.02.partial-x1y2").mkdir()
+    assert list(KITTIOdometry(kitti_root).sequences) == ["00", "01"]
 
 
 @pytest.mark.parametrize(
@@ -110,6 +154,7 @@ def test_pose_and_imu_only_reference_data(shared_data: Path, tmp_path: Path) -> 
         KITTIOdometry(root)
     seq = KITTIOdometry(root, require_images=False)["04"]
     assert len(seq) == 271 and seq.imu.shape == (2701, 6) and not seq.has_images
+    assert not seq.times_measured  # no times.txt: assumed, and said so
 
 
 def test_verify_images_catches_a_truncated_png(kitti_root: Path) -> None:

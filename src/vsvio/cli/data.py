@@ -44,7 +44,7 @@ def check(
             name,
             str(row["frames"]),
             str(row["imu_samples"]),
-            f"{row['duration_s']:.1f}",
+            "n/a (no times.txt)" if row["duration_s"] is None else f"{row['duration_s']:.1f}",
             "n/a" if row["path_length_m"] is None else f"{row['path_length_m']:.1f}",
             "yes" if row["has_gt"] else "no",
             "none" if size is None else f"{size[0]}×{size[1]}",
@@ -52,7 +52,8 @@ def check(
     totals = summary_totals(result)
     table.caption = (
         f"{len(result['sequences'])} sequence(s), {totals['frames']} frames, "
-        f"{totals['duration_s']:.1f} s: ok"
+        + ("duration n/a" if totals["duration_s"] is None else f"{totals['duration_s']:.1f} s")
+        + ": ok"
     )
     console.print(table)
 

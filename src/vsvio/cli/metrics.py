@@ -60,4 +60,9 @@ def metrics_table(result: dict, title: str = "") -> Table:
         f"ATE (SE3): {_fmt(result['ate_rmse'], 3)} m · ATE (Sim3): "
         f"{_fmt(result['ate_sim3_rmse'], 3)} m"
     )
+    if result["ate_rmse"] is None and result.get("ate_origin_rmse") is not None:
+        table.caption += (
+            f" (alignment undetermined: collinear path; first poses aligned: "
+            f"{_fmt(result['ate_origin_rmse'], 3)} m)"
+        )
     return table

@@ -23,7 +23,8 @@ def sequence_summary(seq: Sequence, decode_images: bool = True) -> dict:
 
     Returns:
         ``{"frames", "imu_samples", "duration_s", "has_gt", "path_length_m",
-        "image_size": [H, W] or None}``.
+        "image_size": [H, W] or None}``; ``duration_s`` is ``None`` when the frame times
+        are assumed rather than read from ``times.txt``.
 
     Raises:
         DataError: naming the first unreadable image.
@@ -38,7 +39,9 @@ def sequence_summary(seq: Sequence, decode_images: bool = True) -> dict:
     return {
         "frames": len(seq),
         "imu_samples": int(len(seq.imu)),
-        "duration_s": round(float(seq.timestamps[-1] - seq.timestamps[0]), 6),
+        "duration_s": (
+            round(float(seq.timestamps[-1] - seq.timestamps[0]), 6) if seq.times_measured else None
+        ),
         "has_gt": seq.has_gt,
         "path_length_m": None if length is None else round(length, 3),
         "image_size": size,
@@ -72,6 +75,11 @@ def summary_totals(result: dict) -> dict:
     lengths = [r["path_length_m"] for r in rows if r["path_length_m"] is not None]
     return {
         "frames": int(sum(r["frames"] for r in rows)),
-        "duration_s": float(sum(r["duration_s"] for r in rows)),
+        # an assumed duration is no duration: the total is unknown if any part is
+        "duration_s": (
+            None
+            if any(r["duration_s"] is None for r in rows)
+            else float(sum(r["duration_s"] for r in rows))
+        ),
         "path_length_m": float(np.sum(lengths)) if lengths else None,
     }

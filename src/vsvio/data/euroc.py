@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.data.extrinsics import Rig, read_sensor_yaml
+from vsvio.data.image_files import check_headers
 from vsvio.data.sequence import Sequence, SequenceSet
 from vsvio.data.streams import NS, GroundTruth, SensorStreams, align
 from vsvio.errors import DataError
@@ -57,10 +58,7 @@ def sensor_extrinsic(path: Path) -> np.ndarray:
 
 def _read_csv_numbers(path: Path, columns: int) -> tuple[np.ndarray, np.ndarray]:
     """An ASL csv of ``ns, v1, …``: ``(ns int64 (M,), values float64 (M, columns-1))``."""
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read csv ({exc})") from None
+    lines = _read_text(path, "csv").splitlines()
     rows = [line.split(",") for line in lines if line.strip() and not line.startswith("#")]
     if not rows:
         raise DataError(f"{path}: no rows")
@@ -87,31 +85,88 @@ def _read_csv_numbers(path: Path, columns: int) -> tuple[np.ndarray, np.ndarray]
 
 
 def _read_frames(cam_dir: Path) -> tuple[np.ndarray, list[Path]]:
+    """``cam0/data.csv`` → frame times ``(N,)`` ns and image paths, every row checked.
+
+    A row's file must be named by its own timestamp (``<ns>.png``), as the ASL format
+    writes it; a row whose name and time disagree, or a frame listed twice, would pair an
+    image with another moment's IMU and pose.
+    """
     csv = cam_dir / "data.csv"
     if not csv.exists():
         raise DataError(f"{csv}: camera list is missing")
     ns: list[int] = []
     paths: list[Path] = []
-    for line_no, line in enumerate(csv.read_text().splitlines(), start=1):
+    seen: dict[int, int] = {}
+    for line_no, line in enumerate(_read_text(csv, "camera list").splitlines(), start=1):
         if not line.strip() or line.startswith("#"):
             continue
         fields = [f.strip() for f in line.split(",")]
-        if len(fields) < 2:
+        if len(fields) != 2:
             raise DataError(f"{csv}:{line_no}: expected 'timestamp,filename'")
         try:
-            ns.append(int(fields[0]))
+            stamp = int(fields[0])
         except ValueError:
-            raise DataError(f"{csv}:{line_no}: bad timestamp {fields[0]!r}") from None
-        path = cam_dir / "data" / fields[1]
-        if not path.exists():
+            raise DataError(f"{csv}:{line_no}: bad timestamp {fields[0][:40]!r}") from None
+        name = fields[1]
+        if Path(name).stem != fields[0] or Path(name).name != name:
+            raise DataError(
+                f"{csv}:{line_no}: file {name[:60]!r} is not named by its timestamp "
+                f"{fields[0]} (expected {fields[0]}.png)"
+            )
+        if stamp in seen:
+            raise DataError(
+                f"{csv}:{line_no}: frame {fields[0]} is listed twice (first on line {seen[stamp]})"
+            )
+        if ns and stamp < ns[-1]:
+            raise DataError(f"{csv}:{line_no}: frame timestamps do not increase")
+        seen[stamp] = line_no
+        path = cam_dir / "data" / name
+        if not path.is_file():
             raise DataError(f"{path}: image file is missing (listed in {csv}:{line_no})")
+        ns.append(stamp)
         paths.append(path)
     stamps = np.asarray(ns, dtype=np.int64)
     if len(stamps) < 2:
         raise DataError(f"{csv}: needs at least 2 frames, has {len(stamps)}")
-    if (np.diff(stamps) <= 0).any():
-        raise DataError(f"{csv}: frame timestamps do not increase")
+    _warn_uneven(stamps, csv)
     return stamps, paths
+
+
+def _warn_uneven(frame_ns: np.ndarray, csv: Path) -> None:
+    """Warn about frame gaps far from the median (EuRoC drops the odd frame).
+
+    Not an error here: the IMU is resampled at the true frame times, so each window still
+    covers its own gap; the model just sees a longer one.
+    """
+    gaps = np.diff(frame_ns).astype(np.float64)
+    median = float(np.median(gaps))
+    bad = np.flatnonzero((gaps < 0.5 * median) | (gaps > 1.5 * median))
+    if bad.size:
+        k = int(bad[0]) + 1
+        logger.warning(
+            "%s: %d uneven frame gap(s); frame %d comes %.4g s after frame %d (median %.4g s)",
+            csv, bad.size, k, gaps[k - 1] * NS, k - 1, median * NS,
+        )  # fmt: skip
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise DataError(f"{path}: cannot read {what} ({reason})") from None
+
+
+def _intrinsics(entry: object, path: Path) -> tuple[float, float, float, float]:
+    """``intrinsics: [fu, fv, cu, cv]`` of a camera ``sensor.yaml``."""
+    try:
+        values = np.asarray(entry, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        values = np.array([])
+    if values.size != 4 or not np.isfinite(values).all():
+        raise DataError(f"{path}: intrinsics must be 4 finite numbers [fu, fv, cu, cv]")
+    fu, fv, cu, cv = (float(v) for v in values)
+    return fu, fv, cu, cv
 
 
 def read_asl_streams(seq_dir: Path, gt_folder: str = GT_FOLDER) -> tuple[SensorStreams, list[Path]]:
@@ -158,7 +213,7 @@ def euroc_rig(seq_dir: Path) -> Rig:
     if cam_yaml.exists():
         intr = read_sensor_yaml(cam_yaml).get("intrinsics")
         if intr is not None:
-            fu, fv, cu, cv = (float(v) for v in intr)
+            fu, fv, cu, cv = _intrinsics(intr, cam_yaml)
             camera_matrix = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
     return Rig(
         t_cam_imu=np.linalg.inv(t_bs_cam) @ t_bs_imu,
@@ -183,6 +238,7 @@ def asl_sequence(
         calib["K"] = rig.camera_matrix
     calib.update({k: v for k, v in rig.calib().items() if k != "P2"})
     images = [image_paths[i] for i in aligned.index]
+    check_headers(images)
     return Sequence(name, images, aligned.imu, aligned.frame_ns * NS, poses, calib)
 
 
@@ -223,19 +279,13 @@ class EuRoC(SequenceSet):
         require_poses: bool = False,
     ) -> None:
         self.root = Path(root)
-        if not self.root.is_dir():
-            raise DataError(f"{self.root}: dataset folder does not exist")
-        if (self.root / "mav0").is_dir():
-            found = {self.root.name: self.root}
-        else:
-            found = {p.name: p for p in sorted(self.root.iterdir()) if (p / "mav0").is_dir()}
-        if not found:
-            raise DataError(f"{self.root}: no {self.label} sequence (no mav0/ folder)")
+        found = self._sequence_folders(self.root)
         names = list(found) if sequences is None else list(sequences)
         missing = [n for n in names if n not in found]
         if missing:
             raise DataError(
-                f"{self.root}: no {self.label} sequence {missing[0]!r} (have {list(found)})"
+                f"{self.root}: no {self.label} sequence {missing[0]!r}; the dataset has "
+                f"{', '.join(found)}"
             )
         self.sequences: dict[str, Sequence] = {
             n: self.load_sequence(found[n], n, require_poses) for n in names
@@ -244,3 +294,20 @@ class EuRoC(SequenceSet):
     @staticmethod
     def load_sequence(seq_dir: Path, name: str, require_poses: bool) -> Sequence:
         return load_euroc_sequence(seq_dir, name, require_poses)
+
+    @classmethod
+    def discover(cls, root: str | os.PathLike) -> list[str]:
+        """The names of the sequences under ``root``."""
+        return list(cls._sequence_folders(Path(root)))
+
+    @classmethod
+    def _sequence_folders(cls, root: Path) -> dict[str, Path]:
+        """name → folder holding ``mav0``: ``root`` itself, or its sub-folders."""
+        if not root.is_dir():
+            raise DataError(f"{root}: dataset folder does not exist")
+        if (root / "mav0").is_dir():
+            return {root.name: root}
+        found = {p.name: p for p in sorted(root.iterdir()) if (p / "mav0").is_dir()}
+        if not found:
+            raise DataError(f"{root}: no {cls.label} sequence (no mav0/ folder)")
+        return found

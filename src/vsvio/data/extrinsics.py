@@ -155,8 +155,8 @@ def read_sensor_yaml(path: Path) -> dict:
     import yaml
 
     try:
-        text = path.read_text()
-    except OSError as exc:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: cannot read sensor file ({exc})") from None
     body = "\n".join(line for line in text.splitlines() if not line.startswith("%"))
     try:

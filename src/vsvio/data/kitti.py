@@ -2,8 +2,8 @@
 
 ::
 
-    ROOT/sequences/NN/image_2/000000.png …   RGB PNG
-    ROOT/sequences/NN/times.txt              optional; one float (s) a line
+    ROOT/sequences/NN/image_2/000000.png …   RGB PNG, numbered 0…N-1, one size and mode
+    ROOT/sequences/NN/times.txt              one float (s) a line, evenly spaced
     ROOT/sequences/NN/calib.txt              optional; "P0: 12 floats" … "Tr: 12 floats"
     ROOT/poses/NN.txt                        optional; KITTI 12 columns, camera (P2) poses
     ROOT/imus/NN.mat                         key imu_data_interp, (10(N-1)+1, 6) float64
@@ -20,52 +20,110 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.conventions import FRAME_PERIOD_S, IMU_PER_FRAME, imu_samples
+from vsvio.data.image_files import check_headers, list_frames
 from vsvio.data.imu_io import read_imu_mat
 from vsvio.data.sequence import Sequence, SequenceSet
 from vsvio.errors import DataError, TrajectoryFormatError
 
 logger = logging.getLogger(__name__)
 
-IMAGE_SUFFIXES = (".png",)
+SPACING_TOLERANCE = 0.5  # a frame gap may differ from the median gap by at most 50 %
 
 
 def read_times(path: Path) -> np.ndarray:
-    """``times.txt`` → ``(N,)`` seconds; non-finite or decreasing values are errors."""
-    try:
-        times = np.loadtxt(path, dtype=np.float64, ndmin=1)
-    except (OSError, ValueError) as exc:
-        raise DataError(f"{path}: cannot read timestamps ({exc})") from None
-    if times.ndim != 1:
-        raise DataError(f"{path}: expected one timestamp a line")
-    if not np.isfinite(times).all():
-        line = int(np.argmin(np.isfinite(times))) + 1
-        raise DataError(f"{path}:{line}: non-finite timestamp")
-    steps = np.diff(times)
-    if (steps <= 0).any():
-        line = int(np.argmax(steps <= 0)) + 2
-        raise DataError(f"{path}:{line}: timestamps do not increase")
+    """``times.txt`` → ``(N,)`` seconds, one number a line (blank lines skipped).
+
+    Raises:
+        DataError: naming the file and line of a value that is not a finite number, of
+            timestamps that do not increase, or of a gap unlike the others (see
+            :func:`check_frame_spacing`).
+    """
+    text = _read_text(path, "timestamps")
+    values: list[float] = []
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != 1:
+            raise DataError(f"{path}:{line_no}: expected one timestamp a line, found {len(fields)}")
+        try:
+            value = float(fields[0])
+        except ValueError:
+            raise DataError(f"{path}:{line_no}: not a number: {fields[0][:40]!r}") from None
+        if not np.isfinite(value):
+            raise DataError(f"{path}:{line_no}: non-finite timestamp")
+        if values and value <= values[-1]:
+            raise DataError(f"{path}:{line_no}: timestamps do not increase")
+        values.append(value)
+    if not values:
+        raise DataError(f"{path}: no timestamps")
+    times = np.asarray(values, dtype=np.float64)
+    check_frame_spacing(times, str(path))
     return times
 
 
+def check_frame_spacing(times: np.ndarray, source: str) -> None:
+    """Refuse frame gaps outside ``SPACING_TOLERANCE`` of the median gap.
+
+    The model sees one frame gap per IMU window and was trained at one frame rate; a gap
+    twice the others (a dropped frame) or half of them (a repeated one) is a different
+    motion under the same window.
+
+    Raises:
+        DataError: naming ``source`` and the first frame whose gap is off.
+    """
+    gaps = np.diff(np.asarray(times, dtype=np.float64))
+    if gaps.size < 2:
+        return
+    median = float(np.median(gaps))
+    lo, hi = (1 - SPACING_TOLERANCE) * median, (1 + SPACING_TOLERANCE) * median
+    bad = np.flatnonzero((gaps < lo) | (gaps > hi))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise DataError(
+            f"{source}: frame {k} comes {gaps[k - 1]:.4g} s after frame {k - 1}, but the "
+            f"median gap is {median:.4g} s; frames must be evenly spaced (a dropped or "
+            "repeated frame?)"
+        )
+
+
 def read_calib(path: Path) -> dict[str, np.ndarray]:
-    """``calib.txt`` → ``{"P0": (3, 4), …, "Tr": (3, 4)}``."""
+    """``calib.txt`` → ``{"P0": (3, 4), …, "Tr": (3, 4)}``.
+
+    Raises:
+        DataError: naming the file and line of a malformed entry or a repeated name.
+    """
     calib: dict[str, np.ndarray] = {}
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read calibration ({exc})") from None
+    lines = _read_text(path, "calibration").splitlines()
+    first_line: dict[str, int] = {}
     for line_no, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         key, sep, rest = line.partition(":")
+        key = key.strip()
         try:
             values = np.array([float(v) for v in rest.split()])
         except ValueError:
-            raise DataError(f"{path}:{line_no}: not a number in {line.strip()!r}") from None
-        if not sep or values.size != 12 or not np.isfinite(values).all():
+            raise DataError(f"{path}:{line_no}: not a number in {line.strip()[:60]!r}") from None
+        if not sep or not key or values.size != 12 or not np.isfinite(values).all():
             raise DataError(f"{path}:{line_no}: expected 'NAME: 12 finite numbers'")
-        calib[key.strip()] = values.reshape(3, 4)
+        if key in calib:
+            raise DataError(
+                f"{path}:{line_no}: {key} is given twice (first on line {first_line[key]})"
+            )
+        calib[key] = values.reshape(3, 4)
+        first_line[key] = line_no
     return calib
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DataError(f"{path}: {what} file is missing") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise DataError(f"{path}: cannot read {what} ({reason})") from None
 
 
 def load_kitti_sequence(
@@ -92,12 +150,8 @@ def load_kitti_sequence(
 
     image_paths: list[Path] = []
     if image_dir.is_dir():
-        with os.scandir(image_dir) as entries:
-            image_paths = sorted(
-                Path(e.path) for e in entries if e.name.lower().endswith(IMAGE_SUFFIXES)
-            )
-        if not image_paths:
-            raise DataError(f"{image_dir}: no PNG images")
+        image_paths = list_frames(image_dir)
+        check_headers(image_paths)
     elif require_images:
         raise DataError(f"{image_dir}: image folder is missing")
 
@@ -130,15 +184,23 @@ def load_kitti_sequence(
         )
 
     times_path = seq_dir / "times.txt"
+    measured = True
     if times_path.exists():
         timestamps = read_times(times_path)
         if len(timestamps) != n:
             raise DataError(f"{times_path}: {len(timestamps)} timestamps for {n} frames")
+    elif image_paths:
+        # Invented times would be reported as a duration and written into TUM files.
+        raise DataError(
+            f"{times_path}: missing; a sequence with images needs one timestamp (s) per frame"
+        )
     else:
-        timestamps = FRAME_PERIOD_S * np.arange(n)  # KITTI's 10 Hz
+        # IMU/pose-only data (no sequence folder): KITTI's 10 Hz, flagged as assumed
+        timestamps, measured = FRAME_PERIOD_S * np.arange(n), False
+        logger.info("sequence %s: no %s; frame times assumed at 10 Hz", name, times_path)
     calib_path = seq_dir / "calib.txt"
     calib = read_calib(calib_path) if calib_path.exists() else {}
-    return Sequence(name, image_paths, imu, timestamps, poses, calib)
+    return Sequence(name, image_paths, imu, timestamps, poses, calib, times_measured=measured)
 
 
 def _read_poses(path: Path) -> np.ndarray:
@@ -151,9 +213,12 @@ def discover_sequences(root: Path) -> list[str]:
     """Sequence names under ``root/sequences`` (or, for IMU/pose-only data, ``root/imus``)."""
     root = Path(root)
     if (root / "sequences").is_dir():
-        names = sorted(p.name for p in (root / "sequences").iterdir() if p.is_dir())
+        # hidden folders are interrupted writes (``.NN.partial-*``), never sequences
+        names = sorted(
+            p.name for p in (root / "sequences").iterdir() if p.is_dir() and p.name[0] != "."
+        )
     elif (root / "imus").is_dir():
-        names = sorted(p.stem for p in (root / "imus").glob("*.mat"))
+        names = sorted(p.stem for p in (root / "imus").glob("*.mat") if p.name[0] != ".")
     else:
         raise DataError(f"{root}: not a KITTI-layout dataset (no sequences/ or imus/ folder)")
     if not names:
@@ -187,7 +252,15 @@ class KITTIOdometry(SequenceSet):
         self.root = Path(root)
         if not self.root.is_dir():
             raise DataError(f"{self.root}: dataset folder does not exist")
-        names = discover_sequences(self.root) if sequences is None else list(sequences)
+        found = discover_sequences(self.root)
+        names = found if sequences is None else list(sequences)
+        for n in names:
+            if n not in found and not (
+                not require_images and (self.root / "imus" / f"{n}.mat").is_file()
+            ):
+                raise DataError(
+                    f"{self.root}: no sequence {n!r}; the dataset has {', '.join(found)}"
+                )
         self.sequences: dict[str, Sequence] = {
             n: load_kitti_sequence(self.root, n, require_poses, require_images) for n in names
         }

@@ -111,6 +111,8 @@ class Sequence:
         timestamps: ``(N,)`` seconds.
         poses: ``(N, 4, 4)`` camera→world, or ``None`` without ground truth.
         calib: calibration matrices, e.g. ``{"P2": (3, 4)}``; may be empty.
+        times_measured: ``False`` when the timestamps are assumed (IMU/pose-only data
+            without a ``times.txt``); nothing derived from them is then reported as measured.
     """
 
     name: str
@@ -119,6 +121,7 @@ class Sequence:
     timestamps: np.ndarray
     poses: np.ndarray | None = None
     calib: dict[str, np.ndarray] = field(default_factory=dict)
+    times_measured: bool = True
 
     def __post_init__(self) -> None:
         self.image_paths = [Path(p) for p in self.image_paths]
