@@ -74,8 +74,16 @@ def test_overrides_by_index_name_and_section():
 @pytest.mark.parametrize(
     ("item", "needle"),
     [
-        ("model.nope=1", "unknown config key 'model.nope'"),
-        ("train.nope=1", "unknown config key 'train.nope'"),
+        ("model.nope=1", "unknown key 'nope' in model ("),
+        ("train.nope=1", "unknown key 'nope' in train ("),
+        # what the user typed, and the near key
+        (
+            "train.stages.warmup.epoch=3",
+            "'epoch' in train.stages.warmup; did you mean 'train.stages.warmup.epochs'?",
+        ),
+        ("train.batchsize=4", "did you mean 'train.batch_size'?"),
+        ("trian.seed=1", "unknown key 'trian' in the config; did you mean 'train'?"),
+        ("train.stages.warmup.epochs=-1", "train.stages.warmup: epochs must be ≥ 0"),
         ("train.batch_size=abc", "Integer"),
         ("train.stages.missing.epochs=1", "no stage named 'missing'"),
         ("train.stages.0.lr=-1", "lr must be > 0"),

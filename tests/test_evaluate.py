@@ -159,8 +159,12 @@ def test_normalize_methods_checks_files_and_selections(tmp_path):
     assert normalize_methods({"c": ckpt}) == {"c": (ckpt, "learned", None)}
     target = {"method": "a", "usage": 20.0}
     assert normalize_methods([("d", ckpt, "regular:5", target)])["d"] == (ckpt, "regular:5", target)
-    with pytest.raises(EvaluationError, match="checkpoint file not found"):
+    with pytest.raises(EvaluationError, match="missing.pt: checkpoint file not found"):
         normalize_methods([f"a={tmp_path / 'missing.pt'}"])
+    with pytest.raises(EvaluationError, match=r"is a folder, not a checkpoint file; it holds m.pt"):
+        normalize_methods([f"a={tmp_path}"])
+    with pytest.raises(EvaluationError, match=r"unknown selection 'regualr:5'; did you mean 'reg"):
+        normalize_methods([f"a={ckpt}:regualr:5"])  # the typo is blamed, not the checkpoint
     with pytest.raises(EvaluationError, match="unknown selection"):
         normalize_methods({"a": (ckpt, "sometimes")})
     with pytest.raises(EvaluationError, match="twice"):
@@ -329,7 +333,7 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
         ({"--method": "oops"}, "NAME=CHECKPOINT"),
         ({"--method": "a=/nonexistent/x.pt"}, "checkpoint file not found"),
         ({"--sequences": "00,42"}, "42"),
-        ({"--method": "a=CKPT:sometimes"}, "checkpoint file not found"),
+        ({"--method": "a=CKPT:sometimes"}, "unknown selection 'sometimes'"),
     ],
 )
 def test_cli_evaluate_errors_are_one_line_exit_2(

@@ -124,6 +124,32 @@ def _parse_value(key: str, text: str) -> Any:
     return yaml.safe_load(text) if text else None
 
 
+def _unknown_key(cfg: DictConfig, typed: str, key: str) -> str:
+    """Why ``typed`` (resolved to ``key``) names nothing, with the nearest real keys."""
+    import difflib
+
+    typed_parts, parts = typed.split("."), key.split(".")
+    node: Any = cfg
+    for depth, part in enumerate(parts):
+        children = _child_keys(node)
+        if part not in children:
+            where = ".".join(typed_parts[:depth]) or "the config"
+            near = difflib.get_close_matches(part, children, n=1, cutoff=0.6)
+            hint = f"; did you mean {'.'.join([*typed_parts[:depth], near[0]])!r}?" if near else ""
+            choices = ", ".join(children[:12]) + (", …" if len(children) > 12 else "")
+            return f"unknown key {typed_parts[depth]!r} in {where}{hint} (keys: {choices})"
+        node = node[int(part)] if isinstance(node, ListConfig) else node[part]
+    return f"unknown config key {typed!r}"
+
+
+def _child_keys(node: Any) -> list[str]:
+    if isinstance(node, DictConfig):
+        return [str(k) for k in node.keys()]
+    if isinstance(node, ListConfig):
+        return [str(i) for i in range(len(node))]
+    return []
+
+
 def apply_overrides(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     """Apply ``a.b=c`` overrides (values parsed as YAML) in place and return ``cfg``.
 
@@ -139,9 +165,9 @@ def apply_overrides(cfg: DictConfig, overrides: list[str]) -> DictConfig:
             value = _parse_value(key, text)
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {item!r}: value is not valid YAML ({exc})") from exc
-        key = _resolve_stage_key(cfg, key)
+        typed, key = key, _resolve_stage_key(cfg, key)
         if OmegaConf.select(cfg, key, default="__missing__") == "__missing__":
-            raise ConfigError(f"--set {item!r}: unknown config key {key!r}")
+            raise ConfigError(f"--set {item!r}: {_unknown_key(cfg, typed, key)}")
         if key.split(".")[0] in ("preset", "model_preset"):
             raise ConfigError(f"--set {item!r}: {key} names the preset; choose it with --preset")
         try:
@@ -270,8 +296,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     names = [stage.name for stage in train.stages]
     if len(set(names)) != len(names):
         raise bad("train.stages", f"stage names must be unique, got {names}")
-    for i, stage in enumerate(train.stages):
-        key = f"train.stages.{i} ({stage.name})"
+    for stage in train.stages:
+        key = f"train.stages.{stage.name}"  # as --set addresses it
         if not stage.name or not stage.name.replace("-", "").replace("_", "").isalnum():
             raise bad(key, f"name {stage.name!r} must be letters, digits, '-' or '_'")
         if stage.epochs < 0:

@@ -53,3 +53,11 @@ class PlotError(VSVIOError):
 
 class DemoError(VSVIOError):
     """A demo folder that is not the demo's to replace, or a run that produced no usage."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C in a long command, with a message saying what was kept and how to go on.
+
+    A :class:`KeyboardInterrupt`, so that library callers see the interrupt they caused;
+    the CLI prints the message as one line and exits with code 130.
+    """

@@ -44,12 +44,26 @@ def main(argv: list[str] | None = None) -> int:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
     except VSVIOError as exc:
-        from rich.markup import escape
-
-        message = " ".join(str(exc).split())  # one line, whatever the message holds
-        err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+        _say("error", str(exc))
+        return 2
+    except KeyboardInterrupt as exc:
+        # Ctrl-C: what was kept and how to go on, when the command knows (one line, no
+        # traceback); 130 is the shell's code for a SIGINT.
+        _say("interrupted", str(exc) or "stopped by Ctrl-C; nothing was left half-written")
+        return 130
+    except OSError as exc:
+        # The machine's refusal (a full disk, a read-only folder) is the user's to fix.
+        where = f"{exc.filename}: " if exc.filename else ""
+        _say("error", f"{where}{exc.strerror or exc}")
         return 2
     return 0
+
+
+def _say(kind: str, message: str) -> None:
+    from rich.markup import escape
+
+    message = " ".join(message.split())  # one line, whatever the message holds
+    err_console.print(f"[bold red]{kind}:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
 
 __all__ = ["app", "main"]

@@ -14,6 +14,45 @@ _DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
 _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
 
+def check_inputs(checkpoint: Path, selection: str) -> None:
+    """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option."""
+    from vsvio.errors import CheckpointError, EvaluationError, ModelError
+    from vsvio.model.selection import parse_selection
+    from vsvio.model.zoo import resolve_checkpoint
+
+    try:
+        parse_selection(selection)
+    except ModelError as exc:
+        raise EvaluationError(f"--selection {selection!r}: {exc}") from None
+    try:
+        resolve_checkpoint(checkpoint)
+    except CheckpointError as exc:
+        raise EvaluationError(f"--checkpoint {exc}") from None  # exc starts with the path
+
+
+def check_out_dir(out: Path, force: bool) -> None:
+    """Refuse an ``--out`` that holds anything, unless ``--force`` and it is an evaluation.
+
+    ``--force`` replaces the whole folder at the end, so it must be one that ``vsvio
+    evaluate`` wrote (a ``results.json``), never a folder of the user's own.
+    """
+    from vsvio.errors import EvaluationError
+
+    if out.exists() and not out.is_dir():
+        raise EvaluationError(f"--out {out}: is a file, not a folder")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if not force:
+        raise EvaluationError(
+            f"--out {out}: folder exists and is not empty; add --force to replace an "
+            "earlier evaluation, or choose a new folder"
+        )
+    if not (out / "results.json").is_file():
+        raise EvaluationError(
+            f"--out {out}: not a vsvio evaluation folder (no results.json); refusing to replace it"
+        )
+
+
 @app.command()
 def run(
     checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
@@ -37,17 +76,11 @@ def run(
     from vsvio.cli.metrics import metrics_table
     from vsvio.engine import stream_engine
     from vsvio.errors import EvaluationError
-    from vsvio.evaluate import (
-        load_dataset,
-        normalize_methods,
-        run_gflops,
-        run_sequence,
-        write_run_files,
-    )
+    from vsvio.evaluate import load_dataset, run_gflops, run_sequence, write_run_files
     from vsvio.model.checkpoint import load_checkpoint
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
-    normalize_methods({"run": (checkpoint, selection)})  # checks file and selection
+    check_inputs(checkpoint, selection)
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
     if not seq.has_images:
@@ -80,7 +113,10 @@ def evaluate(
         help="NAME=CKPT[:SELECTION], repeatable; selection defaults to learned.",
     ),
     seeds: int = typer.Option(10, "--seeds", help="Number of seeds (0 … N-1)."),
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = typer.Option(..., "--out", help="Output folder (new, or replaced with --force)."),
+    force: bool = typer.Option(
+        False, "--force", help="Replace an earlier evaluation in --out (results.json there)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
     matched: bool = typer.Option(
         True, "--matched/--no-matched", help="Add random/regular at each learned usage."
@@ -89,7 +125,8 @@ def evaluate(
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
-    from vsvio.errors import EvaluationError
+    from vsvio.atomic import atomic_directory
+    from vsvio.errors import EvaluationError, Interrupted
     from vsvio.evaluate import evaluate_methods, load_dataset, normalize_methods
     from vsvio.report import fmt, summary
 
@@ -99,11 +136,20 @@ def evaluate(
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
+    check_out_dir(out, force)
     data_set = load_dataset(dataset, data, names, imu_frame=imu_frame)
-    results = evaluate_methods(
-        spec, data_set, names, seeds, out, device=device, progress=not as_json,
-        matched=matched, plots=plots,
-    )  # fmt: skip
+    try:
+        # Built beside --out and renamed onto it at the end: an interrupted evaluation
+        # leaves nothing that looks complete, and never a mix of old and new runs.
+        with atomic_directory(out, overwrite=True) as tmp:
+            results = evaluate_methods(
+                spec, data_set, names, seeds, tmp, device=device, progress=not as_json,
+                matched=matched, plots=plots,
+            )  # fmt: skip
+    except KeyboardInterrupt:
+        raise Interrupted(
+            f"nothing was written to {out}; run the same command again to evaluate"
+        ) from None
     if as_json:
         typer.echo(json.dumps(summary(results), indent=2))
         return

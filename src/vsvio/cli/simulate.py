@@ -23,8 +23,15 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return height, width
 
 
-def sequence_names(count: int | None, sequence_id: str | None) -> list[str]:
-    """``--count N`` → ``00 … N-1``; ``--sequence-id NN[,MM]`` → those names; default ``00``."""
+def sequence_names(
+    count: int | None, sequence_id: str | None, trajectory: Path | None = None
+) -> list[str]:
+    """``--count N`` → ``00 … N-1``; ``--sequence-id NN[,MM]`` → those names.
+
+    The default is ``00``, or with ``--trajectory poses/04.txt`` the file's name ``04``: a
+    drive along KITTI's sequence 04 written as sequence 00 would be scored against the
+    wrong ground truth by anyone who trusts the name.
+    """
     from vsvio.errors import SimulationError
 
     if count is not None and sequence_id is not None:
@@ -34,6 +41,8 @@ def sequence_names(count: int | None, sequence_id: str | None) -> list[str]:
         if not names:
             raise SimulationError(f"--sequence-id {sequence_id!r}: no sequence name")
         return names
+    if trajectory is not None and count is None:
+        return [trajectory.stem]
     count = 1 if count is None else count
     if count < 1:
         raise SimulationError(f"--count {count}: must be at least 1")
@@ -47,7 +56,10 @@ def simulate(
         None, "--count", help="Number of sequences, named 00, 01, … (default 1)."
     ),
     sequence_id: str | None = typer.Option(
-        None, "--sequence-id", help="Sequence name(s) to write, e.g. 07 or 07,08."
+        None,
+        "--sequence-id",
+        help="Sequence name(s) to write, e.g. 07 or 07,08 (default 00; with --trajectory "
+        "the file's name, e.g. 04).",
     ),
     frames: int | None = typer.Option(
         None,
@@ -77,7 +89,11 @@ def simulate(
         help="Each sequence draws its own world layout, materials, sky, light, camera and "
         "motion (recorded in sim.yaml); without it every sequence has the one nominal look.",
     ),
-    force: bool = typer.Option(False, "--force", help="Overwrite existing sequences."),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help="Overwrite existing sequences (complete ones with the same settings are kept).",
+    ),
     workers: int | None = typer.Option(
         None,
         "--workers",
@@ -88,7 +104,7 @@ def simulate(
     """Simulate car drives with a physically consistent IMU and a rendered camera."""
     from vsvio.data.sim import simulate as run_simulation
 
-    names = sequence_names(count, sequence_id)
+    names = sequence_names(count, sequence_id, trajectory)
     if frames is None and trajectory is None:
         frames = 100
     written = run_simulation(
@@ -107,6 +123,9 @@ def simulate(
         progress=True,
         workers=workers,
     )
-    for path in written:
-        console.print(f"wrote {path}", highlight=False)
-    console.print(f"wrote {out_root / 'sim.yaml'}", highlight=False)
+    for name in names:
+        path = out_root / "sequences" / name
+        verb = "wrote" if path in written else "kept (complete, same settings)"
+        console.print(f"{verb} {path}", highlight=False)
+    if written:
+        console.print(f"wrote {out_root / 'sim.yaml'}", highlight=False)

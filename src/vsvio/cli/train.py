@@ -36,6 +36,44 @@ def _cli_overrides(
     return items
 
 
+def _check_default_sequences(
+    cfg, preset: str, train_seqs: str | None, val_seqs: str | None, sets: list[str]
+) -> None:
+    """Say when the preset's own sequence names are used, and refuse them if the data lacks
+    them: a default that silently picks other drives than the user meant is worse than none.
+    """
+    from vsvio.cli._app import err_console
+    from vsvio.data.registry import list_sequences
+    from vsvio.errors import ConfigError
+
+    given = {"train_sequences": train_seqs, "val_sequences": val_seqs}
+    option = {"train_sequences": "--train-seqs", "val_sequences": "--val-seqs"}
+    defaults = [
+        key
+        for key, value in given.items()
+        if value is None
+        and not any(item.split("=")[0].strip() == f"data.{key}" for item in sets)
+        and cfg.data[key]
+    ]
+    if not defaults or not cfg.data.root:
+        return
+    have = list_sequences(cfg.data.dataset, cfg.data.root)
+    for key in defaults:
+        names = list(cfg.data[key])
+        missing = [n for n in names if have is not None and n not in have]
+        if missing:
+            raise ConfigError(
+                f"{option[key]} not given, and the {preset} preset names {', '.join(names)}, "
+                f"but {cfg.data.root} has no {', '.join(missing)} (it has "
+                f"{', '.join(have or [])}); give {option[key]}"
+            )
+        verb = "training on" if key == "train_sequences" else "validating on"
+        err_console.print(
+            f"{verb} {', '.join(names)}: the {preset} preset's default ({option[key]} to choose)",
+            highlight=False,
+        )
+
+
 @app.command()
 def train(
     preset: str = typer.Option("tiny", "--preset", help="Run preset (paper, tiny) or a YAML file."),
@@ -87,6 +125,7 @@ def train(
         if out is None:
             raise ConfigError("give --out RUN_DIR for a new run (or --resume RUN_DIR)")
         cfg = load_config(preset, [*overrides, *sets])
+        _check_default_sequences(cfg, preset, train_seqs, val_seqs, sets)
         run_dir = out
     result = run_training(
         cfg, run_dir, resume=resume is not None, init_from=init_from, progress=progress

@@ -132,3 +132,26 @@ def check_headers(paths: list[Path]) -> tuple[int, int, str] | None:
 def _describe(header: tuple[int, int, str]) -> str:
     height, width, mode = header
     return f"{width}×{height} {mode}"
+
+
+def check_files(paths: list[Path]) -> None:
+    """Check that every image file is whole, without decoding the pixels.
+
+    Pillow's ``verify`` reads each file through and checks its chunk checksums: a
+    truncated or damaged PNG fails here in about a millisecond, where a full decode costs
+    tens of milliseconds a KITTI frame. Training runs this before its run folder is
+    written, so that a bad frame cannot strand a half-started run.
+
+    Raises:
+        DataError: naming the first file that is missing or damaged.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    for path in paths:
+        try:
+            with Image.open(path) as img:
+                img.verify()
+        except FileNotFoundError:
+            raise DataError(f"{path}: image file is missing") from None
+        except (OSError, SyntaxError, ValueError, UnidentifiedImageError) as exc:
+            raise DataError(f"{path}: damaged image file ({exc})") from None

@@ -267,3 +267,10 @@ class KITTIOdometry(SequenceSet):
         if verify_images:
             self.verify_images()
         logger.info("loaded %d KITTI sequence(s) from %s", len(self.sequences), self.root)
+
+    @staticmethod
+    def discover(root: str | os.PathLike) -> list[str]:
+        """The names of the sequences under ``root``."""
+        if not Path(root).is_dir():
+            raise DataError(f"{root}: dataset folder does not exist")
+        return discover_sequences(Path(root))

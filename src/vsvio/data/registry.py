@@ -45,11 +45,28 @@ def build_dataset(
     try:
         cls = DATASETS[name]
     except KeyError:
+        import difflib
+
+        near = difflib.get_close_matches(str(name), list(DATASETS), n=1, cutoff=0.6)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
         raise DataError(
-            f"unknown dataset {name!r}; choose one of: {', '.join(sorted(DATASETS))}"
+            f"unknown dataset {name!r}{hint} (choose one of: {', '.join(sorted(DATASETS))})"
         ) from None
     frame = parse_imu_frame(imu_frame)
     dataset = cls(Path(root), sequences=sequences, **kwargs)
     if frame is not ImuFrame.IMU:
         dataset.sequences = {n: sequence_in_frame(s, frame) for n, s in dataset.sequences.items()}
     return dataset
+
+
+def list_sequences(name: str, root: str | os.PathLike) -> list[str] | None:
+    """The sequence names a dataset at ``root`` holds (``None`` if its loader cannot say).
+
+    Raises:
+        DataError: an unknown dataset name, or a root that is not such a dataset.
+    """
+    build = DATASETS.get(name)
+    if build is None:
+        build_dataset(name, root)  # raises the unknown-name error with its suggestion
+    discover = getattr(build, "discover", None)
+    return None if discover is None else list(discover(Path(root)))

@@ -67,6 +67,16 @@ def parse_method(text: str) -> tuple[str, Path, str]:
             if not checkpoint:
                 raise EvaluationError(f"method {text!r}: the checkpoint path is empty")
             return name, Path(checkpoint), candidate
+    if not Path(rest).exists():
+        # ``a.pt:regualr:5``: when a prefix is a file, the typo is in the selection
+        for match in re.finditer(":", rest):
+            if Path(rest[: match.start()]).is_file():
+                from vsvio.model.selection import parse_selection
+
+                try:
+                    parse_selection(rest[match.end() :])
+                except ModelError as exc:
+                    raise EvaluationError(f"method {text!r}: {exc}") from None
     return name, Path(rest), DEFAULT_SELECTION
 
 
@@ -101,15 +111,12 @@ def normalize_methods(methods) -> MethodSpec:
         matched_to = item[3] if len(item) == 4 else None
         if name in out:
             raise EvaluationError(f"method {name!r} is given twice")
-        if not _valid_selection(selection):
-            from vsvio.model.selection import SELECTION_CHOICES
+        from vsvio.model.selection import parse_selection
 
-            raise EvaluationError(
-                f"method {name!r}: unknown selection {selection!r} ({SELECTION_CHOICES})"
-            )
         try:
+            parse_selection(selection)
             checkpoint = resolve_checkpoint(checkpoint)
-        except CheckpointError as exc:
+        except (ModelError, CheckpointError) as exc:
             raise EvaluationError(f"method {name!r}: {exc}") from None
         out[str(name)] = (checkpoint, str(selection), matched_to)
     if not out:

@@ -29,7 +29,7 @@ def load_dataset(name: str, root: str | os.PathLike, sequences: list[str], imu_f
     try:
         return build_dataset(name, Path(root), list(sequences), imu_frame=imu_frame)
     except VSVIOError as exc:
-        raise EvaluationError(f"cannot evaluate {name} data at {root}: {exc}") from exc
+        raise EvaluationError(f"cannot evaluate {name} data: {exc}") from exc
 
 
 def evaluate_methods(

@@ -259,7 +259,11 @@ def parse_selection(spec: str | Selection) -> Selection:
         raise ModelError(f"selection must be a string, got {type(spec).__name__}")
     name, sep, arg = spec.strip().partition(":")
     if name not in SELECTIONS:
-        raise ModelError(f"unknown selection {spec!r}; choose one of {SELECTION_CHOICES}")
+        import difflib
+
+        near = difflib.get_close_matches(name, list(SELECTIONS), n=1, cutoff=0.6)
+        hint = f"; did you mean {near[0] + sep + arg!r}?" if near else ""
+        raise ModelError(f"unknown selection {spec!r}{hint} (choose one of {SELECTION_CHOICES})")
     parser, _ = SELECTIONS[name]
     return parser(arg if sep else None, spec)
 

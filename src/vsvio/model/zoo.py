@@ -85,9 +85,9 @@ def resolve_checkpoint(spec: str | os.PathLike) -> Path:
             )
         return shipped.path
     if path.is_dir():
-        raise CheckpointError(
-            f"{path}: is a folder, not a checkpoint file; give a file inside it such as "
-            f"{path / 'last.pt'}"
-        )
+        found = sorted(p.name for p in path.glob("*.pt"))
+        inside = f"it holds {', '.join(found)}, e.g." if found else "give a file inside it such as"
+        example = path / (found or ["last.pt"])[0]
+        raise CheckpointError(f"{path}: is a folder, not a checkpoint file; {inside} {example}")
     names = ", ".join(sorted(models)) or "none in this install"
     raise CheckpointError(f"{path}: checkpoint file not found (shipped models: {names})")

@@ -26,6 +26,7 @@ def build_loaders(
     which fixes the DataLoader workers' seeds; the sampler fixes the order.
     """
     from vsvio.data.augment import Augment
+    from vsvio.data.image_files import check_files
     from vsvio.data.registry import build_dataset
     from vsvio.data.windows import WindowDataset
 
@@ -71,4 +72,8 @@ def build_loaders(
             data.dataset, root, list(data.val_sequences), imu_frame=frame, require_poses=True
         )
         val = list(val_set.sequences.values())
+    # A damaged frame must fail now, before the run folder exists, not mid-epoch; the cache
+    # build above has already decoded the training frames.
+    unchecked = [*([] if data.cache_dir is not None else windows.sequences), *val]
+    check_files([path for seq in unchecked for path in seq.image_paths])
     return windows, sampler, loader, generator, val

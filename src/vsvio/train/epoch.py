@@ -48,7 +48,7 @@ class TrainContext:
     generator: torch.Generator
     steps_per_epoch: int
     val_sequences: list
-    log: RunLog
+    log: RunLog | None  # set once the run folder exists
     progress: bool  # show a progress bar (rank 0 only)
 
     def trainable(self) -> list[torch.nn.Parameter]:
@@ -86,9 +86,7 @@ def steps_per_epoch(cfg: DictConfig, train_set: Any, sampler: Any) -> int:
     return steps
 
 
-def build_context(
-    cfg: DictConfig, info: ddp.DistInfo, log: RunLog, progress: bool, data: tuple
-) -> TrainContext:
+def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tuple) -> TrainContext:
     """The model, optimiser and loaders of a run, with its stage plan, on this process."""
     from vsvio.model import build_model, load_flownet
 
@@ -113,7 +111,7 @@ def build_context(
         cfg=cfg, info=info, plan=StagePlan.from_config(cfg.train), model=model, forward=model,
         optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
         loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
-        log=log, progress=progress and info.is_main,
+        log=None, progress=progress and info.is_main,
     )  # fmt: skip
 
 

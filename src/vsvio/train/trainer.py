@@ -40,7 +40,7 @@ from vsvio.train.checkpoints import (
     save_training_checkpoint,
 )
 from vsvio.train.data import build_loaders
-from vsvio.train.epoch import TrainContext, build_context, steps_per_epoch, train_epoch
+from vsvio.train.epoch import TrainContext, build_context, train_epoch
 from vsvio.train.logs import Meter, RunLog
 from vsvio.train.runtime import StopFlag, set_lr
 from vsvio.train.stages import EpochPlan
@@ -107,13 +107,15 @@ def train(
         problem = ddp.broadcast_object(problem, info)
         if problem:
             raise TrainingError(str(problem))
-        data = build_loaders(cfg, info)  # bad data fails here, before the folder is written
-        steps_per_epoch(cfg, data[0], data[1])
+        # Everything that can fail at start-up (data, frames, train.flownet, --init-from)
+        # fails here, before the run folder is written: a retry then finds no debris.
+        data = build_loaders(cfg, info)
+        ctx = build_context(cfg, info, progress, data)
+        state = _start_state(ctx, run_dir, resume, init_from)
         if info.is_main and not resume:
             atomic_write_text(run_dir / CONFIG_FILE, to_yaml(cfg))
         with RunLog(run_dir, enabled=info.is_main) as log:
-            ctx = build_context(cfg, info, log, progress, data)
-            state = _start_state(ctx, run_dir, resume, init_from)
+            ctx.log = log
             return _fit(ctx, state, run_dir)
     finally:
         # process-wide switches: put them back for the caller

@@ -133,8 +133,21 @@ def test_bad_trajectory_and_imu_files(tmp_path):
         simulate(tmp_path / "o", frames=9, trajectory=traj)
     short = tmp_path / "short.mat"
     scipy.io.savemat(short, {"imu_data_interp": np.zeros((30, 6))})
-    with pytest.raises(SimulationError, match="30 IMU samples, 5 frames need 41"):
+    with pytest.raises(
+        SimulationError, match="30 IMU samples, but .*p.txt has 5 poses, which need 41"
+    ):
         simulate(tmp_path / "o", frames=None, trajectory=traj, imu=short)
+    long = tmp_path / "long.mat"  # a longer IMU is another drive's as surely as a shorter one
+    scipy.io.savemat(long, {"imu_data_interp": np.zeros((51, 6))})
+    with pytest.raises(SimulationError, match="51 IMU samples, but .*p.txt has 5 poses"):
+        simulate(tmp_path / "o", frames=3, trajectory=traj, imu=long)
+    fits = tmp_path / "fits.mat"
+    scipy.io.savemat(fits, {"imu_data_interp": np.arange(41 * 6.0).reshape(41, 6)})
+    (cut,) = simulate(tmp_path / "c", frames=3, resolution=(8, 16), trajectory=traj, imu=fits)
+    np.testing.assert_array_equal(
+        scipy.io.loadmat(tmp_path / "c/imus/00.mat")["imu_data_interp"],
+        np.arange(21 * 6.0).reshape(21, 6),
+    )
     wrong_key = tmp_path / "key.mat"
     scipy.io.savemat(wrong_key, {"imu": np.zeros((41, 6))})
     with pytest.raises(SimulationError, match="no variable 'imu_data_interp'"):
@@ -164,3 +177,36 @@ def test_overwrite_needs_force_and_sim_yaml_keeps_other_sequences(tmp_path):
     simulate(root, names=["01"], frames=6, resolution=(8, 16), seed=3, force=True)
     assert len(read_kitti(root / "poses" / "01.txt")) == 6
     assert yaml.safe_load((root / "sim.yaml").read_text())["sequences"]["01"]["seed"] == 3
+
+
+def test_a_rerun_keeps_complete_sequences_and_writes_the_rest(tmp_path, monkeypatch):
+    from vsvio.data.sim import pipeline
+    from vsvio.errors import Interrupted
+
+    root = tmp_path / "r"
+    args = dict(names=["00", "01", "02"], frames=4, resolution=(8, 16), seed=5)
+    real_write = pipeline.write_sequence
+    calls = []
+
+    def write_then_interrupt(*a, **k):
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # Ctrl-C while sequence 02 is being written
+        calls.append(a[1])
+        return real_write(*a, **k)
+
+    monkeypatch.setattr(pipeline, "write_sequence", write_then_interrupt)
+    with pytest.raises(Interrupted, match="kept the complete sequence.s. 00, 01 in .*; 02 not"):
+        simulate(root, **args)
+    assert sorted(p.name for p in (root / "sequences").iterdir()) == ["00", "01"]
+    first = (root / "sequences/00/image_2/000003.png").stat().st_mtime_ns
+    monkeypatch.setattr(pipeline, "write_sequence", real_write)
+    written = simulate(root, **args)
+    assert [p.name for p in written] == ["02"]  # the rest, and only the rest
+    assert (root / "sequences/00/image_2/000003.png").stat().st_mtime_ns == first
+    # the resumed set equals one written in a single go, byte for byte
+    whole = tmp_path / "whole"
+    simulate(whole, **args)
+    for sub in ("poses/02.txt", "imus/02.mat", "sequences/02/image_2/000003.png"):
+        assert (root / sub).read_bytes() == (whole / sub).read_bytes(), sub
+    with pytest.raises(SimulationError, match="already exists and was written with other"):
+        simulate(root, **{**args, "seed": 6})

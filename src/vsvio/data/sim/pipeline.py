@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vsvio.atomic import unwritable_reason
 from vsvio.conventions import imu_samples
 from vsvio.data.sim.diversity import draw_style
 from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
@@ -21,8 +22,8 @@ from vsvio.data.sim.render import RenderOptions
 from vsvio.data.sim.render_jobs import RenderJob, render_frames, worker_count
 from vsvio.data.sim.style import Camera, Style
 from vsvio.data.sim.world import World, build_world
-from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
-from vsvio.errors import SimulationError, TrajectoryFormatError
+from vsvio.data.sim.writer import check_overwrite, sequence_paths, write_config, write_sequence
+from vsvio.errors import Interrupted, SimulationError, TrajectoryFormatError
 from vsvio.geometry import invert, path_length
 from vsvio.progress import ProgressBar
 from vsvio.trajectory_io import read_kitti
@@ -83,13 +84,20 @@ def simulate(
             shipped models and the reference drives were made with).
 
     Returns:
-        The sequence folders written, in the order of ``names``.
+        The sequence folders written, in the order of ``names``. A sequence that already
+        exists with exactly these settings (``sim.yaml`` says so) is kept, not rewritten, so
+        that a rerun after an interruption writes only the rest.
 
     Raises:
-        SimulationError: bad arguments or files, or an existing sequence without ``force``.
+        SimulationError: bad arguments or files, or an existing sequence written with other
+            settings, without ``force``.
+        Interrupted: on Ctrl-C, saying which sequences are complete.
     """
     root = Path(root)
     names = _check_names(names)
+    problem = unwritable_reason(root)
+    if problem:
+        raise SimulationError(f"{root}: cannot write the dataset here: {problem}")
     height, width = _check_resolution(resolution)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
@@ -97,92 +105,181 @@ def simulate(
         raise SimulationError(f"workers must be a positive integer, got {workers!r}")
     if imu is not None and trajectory is None:
         raise SimulationError(f"{imu}: an IMU file needs --trajectory (the poses it belongs to)")
-    given_poses = _load_trajectory(trajectory, frames) if trajectory is not None else None
+    given_poses, file_poses = (
+        _load_trajectory(trajectory, frames) if trajectory is not None else (None, 0)
+    )
     if given_poses is None and (frames is None or int(frames) < 2):
         raise SimulationError(f"frames must be at least 2, got {frames}")
     n_frames = len(given_poses) if given_poses is not None else int(frames)
-    given_imu = _load_imu(imu, n_frames) if imu is not None else None
-    for name in names:
-        check_overwrite(root, name, force)
+    given_imu = _load_imu(imu, trajectory, file_poses, n_frames) if imu is not None else None
     imu_noise = imu_noise or ImuNoise()
     camera_matrix = intrinsics((height, width))
-    calib = calib_matrices(camera_matrix)
     options = RenderOptions()
+    params = _sim_params(seed, (height, width), noise, depth, flow, diversity, trajectory, imu,
+                         imu_noise, options, camera_matrix)  # fmt: skip
+    todo, kept = _plan(root, names, n_frames, params, trajectory, imu, force)
+    calib = calib_matrices(camera_matrix)
 
     written: list[Path] = []
-    records: dict[str, dict] = {}
-    with ProgressBar(progress, transient=False) as bar:
-        for index, name in enumerate(names):
-            rng = np.random.default_rng([int(seed), index])
-            style = Style()
-            if diversity:
-                style = draw_style(np.random.default_rng([int(seed), index, STYLE_STREAM]))
-            if not noise:
-                style = dataclasses.replace(style, camera=style.camera.noiseless())
-            if given_poses is None:
-                traj, _, ground = random_drive(n_frames, rng, motion=style.motion)
-                world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
-                poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
-            else:
-                traj, to_world, ground = trajectory_from_camera_poses(given_poses)
-                world_poses = to_world @ given_poses
-                poses = given_poses
-            world = build_world(_route(traj), ground, seed=int(rng.integers(2**31)), style=style)
-            imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
-            job = RenderJob(world, camera_matrix, (height, width), options, depth or flow)
-            images, depths = render_frames(
-                job,
-                world_poses,
-                _frame_settings(n_frames, noise, rng, style.camera),
-                worker_count(workers, n_frames * height * width),
-                bar,
-                f"sequence {name}",
-            )
-            times = np.arange(n_frames) / FRAME_RATE
-            flows = _flows(depths, world_poses, camera_matrix) if flow else None
-            written.append(
-                write_sequence(
-                    root,
-                    name,
-                    images,
-                    poses,
-                    imu_data,
-                    times,
-                    calib,
-                    depths if depth else None,
-                    force,
-                    flow=flows,
+    done: list[str] = []
+    try:
+        with ProgressBar(progress, transient=False) as bar:
+            for index, name in todo:
+                rng = np.random.default_rng([int(seed), index])
+                style = Style()
+                if diversity:
+                    style = draw_style(np.random.default_rng([int(seed), index, STYLE_STREAM]))
+                if not noise:
+                    style = dataclasses.replace(style, camera=style.camera.noiseless())
+                if given_poses is None:
+                    traj, _, ground = random_drive(n_frames, rng, motion=style.motion)
+                    world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
+                    poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
+                else:
+                    traj, to_world, ground = trajectory_from_camera_poses(given_poses)
+                    world_poses = to_world @ given_poses
+                    poses = given_poses
+                world = build_world(
+                    _route(traj), ground, seed=int(rng.integers(2**31)), style=style
                 )
-            )
-            records[name] = _record(
-                name, index, n_frames, world, ground, poses, trajectory, imu, style
-            )
-    _write_sim_yaml(
-        root,
-        records,
-        {
-            "seed": int(seed),
-            "resolution": [height, width],
-            "frame_rate_hz": FRAME_RATE,
-            "noise": bool(noise),
-            "depth": bool(depth),
-            "flow": bool(flow),
-            "diversity": bool(diversity),
-            "trajectory": None if trajectory is None else str(trajectory),
-            "imu": None if imu is None else str(imu),
-            "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
-            "render": {
-                "max_depth_m": options.max_depth,
-                "cull_radius_m": options.cull_radius,
-                "haze_distance_m": options.haze_distance,
-            },
-            "flow_occlusion_tolerance": OCCLUSION_TOLERANCE if flow else None,
-            "camera_matrix": camera_matrix.round(9).tolist(),
-            "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
-            "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
-        },
-    )
+                record = _record(
+                    name, index, n_frames, world, ground, poses, trajectory, imu, style
+                )
+                # recorded before its files: the folder, renamed into place last, says
+                # whether they are complete (see _plan)
+                _write_sim_yaml(root, {name: record}, params)
+                imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
+                job = RenderJob(world, camera_matrix, (height, width), options, depth or flow)
+                images, depths = render_frames(
+                    job,
+                    world_poses,
+                    _frame_settings(n_frames, noise, rng, style.camera),
+                    worker_count(workers, n_frames * height * width),
+                    bar,
+                    f"sequence {name}",
+                )
+                times = np.arange(n_frames) / FRAME_RATE
+                flows = _flows(depths, world_poses, camera_matrix) if flow else None
+                written.append(
+                    write_sequence(
+                        root,
+                        name,
+                        images,
+                        poses,
+                        imu_data,
+                        times,
+                        calib,
+                        depths if depth else None,
+                        True,  # _plan has refused every overwrite that needs --force
+                        flow=flows,
+                    )
+                )
+                done.append(name)
+    except KeyboardInterrupt:
+        raise Interrupted(_interrupted_message(root, kept + done, todo)) from None
     return written
+
+
+def _sim_params(
+    seed: int,
+    resolution: tuple[int, int],
+    noise: bool,
+    depth: bool,
+    flow: bool,
+    diversity: bool,
+    trajectory: str | os.PathLike | None,
+    imu: str | os.PathLike | None,
+    imu_noise: ImuNoise,
+    options: RenderOptions,
+    camera_matrix: np.ndarray,
+) -> dict:
+    """Every simulator parameter shared by the sequences of one call (``sim.yaml``)."""
+    return {
+        "seed": int(seed),
+        "resolution": [int(resolution[0]), int(resolution[1])],
+        "frame_rate_hz": FRAME_RATE,
+        "noise": bool(noise),
+        "depth": bool(depth),
+        "flow": bool(flow),
+        "diversity": bool(diversity),
+        "trajectory": None if trajectory is None else str(trajectory),
+        "imu": None if imu is None else str(imu),
+        "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
+        "render": {
+            "max_depth_m": options.max_depth,
+            "cull_radius_m": options.cull_radius,
+            "haze_distance_m": options.haze_distance,
+        },
+        "flow_occlusion_tolerance": OCCLUSION_TOLERANCE if flow else None,
+        "camera_matrix": camera_matrix.round(9).tolist(),
+        "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
+        "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
+    }
+
+
+def _plan(
+    root: Path,
+    names: list[str],
+    frames: int,
+    params: dict,
+    trajectory: str | os.PathLike | None,
+    imu: str | os.PathLike | None,
+    force: bool,
+) -> tuple[list[tuple[int, str]], list[str]]:
+    """Which sequences to write ``[(index, name)]`` and which complete ones to keep.
+
+    A sequence that exists and that ``sim.yaml`` records with exactly these settings is the
+    output this call would write (the same seed gives the same files), so a rerun after an
+    interruption keeps it and writes the rest. Any other existing sequence is refused
+    unless ``force``.
+    """
+    recorded = _recorded_sequences(root)
+    todo, kept = [], []
+    for index, name in enumerate(names):
+        paths = sequence_paths(root, name)
+        complete = all(p.exists() for p in paths.values())
+        wanted = _normalised(
+            {**params, "index": index, "frames": frames,
+             "source": "trajectory" if trajectory is not None else "random drive",
+             "imu_source": "file" if imu is not None else "synthesised"}
+        )  # fmt: skip
+        have = recorded.get(name) or {}
+        if not force and complete and {k: have.get(k) for k in wanted} == wanted:
+            logger.info("sequence %s: already complete with these settings; kept", name)
+            kept.append(name)
+            continue
+        check_overwrite(root, name, force)
+        todo.append((index, name))
+    return todo, kept
+
+
+def _normalised(value: dict) -> dict:
+    """``value`` as it reads back from ``sim.yaml`` (lists, plain floats)."""
+    return yaml.safe_load(yaml.dump(value, Dumper=_PlainDumper))
+
+
+def _recorded_sequences(root: Path) -> dict[str, dict]:
+    path = root / "sim.yaml"
+    if not path.is_file():
+        return {}
+    try:
+        content = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        sequences = dict(content.get("sequences", {}) or {})
+    except (yaml.YAMLError, AttributeError, TypeError, ValueError, UnicodeDecodeError):
+        return {}
+    return {str(k): v for k, v in sequences.items() if isinstance(v, dict)}
+
+
+def _interrupted_message(root: Path, kept: list[str], todo: list[tuple[int, str]]) -> str:
+    rest = [name for _, name in todo if name not in kept]
+    if kept:
+        head = f"kept the complete sequence(s) {', '.join(kept)} in {root}"
+    else:
+        head = f"no sequence was completed in {root}"
+    return (
+        f"{head}; {', '.join(rest)} not written (nothing half-written is visible); "
+        "run the same command again to write the rest"
+    )
 
 
 def _check_names(names: Sequence[str]) -> list[str]:
@@ -209,11 +306,13 @@ def _check_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
     return height, width
 
 
-def _load_trajectory(path: str | os.PathLike, frames: int | None) -> np.ndarray:
+def _load_trajectory(path: str | os.PathLike, frames: int | None) -> tuple[np.ndarray, int]:
+    """The first ``frames`` poses of a KITTI file (all when ``None``), and the file's count."""
     try:
         poses = read_kitti(path)
     except TrajectoryFormatError as exc:
         raise SimulationError(str(exc)) from None
+    total = len(poses)
     if frames is not None:
         if int(frames) < 2:
             raise SimulationError(f"frames must be at least 2, got {frames}")
@@ -222,24 +321,31 @@ def _load_trajectory(path: str | os.PathLike, frames: int | None) -> np.ndarray:
         poses = poses[: int(frames)]
     if len(poses) < 2:
         raise SimulationError(f"{path}: needs at least 2 poses, found {len(poses)}")
-    return poses
+    return poses, total
 
 
-def _load_imu(path: str | os.PathLike, frames: int) -> np.ndarray:
-    """The first ``10(frames-1)+1`` rows of a given IMU file."""
+def _load_imu(
+    path: str | os.PathLike, trajectory: str | os.PathLike, file_poses: int, frames: int
+) -> np.ndarray:
+    """The IMU of the trajectory file, cut to ``frames`` frames.
+
+    The file must fit the whole trajectory file (``10(P-1)+1`` samples for ``P`` poses): a
+    longer IMU belongs to another drive as surely as a shorter one does.
+    """
     from vsvio.data.imu_io import read_imu_mat
     from vsvio.errors import DataError
 
     try:
-        data = read_imu_mat(path)
+        data = read_imu_mat(path)  # refuses a damaged file, a wrong shape, non-finite rows
     except DataError as exc:
         raise SimulationError(str(exc)) from None
-    need = imu_samples(frames)
-    if len(data) < need:
+    need = imu_samples(file_poses)
+    if len(data) != need:
         raise SimulationError(
-            f"{path}: {len(data)} IMU samples, {frames} frames need {need} (10 per frame gap + 1)"
+            f"{path}: {len(data)} IMU samples, but {trajectory} has {file_poses} poses, which "
+            f"need {need} (10 per frame gap + 1); is it the IMU of another drive?"
         )
-    return data[:need]
+    return data[: imu_samples(frames)]
 
 
 def _route(traj: Trajectory) -> np.ndarray:

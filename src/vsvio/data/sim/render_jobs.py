@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
@@ -58,6 +59,12 @@ def _init_worker(job: RenderJob) -> None:
     )
 
 
+def _init_child(job: RenderJob) -> None:
+    # Ctrl-C reaches the whole process group; the parent alone handles it (one message).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(job)
+
+
 def _render_chunk(
     poses: np.ndarray, settings: list[tuple]
 ) -> list[tuple[np.ndarray, np.ndarray | None]]:
@@ -101,7 +108,7 @@ def render_frames(
         # numpy/scipy, so threads the parent may hold (torch's pool) are never touched there.
         context = multiprocessing.get_context("fork")
         with ProcessPoolExecutor(
-            workers, context, initializer=_init_worker, initargs=(job,)
+            workers, context, initializer=_init_child, initargs=(job,)
         ) as pool:
             futures = {
                 pool.submit(
@@ -109,9 +116,14 @@ def render_frames(
                 ): start
                 for start in starts
             }
-            for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                bar.advance(task, len(results[futures[future]]))
+            try:
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    bar.advance(task, len(results[futures[future]]))
+            except BaseException:
+                # Ctrl-C: drop the queued chunks instead of rendering them all first
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
     frames = [frame for start in starts for frame in results[start]]
     images = [rgb for rgb, _ in frames]
     depths = [z for _, z in frames] if job.with_depth else None

@@ -47,8 +47,9 @@ def check_overwrite(root: str | os.PathLike, name: str, force: bool) -> None:
     existing = [p for p in sequence_paths(root, name).values() if p.exists()]
     if existing:
         raise SimulationError(
-            f"{existing[0]}: sequence {name} already exists; pass --force (force=True) "
-            "to overwrite it"
+            f"{existing[0]}: sequence {name} already exists and was written with other "
+            "settings (or by something else); add --force to overwrite it, or choose "
+            "another --sequence-id"
         )
 
 
