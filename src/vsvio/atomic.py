@@ -71,3 +71,20 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterat
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def unwritable_reason(path: str | os.PathLike) -> str | None:
+    """Why ``path`` (a folder to create or fill) cannot be written, or ``None`` if it can.
+
+    Checked before long work starts, so that an hour of rendering or training does not end
+    in a refused write. The nearest existing ancestor must be a writable folder.
+    """
+    target = Path(path).absolute()
+    for folder in (target, *target.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                return f"{folder} is a file, not a folder"
+            if not os.access(folder, os.W_OK | os.X_OK):
+                return f"{folder} is not writable"
+            return None
+    return None

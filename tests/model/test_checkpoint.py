@@ -76,7 +76,7 @@ def test_weights_that_do_not_fit_are_refused(model, tmp_path):
     ckpt = torch.load(path, weights_only=True)
     ckpt["model_config"]["v_dim"] = 80
     torch.save(ckpt, path)
-    with pytest.raises(CheckpointError, match=r"a\.pt: weights do not fit the model config"):
+    with pytest.raises(CheckpointError, match=r"a\.pt: weights do not fit its model config"):
         load_checkpoint(path)
     ckpt["model_config"]["colour"] = "red"
     torch.save(ckpt, path)

@@ -36,10 +36,12 @@ def check_out_dir(out: Path, force: bool) -> None:
     ``--force`` replaces the whole folder at the end, so it must be one that ``vsvio
     evaluate`` wrote (a ``results.json``), never a folder of the user's own.
     """
+    from vsvio.atomic import unwritable_reason
     from vsvio.errors import EvaluationError
 
-    if out.exists() and not out.is_dir():
-        raise EvaluationError(f"--out {out}: is a file, not a folder")
+    problem = unwritable_reason(out)
+    if problem:
+        raise EvaluationError(f"--out {out}: cannot write the evaluation here: {problem}")
     if not out.is_dir() or not any(out.iterdir()):
         return
     if not force:

@@ -166,9 +166,37 @@ def load_checkpoint(
     except (ModelError, TypeError) as exc:
         raise CheckpointError(f"{source}: bad model_config: {exc}") from None
     model = VIO(config, preset=str(ckpt.get("preset", "custom")))
+    problem = _state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
+    if problem:
+        raise CheckpointError(f"{source}: weights do not fit its model config: {problem}")
     try:
         model.load_state_dict(ckpt["state_dict"], strict=True)
     except RuntimeError as exc:
-        message = " ".join(str(exc).split())
-        raise CheckpointError(f"{source}: weights do not fit the model config: {message}") from None
+        message = " ".join(str(exc).split())[:300]
+        raise CheckpointError(f"{source}: weights do not fit its model config: {message}") from None
     return model.to(device).eval(), ckpt
+
+
+def _state_dict_mismatch(expected: dict, found: dict) -> str | None:
+    """A short account of how ``found`` weights differ from the model's, or ``None``."""
+    missing = [k for k in expected if k not in found]
+    extra = [k for k in found if k not in expected]
+    shapes = [
+        k
+        for k in expected
+        if k in found
+        and hasattr(found[k], "shape")
+        and tuple(found[k].shape) != tuple(expected[k].shape)
+    ]
+    parts = []
+    if shapes:
+        k = shapes[0]
+        parts.append(
+            f"{len(shapes)} tensor(s) of another shape, e.g. {k} is "
+            f"{tuple(found[k].shape)} in the file but {tuple(expected[k].shape)} in the model"
+        )
+    if missing:
+        parts.append(f"{len(missing)} missing, e.g. {missing[0]}")
+    if extra:
+        parts.append(f"{len(extra)} unexpected, e.g. {extra[0]}")
+    return "; ".join(parts) or None

@@ -32,7 +32,12 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
     A fresh run needs an empty or absent folder; ``resume`` needs the folder's own
     ``config.yaml`` and a config equal to it.
     """
+    from vsvio.atomic import unwritable_reason
+
     config_file = run_dir / CONFIG_FILE
+    problem = unwritable_reason(run_dir)
+    if problem:
+        return f"{run_dir}: cannot write the run here: {problem}"
     if resume:
         if not config_file.is_file():
             return f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
