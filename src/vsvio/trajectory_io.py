@@ -114,13 +114,43 @@ def write_tum(path: str | os.PathLike, poses: np.ndarray, timestamps: np.ndarray
 
 
 def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Read a TUM file. Returns ``(timestamps (N,), poses (N, 4, 4))``."""
+    """Read a TUM file (``t x y z qx qy qz qw`` a line; ``#`` comments and blank lines skipped).
+
+    Returns:
+        ``(timestamps (N,), poses (N, 4, 4))``.
+
+    Raises:
+        TrajectoryFormatError: naming the file and line of a wrong column count, a value
+            that is not a finite number, or a quaternion of zero length.
+    """
     path = Path(path)
     try:
-        table = np.loadtxt(path, comments="#", ndmin=2)
-    except (OSError, ValueError) as exc:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise TrajectoryFormatError(f"{path}: no such TUM file") from None
+    except (OSError, UnicodeDecodeError) as exc:
         raise TrajectoryFormatError(f"{path}: cannot read TUM file ({exc})") from None
-    if table.size == 0 or table.shape[1] != 8:
-        raise TrajectoryFormatError(f"{path}: expected 8 columns 't x y z qx qy qz qw'")
+    rows = []
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        fields = line.split("#", 1)[0].split()
+        if not fields:
+            continue
+        where = f"{path}:{line_no}"
+        if len(fields) != 8:
+            raise TrajectoryFormatError(
+                f"{where}: expected 8 numbers 't x y z qx qy qz qw', found {len(fields)}"
+            )
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise TrajectoryFormatError(f"{where}: not a number in {line.strip()[:60]!r}") from None
+        if not np.all(np.isfinite(values)):
+            raise TrajectoryFormatError(f"{where}: non-finite value (nan or inf)")
+        if not np.linalg.norm(values[4:8]) > 1e-9:
+            raise TrajectoryFormatError(f"{where}: the quaternion has zero length")
+        rows.append(values)
+    if not rows:
+        raise TrajectoryFormatError(f"{path}: empty TUM file (no poses)")
+    table = np.asarray(rows)
     rots = Rotation.from_quat(table[:, 4:8]).as_matrix()
     return table[:, 0], make_pose(rots, table[:, 1:4])

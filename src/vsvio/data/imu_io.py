@@ -45,7 +45,12 @@ def read_imu_mat(path: str | os.PathLike) -> np.ndarray:
     if IMU_KEY not in content:
         keys = sorted(k for k in content if not k.startswith("__"))
         raise DataError(f"{path}: no variable {IMU_KEY!r} (found {keys})")
-    imu = np.asarray(content[IMU_KEY], dtype=np.float64)
+    raw = content[IMU_KEY]
+    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiub":
+        # complex, string, cell or struct arrays would convert (or fail) unpredictably
+        kind = raw.dtype if isinstance(raw, np.ndarray) else type(raw).__name__
+        raise DataError(f"{path}: {IMU_KEY} holds {kind} values, not real numbers")
+    imu = raw.astype(np.float64)
     if imu.ndim != 2 or imu.shape[1] != 6:
         raise DataError(f"{path}: {IMU_KEY} has shape {imu.shape}, expected (M, 6)")
     bad = np.flatnonzero(~np.isfinite(imu).all(axis=1))
