@@ -44,7 +44,8 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
         if config_file.read_text(encoding="utf-8") != to_yaml(cfg):
             return f"{config_file}: differs from the config given to resume; resume as saved"
         return None
-    if run_dir.exists() and any(run_dir.iterdir()):
+    # hidden names are atomic writes a kill interrupted (``.config.yaml.*.tmp``), not a run
+    if run_dir.exists() and any(p.name[0] != "." for p in run_dir.iterdir()):
         hint = " (use --resume to continue it)" if config_file.is_file() else ""
         return f"{run_dir}: folder is not empty; refusing to write a new run into it{hint}"
     return None
