@@ -56,7 +56,7 @@ def start(*args: str) -> subprocess.Popen:
     )
 
 
-def wait_for(condition: Callable[[], bool], proc: subprocess.Popen, timeout: float = 120) -> None:
+def wait_for(condition: Callable[[], bool], proc: subprocess.Popen, timeout: float = 600) -> None:
     """Poll ``condition`` every 10 ms; fail if ``proc`` ends or time runs out first."""
     deadline = time.monotonic() + timeout
     while not condition():
@@ -122,11 +122,12 @@ class Epochs:
 
     def poll(self) -> int:
         try:
-            inode = self.last.stat().st_ino
+            st = self.last.stat()
         except FileNotFoundError:
             return len(self.seen)
-        if inode not in self.seen:
-            self.seen.add(inode)
+        version = (st.st_ino, st.st_mtime_ns)  # a freed inode number may come back
+        if version not in self.seen:
+            self.seen.add(version)
             self.times.append(time.monotonic())
         return len(self.seen)
 

@@ -325,6 +325,10 @@ def markdown_report(results: Mapping) -> str:
             table3,
             "",
         ]
+    if results.get("robustness"):
+        from vsvio.report_robustness import robustness_section
+
+        lines += robustness_section(results["robustness"])
     plot_lines = _plot_lines(results.get("plots", {}))
     if plot_lines:
         lines += ["## Plots", ""] + plot_lines
@@ -373,7 +377,8 @@ def _csv(value: float | None) -> str:
 
 
 def write_report(results: Mapping, out_dir: str | os.PathLike) -> dict[str, Path]:
-    """Write ``results.json``, ``results.csv``, ``runs.csv`` and ``report.md`` atomically.
+    """Write ``results.json``, ``results.csv``, ``runs.csv``, ``report.md`` and, after a
+    robustness evaluation, ``robustness.csv``, atomically.
 
     Returns:
         kind → written path.
@@ -389,4 +394,9 @@ def write_report(results: Mapping, out_dir: str | os.PathLike) -> dict[str, Path
     atomic_write_text(paths["csv"], results_csv(results))
     atomic_write_text(paths["runs_csv"], runs_csv(results))
     atomic_write_text(paths["markdown"], markdown_report(results))
+    if results.get("robustness"):
+        from vsvio.report_robustness import robustness_csv
+
+        paths["robustness_csv"] = out_dir / "robustness.csv"
+        atomic_write_text(paths["robustness_csv"], robustness_csv(results["robustness"]))
     return paths
