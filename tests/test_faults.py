@@ -322,3 +322,58 @@ def test_interrupted_evaluate_leaves_nothing_and_a_rerun_finishes(sig, sim, chec
     assert refused.returncode == 2 and "add --force" in refused.stderr
     replaced = vsvio(*evaluate_args(sim, checkpoint, out), "--force")
     assert replaced.returncode == 0, replaced.stderr[-3000:]
+
+
+# --- pretrain-flow --------------------------------------------------------------------------
+
+FLOW_SETS = [
+    "train.epochs=4",
+    "train.max_steps_per_epoch=3",
+    "train.batch_size=2",
+    "data.val_sequences=[]",
+    "model.image_size=[64,128]",
+    "data.augment.enabled=false",
+]
+
+
+@pytest.fixture(scope="module")
+def flow_sim(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("flowsim") / "sim"
+    done = vsvio("simulate", str(root), "--count", "1", "--frames", "12", "--resolution",
+                 "64x128", "--flow")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return root
+
+
+def flow_args(root: Path, run: Path) -> list[str]:
+    sets = [x for item in FLOW_SETS for x in ("--set", item)]
+    return ["pretrain-flow", "--data", str(root), "--train-seqs", "00", "--out", str(run),
+            "--no-progress", *sets]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def flow_reference(flow_sim, tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("flowref") / "run"
+    done = vsvio(*flow_args(flow_sim, run))
+    assert done.returncode == 0, done.stderr[-3000:]
+    return run
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+def test_interrupted_pretrain_flow_leaves_no_flownet_and_resumes_exactly(
+    sig, flow_sim, flow_reference, tmp_path
+):
+    run = tmp_path / "run"
+    proc = start(*flow_args(flow_sim, run))
+    epochs = Epochs(run)
+    wait_for(lambda: epochs.poll() >= 2, proc)  # 2 of 4 epochs done
+    code, err = stop(proc, sig)
+    if sig == signal.SIGINT:
+        line = assert_one_interrupted_line(code, err)
+        assert f"vsvio pretrain-flow --resume {run}" in line
+    assert not (run / "flownet.pt").exists(), "an unfinished run looks finished"
+    again = vsvio("pretrain-flow", "--resume", str(run), "--no-progress")
+    assert again.returncode == 0, again.stderr[-3000:]
+    for name in ("flownet.pt", "last.pt"):
+        assert_bit_identical(state(run / name)["state_dict"],
+                             state(flow_reference / name)["state_dict"], name)  # fmt: skip

@@ -31,6 +31,41 @@ COMMAND_MODULES = (
 def _load_commands() -> None:
     for name in COMMAND_MODULES:
         importlib.import_module(f"vsvio.cli.{name}")
+    _wrap_commands(app)
+
+
+def _wrap_commands(typer_app) -> None:
+    """Give every command the Ctrl-C handling of :func:`_interruptible` (once)."""
+    for command in typer_app.registered_commands:
+        if command.callback is not None and not hasattr(command.callback, "_interruptible"):
+            command.callback = _interruptible(command.callback)
+    for group in typer_app.registered_groups:
+        _wrap_commands(group.typer_instance)
+
+
+def _interruptible(callback):
+    """Ctrl-C in a command → one ``interrupted:`` line saying what was kept, exit 130.
+
+    Typer turns a KeyboardInterrupt that leaves a command into a silent exit 130, so the
+    message has to be printed inside the command, where the exception still carries it.
+    """
+    import functools
+
+    import typer
+
+    @functools.wraps(callback)
+    def wrapper(*args, **kwargs):
+        try:
+            return callback(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            _say("interrupted", str(exc) or INTERRUPTED)
+            raise typer.Exit(130) from None
+
+    wrapper._interruptible = True  # type: ignore[attr-defined]
+    return wrapper
+
+
+INTERRUPTED = "stopped by Ctrl-C; nothing was left half-written"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         # Ctrl-C: what was kept and how to go on, when the command knows (one line, no
         # traceback); 130 is the shell's code for a SIGINT.
-        _say("interrupted", str(exc) or "stopped by Ctrl-C; nothing was left half-written")
+        _say("interrupted", str(exc) or INTERRUPTED)
         return 130
     except OSError as exc:
         # The machine's refusal (a full disk, a read-only folder) is the user's to fix.

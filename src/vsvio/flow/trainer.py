@@ -10,7 +10,8 @@ Run folder::
 
     RUN/config.yaml     the resolved config
     RUN/last.pt         training checkpoint after every epoch (and on SIGINT/SIGTERM)
-    RUN/flownet.pt      the network's weights under FlowNet-S names, after every epoch:
+    RUN/flownet.pt      the network's weights under FlowNet-S names, once the last epoch
+                        is done (an interrupted run has none, so nothing looks finished):
                         vsvio train --set train.flownet=RUN/flownet.pt
     RUN/metrics.json    per-epoch loss and EPE (training, validation, zero-flow baseline)
     RUN/train.log       text log, one line per epoch
@@ -224,7 +225,8 @@ def _fit(ctx: _Context, state: TrainerState, run_dir: Path, stop: StopFlag) -> P
             state.history.append(summary)
             _log_epoch(ctx, summary)
             _save_training(ctx, state, run_dir / LAST)
-            save_flownet(run_dir / FLOWNET_FILE, ctx.model, ctx.cfg, summary)
+            if last:  # the product appears only when it is finished
+                save_flownet(run_dir / FLOWNET_FILE, ctx.model, ctx.cfg, summary)
             _write_metrics(run_dir / METRICS_FILE, ctx, state)
             ctx.log.flush()
             if stop:
