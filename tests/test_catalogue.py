@@ -98,7 +98,7 @@ def _times(values: list[float]) -> Callable[[Path], None]:
 
 def _euroc(edit_lines: Callable[[list[str]], list[str]]) -> Callable:
     def setup(work: Path, base: dict[str, Path]) -> list[str]:
-        from vsvio.data.euroc import write_euroc
+        from helpers.euroc import write_euroc
         from vsvio.data.kitti import KITTIOdometry
 
         seq = KITTIOdometry(base["data"], ["00"])["00"]
@@ -448,6 +448,21 @@ CASES = [
         "evaluate-unknown-sequence",
         _evaluate(sequences="07"),
         "no sequence '07'; the dataset has 00, 01",
+    ),
+    Case(
+        "evaluate-degrade-unknown-mode",
+        _evaluate("--degrade", "blurr:5"),
+        "--degrade 'blurr:5': unknown fault mode 'blurr'; did you mean 'blur'?",
+    ),
+    Case(
+        "evaluate-degrade-frames-beyond-the-sequence",
+        _evaluate("--degrade", "freeze@20-30"),
+        f"--degrade freeze:1@20-30: frames beyond the {FRAMES} frames",
+    ),
+    Case(
+        "evaluate-degrade-level-out-of-range",
+        _evaluate("--degrade", "occlusion:2"),
+        "LEVEL must be > 0 and ≤ 1, got 2",
     ),
     Case(
         "run-checkpoint-is-a-folder",

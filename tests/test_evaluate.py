@@ -384,3 +384,51 @@ def test_cli_run_on_euroc_without_ground_truth(kitti_root, checkpoint, tmp_path,
     assert (tmp_path / "out" / "SIM01_pred.txt").stat().st_size > 0
     assert len(_decisions(tmp_path / "out" / "SIM01_decisions.csv")) == FRAMES["01"] - 1
     assert not (tmp_path / "out" / "SIM01_metrics.json").exists()  # no GT, no metrics
+
+
+def test_degrade_runs_every_method_under_each_fault(kitti_root, checkpoint, tmp_path):
+    from vsvio.degrade import DegradedSequence, parse_fault
+
+    dataset = load_dataset("kitti", kitti_root, ["01"])
+    methods = {"full": (checkpoint, "full"), "imu": (checkpoint, "imu-only"),
+               "rand": (checkpoint, "random:0.5")}  # fmt: skip
+    faults = ["blackout@5-29", "imu-bias:0.5@5-20"]
+    out = tmp_path / "out"
+    results = evaluate_methods(methods, dataset, ["01"], 2, out, matched=False, plots=False,
+                               degrade=faults)  # fmt: skip
+    rob = results["robustness"]
+    assert rob["faults"] == ["none", "blackout:1@5-29", "imu-bias:0.5@5-20"]
+    full, imu = rob["methods"]["full"]["faults"], rob["methods"]["imu"]["faults"]
+    assert full["none"]["mean"] == results["methods"]["full"]["mean"]
+    # imu-only looks at frames 0 and 1 only: a camera fault from frame 5 on cannot touch it,
+    # while every method reads the IMU
+    assert imu["blackout:1@5-29"]["mean"]["t_rmse"] == imu["none"]["mean"]["t_rmse"]
+    assert full["blackout:1@5-29"]["mean"]["t_rmse"] != full["none"]["mean"]["t_rmse"]
+    assert imu["imu-bias:0.5@5-20"]["mean"]["t_rmse"] != imu["none"]["mean"]["t_rmse"]
+    assert len(rob["methods"]["rand"]["faults"]["blackout:1@5-29"]["runs"]) == 2  # 2 seeds
+    # a fault run is the run of the degraded sequence, written where the report says
+    seq = dataset.sequences["01"]
+    again = run_sequence(load_checkpoint_model(checkpoint), DegradedSequence(
+        seq, [parse_fault("blackout@5-29")], seed=0), "full", seed=0)  # fmt: skip
+    written = np.loadtxt(out / "faults" / "blackout_1_5-29" / "full" / "seed0" / "01_pred.txt")
+    np.testing.assert_allclose(written, again.poses[:, :3, :].reshape(-1, 12), atol=1e-8)
+    report = (out / "report.md").read_text()
+    assert "## Robustness under sensor faults" in report and "`imu-bias:0.5@5-20`" in report
+    rows = (out / "robustness.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("fault,method,selection,t_rel_mean") and len(rows) == 1 + 3 * 3
+
+
+def load_checkpoint_model(path):
+    from vsvio.model.checkpoint import load_checkpoint
+
+    return load_checkpoint(path)[0]
+
+
+def test_degrade_frames_beyond_a_sequence_are_refused_before_anything_runs(
+    kitti_root, checkpoint, tmp_path
+):
+    dataset = load_dataset("kitti", kitti_root, ["01"])
+    with pytest.raises(EvaluationError, match="blur:9@20-40: frames beyond the 30 frames"):
+        evaluate_methods({"a": (checkpoint, "full")}, dataset, ["01"], 1, tmp_path / "o",
+                         degrade=["blur@20-40"])  # fmt: skip
+    assert not (tmp_path / "o").exists()

@@ -36,6 +36,9 @@ import numpy as np
 
 from vsvio.atomic import atomic_write_text
 from vsvio.metrics import json_ready
+from vsvio.tables import csv_value as _csv
+from vsvio.tables import fmt
+from vsvio.tables import markdown_table as _table
 
 METRICS: tuple[str, ...] = (
     "t_rel",
@@ -57,8 +60,6 @@ UNITS: dict[str, str] = {
     "gflops": "GFLOPs/frame",
     "ms_per_frame": "ms/frame",
 }
-_DIGITS = {"t_rel": 2, "r_rel": 2, "t_rmse": 4, "r_rmse": 4, "ate": 3, "usage": 1, "gflops": 3}
-_DIGITS["ms_per_frame"] = 2
 
 
 def _value(row: Mapping, metric: str) -> float:
@@ -113,7 +114,9 @@ def aggregate_runs(runs: list[Mapping], sequences: list[str] | None = None) -> d
 
 
 def summary(results: Mapping) -> dict:
-    """The ``--json`` shape: ``{"methods": {NAME: {"sequences", "mean", "std", ...}}}``.
+    """The ``--json`` shape: ``{"methods": {NAME: {"sequences", "mean", "std", ...}}}``, and
+    after ``--degrade`` ``"robustness": {"faults": [...], "methods": {NAME: {FAULT: {"mean",
+    "std"}}}}``.
 
     Besides the aggregates each method keeps ``checkpoint``, ``selection``,
     ``deterministic`` and ``seeds`` so that the numbers can be traced to their runs.
@@ -130,17 +133,19 @@ def summary(results: Mapping) -> dict:
             }
         )
         methods[name] = entry
-    return json_ready({"methods": methods})
-
-
-def fmt(mean: float | None, std: float | None = None, metric: str = "") -> str:
-    """``"1.23 ± 0.04"`` with the metric's digits; ``"n/a"`` for a missing value."""
-    if mean is None or not math.isfinite(mean):
-        return "n/a"
-    digits = _DIGITS.get(metric, 3)
-    if std is None:
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+    out: dict = {"methods": methods}
+    if results.get("robustness"):  # every fault's aggregates, without the per-run rows
+        rob = results["robustness"]
+        out["robustness"] = {
+            "faults": list(rob["faults"]),
+            "methods": {
+                name: {
+                    fault: {"mean": e["mean"], "std": e["std"]} for fault, e in m["faults"].items()
+                }  # fmt: skip
+                for name, m in rob["methods"].items()
+            },
+        }
+    return json_ready(out)
 
 
 def _cell(method: Mapping, metric: str, sequence: str | None = None) -> str:
@@ -148,15 +153,6 @@ def _cell(method: Mapping, metric: str, sequence: str | None = None) -> str:
         return fmt(method["mean"].get(metric), method["std"].get(metric), metric)
     stats = method["sequences"].get(sequence, {}).get(metric, {})
     return fmt(stats.get("mean"), stats.get("std"), metric)
-
-
-def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> str:
-    """A GitHub Markdown table; the first ``text_columns`` are left-aligned, numbers right."""
-    lines = ["| " + " | ".join(header) + " |"]
-    align = [":--"] * text_columns + ["--:"] * (len(header) - text_columns)
-    lines.append("|" + "|".join(align) + "|")
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def table1_markdown(results: Mapping) -> str:
@@ -368,12 +364,6 @@ def runs_csv(results: Mapping) -> str:
                 + [_csv(run.get(metric)) for metric in METRICS]
             )
     return buf.getvalue()
-
-
-def _csv(value: float | None) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return ""
-    return f"{value:.6g}" if isinstance(value, float) else str(value)
 
 
 def write_report(results: Mapping, out_dir: str | os.PathLike) -> dict[str, Path]:

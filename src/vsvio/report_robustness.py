@@ -18,7 +18,7 @@ import csv
 import io
 from collections.abc import Mapping
 
-from vsvio.report import _csv, _table, fmt
+from vsvio.tables import csv_value, fmt, markdown_table
 
 COLUMNS: tuple[str, ...] = ("t_rel", "r_rel", "usage")
 
@@ -40,7 +40,7 @@ def robustness_markdown(robustness: Mapping) -> str:
                 [f"`{fault}`" if fault != "none" else "none (clean)", name, *cells,
                  _delta(entry, clean, "t_rel"), _delta(entry, clean, "usage")]
             )  # fmt: skip
-    return _table(header, rows, text_columns=2)
+    return markdown_table(header, rows, text_columns=2)
 
 
 def _delta(entry: Mapping, clean: Mapping | None, metric: str) -> str:
@@ -67,7 +67,7 @@ def robustness_section(robustness: Mapping) -> list[str]:
     ]
 
 
-def robustness_csv(robustness: Mapping) -> str:
+def robustnesscsv_value(robustness: Mapping) -> str:
     """``fault, method, selection, t_rel_mean, t_rel_std, …`` for every fault and method."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
@@ -82,6 +82,6 @@ def robustness_csv(robustness: Mapping) -> str:
                 continue
             row = [fault, name, method["selection"]]
             for metric in COLUMNS:
-                row += [_csv(entry["mean"].get(metric)), _csv(entry["std"].get(metric))]
+                row += [csv_value(entry["mean"].get(metric)), csv_value(entry["std"].get(metric))]
             writer.writerow(row)
     return buf.getvalue()

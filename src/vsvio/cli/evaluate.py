@@ -124,10 +124,18 @@ def evaluate(
         True, "--matched/--no-matched", help="Add random/regular at each learned usage."
     ),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures."),
+    degrade: list[str] = typer.Option(
+        [],
+        "--degrade",
+        help="Also run every method under a sensor fault MODE[:LEVEL][@FRAMES], repeatable: "
+        "blackout, occlusion, blur, noise, brightness, freeze, imu-noise, imu-bias, imu-drop, "
+        "imu-shift (e.g. blur:9@200-260).",
+    ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
     from vsvio.atomic import atomic_directory
+    from vsvio.degrade import parse_faults
     from vsvio.errors import EvaluationError, Interrupted
     from vsvio.evaluate import evaluate_methods, load_dataset, normalize_methods
     from vsvio.report import fmt, summary
@@ -138,6 +146,7 @@ def evaluate(
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
+    faults = parse_faults(degrade)
     check_out_dir(out, force)
     data_set = load_dataset(dataset, data, names, imu_frame=imu_frame)
     try:
@@ -146,7 +155,7 @@ def evaluate(
         with atomic_directory(out, overwrite=True) as tmp:
             results = evaluate_methods(
                 spec, data_set, names, seeds, tmp, device=device, progress=not as_json,
-                matched=matched, plots=plots,
+                matched=matched, plots=plots, degrade=faults,
             )  # fmt: skip
     except KeyboardInterrupt:
         raise Interrupted(
@@ -179,4 +188,9 @@ def evaluate(
         table.add_row(f"{name}\n[dim]{m['selection']}[/]", *cells)
     table.caption = "mean over seeds (usage ± std); report.md has every metric with its std"
     console.print(table)
+    if faults:
+        err_console.print(
+            f"robustness under {len(faults)} fault(s): report.md and robustness.csv",
+            highlight=False,
+        )
     err_console.print(f"wrote {Path(out) / 'report.md'}", highlight=False)

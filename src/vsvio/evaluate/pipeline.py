@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
+from vsvio.degrade import Fault, parse_fault
 from vsvio.errors import EvaluationError, VSVIOError
+from vsvio.evaluate.faults import check_faults, evaluate_faults
 from vsvio.evaluate.methods import is_deterministic, method_slug, normalize_methods
 from vsvio.evaluate.plan import PlannedMethod, plan_methods, planned_frames, seed_list
 from vsvio.evaluate.run_files import write_run_files
@@ -44,6 +47,7 @@ def evaluate_methods(
     plots: bool = True,
     title: str | None = None,
     notes: list[str] | None = None,
+    degrade: Sequence[str | Fault] = (),
 ) -> dict:
     """Evaluate methods on sequences over seeds; write runs, tables, plots and report.
 
@@ -63,6 +67,9 @@ def evaluate_methods(
         plots: draw the figures.
         title: the report's heading (default "vsvio evaluation report").
         notes: Markdown lines placed under the heading (how the methods were made).
+        degrade: sensor faults (``MODE[:LEVEL][@FRAMES]`` or :class:`vsvio.degrade.Fault`);
+            after the clean runs every method runs again under each one (see
+            :mod:`vsvio.evaluate.faults`), and the report gets the robustness table.
 
     Returns:
         The results dict described in :mod:`vsvio.report`.
@@ -72,6 +79,8 @@ def evaluate_methods(
     spec = normalize_methods(methods)
     seeds = seed_list(seeds)
     names = _sequence_names(dataset, sequences)
+    faults = [f if isinstance(f, Fault) else parse_fault(f) for f in degrade]
+    check_faults(faults, dataset, names)
     plan = plan_methods(spec, seeds, matched)
     out_dir = Path(out_dir)
     results = _header(dataset, names, seeds, device, title, notes)
@@ -79,7 +88,8 @@ def evaluate_methods(
     frames = sum(len(dataset.sequences[s]) for s in names)
     models = _ModelCache(device)
     with ProgressBar(progress) as bar:
-        task = bar.add_task("evaluating", total=planned_frames(plan, frames))
+        total = planned_frames(plan, frames) * (1 + len(faults))
+        task = bar.add_task("evaluating", total=total)
 
         def tick() -> None:
             bar.advance(task)
@@ -93,6 +103,10 @@ def evaluate_methods(
             kept[method.name] = {r.sequence: r for r in runs if r.seed == method.seeds[0]}
             results["methods"][method.name] = _method_entry(
                 method, selection, matched_to, rows, names
+            )
+        if faults:
+            results["robustness"] = evaluate_faults(
+                faults, results, dataset, names, models.get, device, out_dir, tick
             )
     if plots:
         from vsvio.evaluate.figures import make_plots
