@@ -26,6 +26,18 @@ FRAMES = 24
 LOG_PREFIXES = ("INFO ", "WARNING ", "DEBUG ", "training on ", "validating on ")
 
 
+@pytest.fixture(autouse=True)
+def restore_logging():
+    """``vsvio train`` installs its log handler for the process; later tests must not see it."""
+    import logging
+
+    package = logging.getLogger("vsvio")
+    handlers, level = list(package.handlers), package.level
+    yield
+    package.handlers[:] = handlers
+    package.setLevel(level)
+
+
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> dict[str, Path]:
     """A two-sequence simulated dataset and checkpoints, made once (copied by each case)."""

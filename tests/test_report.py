@@ -142,3 +142,38 @@ def test_write_report_writes_every_file(results, tmp_path):
     assert loaded["methods"]["full"]["mean"]["usage"] == 100.0
     assert np.isclose(loaded["methods"]["learned"]["std"]["usage"], 5.0)
     assert not list((tmp_path / "out").glob(".*tmp"))  # atomic writers left nothing behind
+
+
+def test_robustness_table_and_csv_by_hand():
+    from vsvio.report_robustness import robustness_csv, robustness_markdown
+
+    def entry(t_rel, usage):
+        return {"mean": {"t_rel": t_rel, "r_rel": 1.0, "usage": usage},
+                "std": {"t_rel": 0.1, "r_rel": 0.0, "usage": 2.0}}  # fmt: skip
+
+    rob = {
+        "faults": ["none", "blur:9"],
+        "methods": {
+            "adaptive": {"selection": "learned",
+                         "faults": {"none": entry(2.0, 40.0), "blur:9": entry(3.5, 55.0)}},
+            "imu": {"selection": "imu-only", "faults": {"none": entry(9.0, 0.0),
+                                                          "blur:9": entry(None, 0.0)}},
+        },
+    }  # fmt: skip
+    lines = robustness_markdown(rob).splitlines()
+    assert (
+        lines[0]
+        == "| fault | method | t_rel (%) | r_rel (deg/100m) | usage (%) | Δ t_rel | Δ usage |"
+    )
+    assert lines[2] == "| none (clean) | adaptive | 2.00 ± 0.10 | 1.00 ± 0.00 | 40.0 ± 2.0 |  |  |"
+    assert (
+        lines[4]
+        == "| `blur:9` | adaptive | 3.50 ± 0.10 | 1.00 ± 0.00 | 55.0 ± 2.0 | +1.50 | +15.0 |"
+    )
+    assert lines[5].endswith("| n/a | +0.0 |")  # no t_rel under the fault: no change to show
+    rows = robustness_csv(rob).splitlines()
+    assert (
+        rows[0]
+        == "fault,method,selection,t_rel_mean,t_rel_std,r_rel_mean,r_rel_std,usage_mean,usage_std"
+    )
+    assert rows[3] == "blur:9,adaptive,learned,3.5,0.1,1,0,55,2" and len(rows) == 5

@@ -67,7 +67,7 @@ def robustness_section(robustness: Mapping) -> list[str]:
     ]
 
 
-def robustnesscsv_value(robustness: Mapping) -> str:
+def robustness_csv(robustness: Mapping) -> str:
     """``fault, method, selection, t_rel_mean, t_rel_std, …`` for every fault and method."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
