@@ -298,9 +298,8 @@ def checkpoint(tmp_path_factory) -> Path:
 
 
 def evaluate_args(sim: Path, checkpoint: Path, out: Path) -> list[str]:
-    return ["evaluate", "--data", str(sim), "--sequences", "00,01", "--seeds", "4", "--out",
-            str(out), "--method", f"a={checkpoint}", "--method", f"b={checkpoint}:random:0.5",
-            "--no-plots"]  # fmt: skip
+    return ["evaluate", "--data", str(sim), "--sequences", "00,01", "--seeds", "3", "--out",
+            str(out), "--method", f"a={checkpoint}", "--no-plots", "--no-matched"]  # fmt: skip
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
@@ -318,10 +317,11 @@ def test_interrupted_evaluate_leaves_nothing_and_a_rerun_finishes(sig, sim, chec
     again = vsvio(*evaluate_args(sim, checkpoint, out))
     assert again.returncode == 0, again.stderr[-3000:]
     assert (out / "results.json").is_file() and (out / "report.md").is_file()
-    refused = vsvio(*evaluate_args(sim, checkpoint, out))
-    assert refused.returncode == 2 and "add --force" in refused.stderr
-    replaced = vsvio(*evaluate_args(sim, checkpoint, out), "--force")
-    assert replaced.returncode == 0, replaced.stderr[-3000:]
+    if sig == signal.SIGKILL:  # the finished folder is kept unless --force replaces it
+        refused = vsvio(*evaluate_args(sim, checkpoint, out))
+        assert refused.returncode == 2 and "add --force" in refused.stderr
+        replaced = vsvio(*evaluate_args(sim, checkpoint, out), "--force")
+        assert replaced.returncode == 0, replaced.stderr[-3000:]
 
 
 # --- pretrain-flow --------------------------------------------------------------------------

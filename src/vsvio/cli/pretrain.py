@@ -90,6 +90,7 @@ def pretrain_flow(
             f"interrupted in epoch {state.epoch + 1}; continue with: "
             f"vsvio pretrain-flow --resume {run_dir}",
             highlight=False,
+            soft_wrap=True,  # one line however long the path: scripts read it
         )
         raise typer.Exit(130)
     last = state.history[-1] if state.history else {}

@@ -71,6 +71,7 @@ def _check_default_sequences(
         err_console.print(
             f"{verb} {', '.join(names)}: the {preset} preset's default ({option[key]} to choose)",
             highlight=False,
+            soft_wrap=True,
         )
 
 
@@ -138,6 +139,7 @@ def train(
             f"interrupted at epoch {state.epoch + 1}; continue with: "
             f"vsvio train --resume {run_dir}",
             highlight=False,
+            soft_wrap=True,  # one line however long the path: scripts read it
         )
         raise typer.Exit(130)
     best = ""
