@@ -32,7 +32,7 @@ def test_overrides_are_typed_and_validated():
         ("train.epochs=0", "train.epochs"),
         ("train.loss_weights=[1, 2]", "5 weights"),
         ("data.augment.flip_prob=2", "flip_prob"),
-        ("train.nope=1", "unknown config key"),
+        ("train.nope=1", "unknown key .nope. in train"),
         ("train.batch_size=many", "batch_size"),
         ("preset=paper", "--preset"),
     ]:

@@ -9,7 +9,6 @@ selection and Gumbel temperature.
 from __future__ import annotations
 
 import contextlib
-import logging
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -26,8 +25,6 @@ from vsvio.train.losses import vio_loss
 from vsvio.train.runtime import StopFlag, amp_dtype, build_optimizer, set_policy_trainable
 from vsvio.train.stages import EpochPlan, StagePlan
 from vsvio.train.state import TrainerState, capture_rng, epoch_seed, restore_rng, seed_everything
-
-logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -49,6 +46,7 @@ class TrainContext:
     steps_per_epoch: int
     val_sequences: list
     log: RunLog | None  # set once the run folder exists
+    started: list[str]  # start-up facts, logged into train.log once it exists
     progress: bool  # show a progress bar (rank 0 only)
 
     def trainable(self) -> list[torch.nn.Parameter]:
@@ -95,23 +93,24 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
         torch.backends.cudnn.benchmark = False
     seed_everything(epoch_seed(cfg.train.seed, -1))  # the initial weights depend on the seed
     model = build_model(model_config(cfg), device=info.device)
+    started = []  # logged once the run folder (and train.log) exists
     if cfg.train.flownet:
         report = load_flownet(cfg.train.flownet, model)
-        logger.info("visual encoder initialised from %s: %s", cfg.train.flownet, report)
+        started.append(f"visual encoder initialised from {cfg.train.flownet}: {report}")
     optimizer = build_optimizer(model, cfg)
     amp = amp_dtype(cfg.train.amp, info.device)
     scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
     train_set, sampler, loader, generator, val_sequences = data
     steps = steps_per_epoch(cfg, train_set, sampler)
-    logger.info(
-        "%d training windows, %d steps per epoch, %d process(es), device %s, amp %s",
-        len(train_set), steps, info.world_size, info.device, amp,
-    )  # fmt: skip
+    started.append(
+        f"{len(train_set)} training windows, {steps} steps per epoch, {info.world_size} "
+        f"process(es), device {info.device}, amp {amp}"
+    )
     return TrainContext(
         cfg=cfg, info=info, plan=StagePlan.from_config(cfg.train), model=model, forward=model,
         optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
         loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
-        log=None, progress=progress and info.is_main,
+        log=None, started=started, progress=progress and info.is_main,
     )  # fmt: skip
 
 

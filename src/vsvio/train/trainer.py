@@ -116,6 +116,8 @@ def train(
             atomic_write_text(run_dir / CONFIG_FILE, to_yaml(cfg))
         with RunLog(run_dir, enabled=info.is_main) as log:
             ctx.log = log
+            for line in ctx.started:
+                logger.info("%s", line)
             return _fit(ctx, state, run_dir)
     finally:
         # process-wide switches: put them back for the caller
