@@ -19,7 +19,7 @@ import torch
 from PIL import Image
 
 from vsvio.cli import main
-from vsvio.data.kitti import read_imu_mat, write_imu_mat
+from vsvio.data.imu_io import read_imu_mat, write_imu_mat
 from vsvio.trajectory_io import read_kitti, write_kitti
 
 FRAMES = 24

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import scipy.io
 import yaml
 
 from vsvio.cli import main
-from vsvio.trajectory_io import read_kitti
+from vsvio.trajectory_io import read_kitti, write_kitti
 
 
 def test_count_writes_sequences_and_refuses_to_overwrite(tmp_path, capsys):
@@ -59,3 +60,15 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err, (extra, err)
         assert err.strip().count("\n") == 0
+
+
+def test_a_trajectory_run_is_named_after_its_pose_file(tmp_path, capsys):
+    poses = np.tile(np.eye(4), (6, 1, 1))
+    poses[:, 2, 3] = np.arange(6.0)  # 1 m a frame straight ahead (camera z)
+    write_kitti(tmp_path / "07.txt", poses)
+    root = tmp_path / "sim"
+    trajectory = str(tmp_path / "07.txt")
+    args = ["simulate", str(root), "--trajectory", trajectory, "--resolution", "16x32"]
+    assert main(args) == 0, capsys.readouterr().err
+    assert [p.name for p in (root / "sequences").iterdir()] == ["07"]
+    assert len(read_kitti(root / "poses" / "07.txt")) == 6
