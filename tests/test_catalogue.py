@@ -479,7 +479,7 @@ CASES = [
     Case(
         "run-checkpoint-is-a-folder",
         _run(checkpoint="WORK"),
-        "--checkpoint",
+        "is a folder, not a checkpoint file; it holds tiny.pt",
     ),
     Case(
         "run-selection-typo",
