@@ -386,6 +386,7 @@ def test_cli_run_on_euroc_without_ground_truth(kitti_root, checkpoint, tmp_path,
     assert not (tmp_path / "out" / "SIM01_metrics.json").exists()  # no GT, no metrics
 
 
+@pytest.mark.slow  # 12 streamed runs (3 methods × 3 faults × seeds): ~30 s of CPU
 def test_degrade_runs_every_method_under_each_fault(kitti_root, checkpoint, tmp_path):
     from vsvio.degrade import DegradedSequence, parse_fault
 
