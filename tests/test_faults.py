@@ -235,7 +235,9 @@ def test_sigint_in_train_saves_and_says_how_to_resume(reference, sim, tmp_path):
 
 # --- simulate -------------------------------------------------------------------------------
 
-SIM_ARGS = ["--count", "3", "--frames", "30", "--resolution", "32x64", "--seed", "7"]
+# Long enough that, once 00 is visible, 01 and 02 take far longer than a signal's delivery
+# (at 30 frames a quiet machine finished them first and exited 0).
+SIM_ARGS = ["--count", "3", "--frames", "200", "--resolution", "32x64", "--seed", "7"]
 
 
 @pytest.fixture(scope="module")
@@ -298,8 +300,12 @@ def checkpoint(tmp_path_factory) -> Path:
 
 
 def evaluate_args(sim: Path, checkpoint: Path, out: Path) -> list[str]:
-    return ["evaluate", "--data", str(sim), "--sequences", "00,01", "--seeds", "3", "--out",
-            str(out), "--method", f"a={checkpoint}", "--no-plots", "--no-matched"]  # fmt: skip
+    # A method's run files are written when all its runs are done, so the signal (sent once
+    # method a's appear) must find methods b and c still to stream: 20 runs, not a report.
+    methods = [f"a={checkpoint}", f"b={checkpoint}:random:0.5", f"c={checkpoint}:random:0.3"]
+    return ["evaluate", "--data", str(sim), "--sequences", "00,01", "--seeds", "5", "--out",
+            str(out), *(x for m in methods for x in ("--method", m)), "--no-plots",
+            "--no-matched"]  # fmt: skip
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])

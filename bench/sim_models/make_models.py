@@ -27,6 +27,12 @@ from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
 
+#: The schedule: the shared bench schedule with the demo's longer warm-up (8 epochs) and joint
+#: stage (6), 16 epochs in all. The first shipped models, trained for 12, were undertrained: the
+#: demo's 16-epoch full model beat them 3.8 % to 7.4 % on the same drives with 16 worlds
+#: against 40 (docs/generalization.md, E15). λ around the one that gave ~20 % usage then.
+SCHEDULE = (*BENCH_SCHEDULE, "train.stages.warmup.epochs=8", "train.stages.joint.epochs=6")
+
 #: The training worlds: many short drives (each its own world), with exact flow for
 #: pretraining. Seeds 100/101 are used by nothing else; the reference test drives are
 #: REFERENCE_TEST below.
@@ -38,8 +44,8 @@ SCALE = DemoScale(
     test_frames=0,
     resolution=(64, 208),
     seeds=10,
-    train_overrides=BENCH_SCHEDULE,
-    lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
+    train_overrides=SCHEDULE,
+    lambdas=(5e-4, 7e-4, 1e-3),
     train_seed=100,
 )
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
