@@ -27,12 +27,6 @@ from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
 
-#: The schedule: the shared bench schedule with the demo's longer warm-up (8 epochs) and joint
-#: stage (6), 16 epochs in all. The first shipped models, trained for 12, were undertrained: the
-#: demo's 16-epoch full model beat them 3.8 % to 7.4 % on the same drives with 16 worlds
-#: against 40 (docs/generalization.md, E15). λ around the one that gave ~20 % usage then.
-SCHEDULE = (*BENCH_SCHEDULE, "train.stages.warmup.epochs=8", "train.stages.joint.epochs=6")
-
 #: The training worlds: many short drives (each its own world), with exact flow for
 #: pretraining. Seeds 100/101 are used by nothing else; the reference test drives are
 #: REFERENCE_TEST below.
@@ -44,8 +38,8 @@ SCALE = DemoScale(
     test_frames=0,
     resolution=(64, 208),
     seeds=10,
-    train_overrides=SCHEDULE,
-    lambdas=(5e-4, 7e-4, 1e-3),
+    train_overrides=BENCH_SCHEDULE,
+    lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
     train_seed=100,
 )
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
@@ -221,9 +215,27 @@ def ship_models(work: Path, variants: dict[str, Variant], results: dict) -> None
 def main(
     work: Path = typer.Option(Path("sim_models_work"), "--work", help="Working folder."),
     ship: bool = typer.Option(True, "--ship/--no-ship", help="Copy the models into the package."),
+    sets: list[str] = typer.Option(
+        [], "--set", help="Extra config override for every VIO run (an experiment's change)."
+    ),
+    lambdas: str = typer.Option("", help="Comma-separated λ to sweep instead of the recipe's."),
 ) -> None:
-    """Simulate, pretrain, train, evaluate and ship the sim-tiny models."""
+    """Simulate, pretrain, train, evaluate and ship the sim-tiny models.
+
+    Without ``--set`` and ``--lambdas`` this is the recipe of the shipped models; with them,
+    an experiment on the same worlds and encoder (docs/generalization.md), best run with
+    ``--no-ship`` and its own ``--work``.
+    """
+    global SCALE
+    from dataclasses import replace
+
     from vsvio.cli._app import setup_logging
+
+    SCALE = replace(
+        SCALE,
+        train_overrides=(*SCALE.train_overrides, *sets),
+        lambdas=tuple(float(x) for x in lambdas.split(",")) if lambdas else SCALE.lambdas,
+    )
 
     setup_logging()
     logging.getLogger("sim_models").setLevel(logging.INFO)
