@@ -327,6 +327,26 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
     assert tum.shape == (FRAMES["01"], 8)
 
 
+def test_cli_run_threads_sets_torch_and_keeps_the_result(kitti_root, checkpoint, tmp_path, capsys):
+    """--threads 1 (for a busy machine) streams the same poses as torch's default threads."""
+    import torch
+
+    before = torch.get_num_threads()
+    try:
+        outs = {}
+        for threads in ("0", "1"):
+            outs[threads] = tmp_path / threads
+            argv = ["run", "--checkpoint", str(checkpoint), "--data", str(kitti_root),
+                    "--sequence", "01", "--selection", "full", "--out", str(outs[threads]),
+                    "--threads", threads]  # fmt: skip
+            assert _run_cli(argv, capsys)[0] == 0
+        assert torch.get_num_threads() == 1
+        np.testing.assert_allclose(np.loadtxt(outs["1"] / "01_pred.txt"),
+                                   np.loadtxt(outs["0"] / "01_pred.txt"), atol=1e-5)  # fmt: skip
+    finally:
+        torch.set_num_threads(before)
+
+
 @pytest.mark.parametrize(
     "change, message",
     [
@@ -334,6 +354,7 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
         ({"--method": "a=/nonexistent/x.pt"}, "checkpoint file not found"),
         ({"--sequences": "00,42"}, "42"),
         ({"--method": "a=CKPT:sometimes"}, "unknown selection 'sometimes'"),
+        ({"--threads": "-1"}, "--threads -1"),
     ],
 )
 def test_cli_evaluate_errors_are_one_line_exit_2(

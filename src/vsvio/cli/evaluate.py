@@ -30,6 +30,18 @@ def check_inputs(checkpoint: Path, selection: str) -> None:
         raise EvaluationError(f"--checkpoint {exc}") from None  # exc starts with the path
 
 
+def set_threads(threads: int) -> None:
+    """``--threads``: 0 keeps torch's default; a negative count is refused."""
+    from vsvio.errors import EvaluationError
+
+    if threads < 0:
+        raise EvaluationError(f"--threads {threads}: give 1 or more (0: torch's default)")
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
 def check_out_dir(out: Path, force: bool) -> None:
     """Refuse an ``--out`` that holds anything, unless ``--force`` and it is an evaluation.
 
@@ -72,6 +84,12 @@ def run(
     dtype: str = typer.Option(
         "fp32", "--dtype", help="fp32 (VIO.step, as evaluate) or bf16 (the fast step)."
     ),
+    threads: int = typer.Option(
+        0,
+        "--threads",
+        help="torch CPU threads (default 0: torch's, one per core). On a busy "
+        "machine 1 is far faster for small models: idle threads wait on a shared core.",
+    ),
 ) -> None:
     """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv and,
     with ground truth, NN_metrics.json."""
@@ -82,6 +100,7 @@ def run(
     from vsvio.model.checkpoint import load_checkpoint
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
+    set_threads(threads)
     check_inputs(checkpoint, selection)
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
@@ -132,6 +151,12 @@ def evaluate(
         "imu-shift (e.g. blur:9@200-260).",
     ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
+    threads: int = typer.Option(
+        0,
+        "--threads",
+        help="torch CPU threads (default 0: torch's, one per core). On a busy "
+        "machine 1 is far faster for small models: idle threads wait on a shared core.",
+    ),
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
     from vsvio.atomic import atomic_directory
@@ -142,6 +167,7 @@ def evaluate(
 
     if seeds < 1:
         raise EvaluationError(f"--seeds {seeds}: need at least one seed")
+    set_threads(threads)
     names = parse_list(sequences) or []
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
