@@ -114,6 +114,8 @@ def _finished(run: Path) -> bool:
 
 
 def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) -> dict:
+    import torch
+
     from vsvio.data.registry import build_dataset
     from vsvio.evaluate import evaluate_methods
 
@@ -128,6 +130,9 @@ def _evaluate(work: Path, roots: dict[str, Path], variants: dict[str, Variant]) 
     methods.append(("full-scratch", variants["full-scratch"].checkpoint, "full", None))
     sequences = [f"{i:02d}" for i in range(REFERENCE_TEST["count"])]
     dataset = build_dataset("kitti", roots["test"], sequences)
+    # One thread, as `vsvio evaluate --threads 1`: the tiny models' small ops stall on a
+    # second thread whenever another process holds a core (20x slower, measured).
+    torch.set_num_threads(1)
     return evaluate_methods(
         methods, dataset, sequences, SCALE.seeds, out, matched=False,
         title="shipped sim-tiny models on the reference test drives",
