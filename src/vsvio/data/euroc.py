@@ -35,6 +35,7 @@ from vsvio.data.extrinsics import Rig, read_sensor_yaml
 from vsvio.data.image_files import check_headers
 from vsvio.data.sequence import Sequence, SequenceSet
 from vsvio.data.streams import NS, GroundTruth, SensorStreams, align
+from vsvio.data.text_io import read_text
 from vsvio.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -58,7 +59,7 @@ def sensor_extrinsic(path: Path) -> np.ndarray:
 
 def _read_csv_numbers(path: Path, columns: int) -> tuple[np.ndarray, np.ndarray]:
     """An ASL csv of ``ns, v1, …``: ``(ns int64 (M,), values float64 (M, columns-1))``."""
-    lines = _read_text(path, "csv").splitlines()
+    lines = read_text(path, "csv").splitlines()
     rows = [line.split(",") for line in lines if line.strip() and not line.startswith("#")]
     if not rows:
         raise DataError(f"{path}: no rows")
@@ -97,7 +98,7 @@ def _read_frames(cam_dir: Path) -> tuple[np.ndarray, list[Path]]:
     ns: list[int] = []
     paths: list[Path] = []
     seen: dict[int, int] = {}
-    for line_no, line in enumerate(_read_text(csv, "camera list").splitlines(), start=1):
+    for line_no, line in enumerate(read_text(csv, "camera list").splitlines(), start=1):
         if not line.strip() or line.startswith("#"):
             continue
         fields = [f.strip() for f in line.split(",")]
@@ -147,14 +148,6 @@ def _warn_uneven(frame_ns: np.ndarray, csv: Path) -> None:
             "%s: %d uneven frame gap(s); frame %d comes %.4g s after frame %d (median %.4g s)",
             csv, bad.size, k, gaps[k - 1] * NS, k - 1, median * NS,
         )  # fmt: skip
-
-
-def _read_text(path: Path, what: str) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
-        raise DataError(f"{path}: cannot read {what} ({reason})") from None
 
 
 def _intrinsics(entry: object, path: Path) -> tuple[float, float, float, float]:

@@ -23,6 +23,7 @@ from vsvio.conventions import FRAME_PERIOD_S, IMU_PER_FRAME, imu_samples
 from vsvio.data.image_files import check_headers, list_frames
 from vsvio.data.imu_io import read_imu_mat
 from vsvio.data.sequence import Sequence, SequenceSet
+from vsvio.data.text_io import read_text
 from vsvio.errors import DataError, TrajectoryFormatError
 
 logger = logging.getLogger(__name__)
@@ -38,7 +39,7 @@ def read_times(path: Path) -> np.ndarray:
             timestamps that do not increase, or of a gap unlike the others (see
             :func:`check_frame_spacing`).
     """
-    text = _read_text(path, "timestamps")
+    text = read_text(path, "timestamps")
     values: list[float] = []
     for line_no, line in enumerate(text.splitlines(), start=1):
         fields = line.split()
@@ -94,7 +95,7 @@ def read_calib(path: Path) -> dict[str, np.ndarray]:
         DataError: naming the file and line of a malformed entry or a repeated name.
     """
     calib: dict[str, np.ndarray] = {}
-    lines = _read_text(path, "calibration").splitlines()
+    lines = read_text(path, "calibration").splitlines()
     first_line: dict[str, int] = {}
     for line_no, line in enumerate(lines, start=1):
         if not line.strip():
@@ -114,16 +115,6 @@ def read_calib(path: Path) -> dict[str, np.ndarray]:
         calib[key] = values.reshape(3, 4)
         first_line[key] = line_no
     return calib
-
-
-def _read_text(path: Path, what: str) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: {what} file is missing") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
-        raise DataError(f"{path}: cannot read {what} ({reason})") from None
 
 
 def load_kitti_sequence(
