@@ -27,6 +27,7 @@ import logging
 import shutil
 import time
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import typer
@@ -171,6 +172,79 @@ def usage_by_motion(eval_dir: Path, root: Path, results: dict) -> dict:
     return out
 
 
+#: The issue's goals: full modality's t_rel on each test drive, and at the kept λ the ratio to
+#: full (at most) and the gain over random and regular at matched usage (at least).
+FULL_T_REL_MAX = 5.0
+KEPT_VS_FULL_MAX = 1.1
+GAIN_OVER_BASELINES_MIN = 0.15
+
+
+def _kept(results: dict) -> str:
+    """The adaptive method the baselines were matched to (the λ nearest 20 %)."""
+    return results["methods"]["random"]["matched_to"]["method"]
+
+
+def goals(results: dict) -> list[dict]:
+    """Each goal of the issue judged on ``results``: ``{"goal", "value", "met"}``."""
+    methods = results["methods"]
+    kept = _kept(results)
+    t_rel = {name: m["mean"]["t_rel"] for name, m in methods.items()}
+    out = []
+    for seq in results["sequences"]:
+        value = methods["full"]["sequences"][seq]["t_rel"]["mean"]
+        out.append({"goal": f"full t_rel <= {FULL_T_REL_MAX} % on {seq}",
+                    "value": f"{value:.2f} %", "met": value <= FULL_T_REL_MAX})  # fmt: skip
+    ratio = t_rel[kept] / t_rel["full"]
+    out.append({"goal": f"{kept} t_rel <= {KEPT_VS_FULL_MAX}x full",
+                "value": f"{ratio:.2f}x ({t_rel[kept]:.2f} % / {t_rel['full']:.2f} %)",
+                "met": ratio <= KEPT_VS_FULL_MAX})  # fmt: skip
+    for baseline in ("random", "regular"):
+        gain = 1.0 - t_rel[kept] / t_rel[baseline]
+        out.append({"goal": f"{kept} t_rel >= {GAIN_OVER_BASELINES_MIN:.0%} better than "
+                    f"{baseline} ({methods[baseline]['selection']})",
+                    "value": f"{gain:+.1%} ({t_rel[kept]:.2f} % vs {t_rel[baseline]:.2f} %)",
+                    "met": gain >= GAIN_OVER_BASELINES_MIN})  # fmt: skip
+    sweep = sorted(
+        (float(n.removeprefix("adaptive-")), m["mean"]["usage"])
+        for n, m in methods.items() if n.startswith("adaptive-")
+    )  # fmt: skip
+    usages = [u for _, u in sweep]
+    out.append({"goal": "usage strictly decreasing in lambda",
+                "value": ", ".join(f"{lam:g}: {u:.1f} %" for lam, u in sweep),
+                "met": all(a > b for a, b in pairwise(usages))})  # fmt: skip
+    return out
+
+
+def headline_markdown(results: dict, motion: dict) -> str:
+    """The headline table (usage, t_rel per drive and mean, r_rel; ± = std over seeds), the
+    goals and the usage by motion quartile, as Markdown."""
+    seqs = results["sequences"]
+
+    def cell(stats: dict, digits: int = 2) -> str:
+        return f"{stats['mean']:.{digits}f} ± {stats['std']:.{digits}f}"
+
+    head = ["method", "selection", "usage %", *[f"t_rel {s} %" for s in seqs], "t_rel mean %",
+            "r_rel mean °/100m"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, m in results["methods"].items():
+        per = [cell(m["sequences"][s]["t_rel"]) for s in seqs]
+        mean = {k: {"mean": m["mean"][k], "std": m["std"][k]} for k in ("usage", "t_rel", "r_rel")}
+        lines.append("| " + " | ".join([f"`{name}`", f"`{m['selection']}`",
+                     cell(mean["usage"], 1), *per, cell(mean["t_rel"]),
+                     cell(mean["r_rel"])]) + " |")  # fmt: skip
+    lines += ["", "| goal | measured | met |", "|---|---|---|"]
+    for g in goals(results):
+        lines.append(f"| {g['goal']} | {g['value']} | {'yes' if g['met'] else '**no**'} |")
+    lines += ["", "| method | usage % in the lowest / highest quartile of angular velocity | "
+              "of speed |", "|---|---|---|"]  # fmt: skip
+    for name, row in motion.items():
+        w, v = row["angular_velocity"], row["speed"]
+        lines.append(f"| `{name}` | {w['bottom_quartile_usage']:.1f} / "
+                     f"{w['top_quartile_usage']:.1f} | {v['bottom_quartile_usage']:.1f} / "
+                     f"{v['top_quartile_usage']:.1f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
     """Weights (no optimiser), manifest, runs' config.yaml/train.log and the reports."""
     from vsvio.model import load_checkpoint, save_checkpoint
@@ -205,7 +279,7 @@ def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
         if not (work / src / "results.json").is_file():
             continue
         (HERE / dst).mkdir(parents=True, exist_ok=True)
-        for file in ("results.json", "results.csv", "report.md", "motion.json"):
+        for file in ("results.json", "results.csv", "report.md", "motion.json", "headline.md"):
             if (work / src / file).is_file():
                 shutil.copy(work / src / file, HERE / dst / file)
         if (work / src / "plots").is_dir():
@@ -263,6 +337,7 @@ def main(
         results = _evaluate(work / out, work / root, variants, seeds, title)
         motion = usage_by_motion(work / out, work / root, results)
         (work / out / "motion.json").write_text(json.dumps(motion, indent=2) + "\n")
+        (work / out / "headline.md").write_text(headline_markdown(results, motion))
         step(f"evaluate {out}", t0)
         if commit:  # after each evaluation, so that the main results land first
             _commit(work, variants, json.loads((work / "eval" / "results.json").read_text()))
