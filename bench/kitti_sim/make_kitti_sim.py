@@ -63,7 +63,10 @@ SCALE = DemoScale(
         "train.stages.joint.epochs=3",
         "train.stages.finetune.epochs=1",
     ),
-    lambdas=(3e-4, 6e-4, 1e-3),
+    # 3e-4 and 6e-4 both kept ~69 % usage on the validation drive: KITTI's faster, noisier
+    # motion makes the pose loss ~3.5x the simulated worlds' and vision worth more, so the
+    # sweep reaches further up than the shipped models' (1e-4 … 1e-3).
+    lambdas=(3e-4, 6e-4, 1e-3, 2e-3, 4e-3, 8e-3),
     # The paper's operating point is ~20 % usage: keep the λ whose validation usage is
     # nearest 20 % (within 10–30 %).
     usage_band=(10.0, 30.0),
