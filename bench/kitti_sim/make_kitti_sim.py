@@ -65,8 +65,9 @@ SCALE = DemoScale(
     ),
     # 3e-4 and 6e-4 both kept ~69 % usage on the validation drive: KITTI's faster, noisier
     # motion makes the pose loss ~3.5x the simulated worlds' and vision worth more, so the
-    # sweep reaches further up than the shipped models' (1e-4 … 1e-3).
-    lambdas=(3e-4, 6e-4, 1e-3, 2e-3, 4e-3, 8e-3),
+    # sweep reaches further up than the shipped models' (1e-4 … 1e-3); 3e-3 was added when
+    # 2e-3 and 4e-3 gave 38 % and 14 %, to have a λ between them near 20 %.
+    lambdas=(3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4e-3, 8e-3),
     # The paper's operating point is ~20 % usage: keep the λ whose validation usage is
     # nearest 20 % (within 10–30 %).
     usage_band=(10.0, 30.0),
