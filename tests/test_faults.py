@@ -46,6 +46,12 @@ def vsvio(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     )
 
 
+def _default_sigint() -> None:
+    # A suite started in the background (`cmd &` in a script) inherits SIGINT ignored, and
+    # Python then leaves it ignored in every child: Ctrl-C would be tested against nothing.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "vsvio", *args],
@@ -53,6 +59,7 @@ def start(*args: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_sigint,
     )
 
 
@@ -235,9 +242,8 @@ def test_sigint_in_train_saves_and_says_how_to_resume(reference, sim, tmp_path):
 
 # --- simulate -------------------------------------------------------------------------------
 
-# Long enough that, once 00 is visible, 01 and 02 take far longer than a signal's delivery
-# (at 30 frames a quiet machine finished them first and exited 0).
-SIM_ARGS = ["--count", "3", "--frames", "200", "--resolution", "32x64", "--seed", "7"]
+# Long enough that, once 00 is visible, 01 and 02 take far longer than a signal's delivery.
+SIM_ARGS = ["--count", "3", "--frames", "100", "--resolution", "32x64", "--seed", "7"]
 
 
 @pytest.fixture(scope="module")
