@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,3 +23,13 @@ def shared_data() -> Path:
     if not (path / "README.md").exists():
         pytest.skip(f"reference data not found at {path} (see ../shared/data/README.md)")
     return path
+
+
+@pytest.fixture
+def one_thread():
+    """Torch on one thread for the test: on a shared 2-core machine two threads make
+    millisecond-sized ops about ten times slower (thread hand-off dominates)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

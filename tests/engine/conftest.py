@@ -41,12 +41,8 @@ def stream_inputs(model: VIO, n: int, seed: int = 0) -> tuple[torch.Tensor, np.n
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
-    """One thread: on a shared 2-core machine two threads make small ops much slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+def _on_one_thread(one_thread):
+    """Every test of these small models runs on one thread (tests/conftest.py)."""
 
 
 @pytest.fixture

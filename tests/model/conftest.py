@@ -52,13 +52,8 @@ class EncoderCounter:
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
-    """Run these small models on one thread: on a shared 2-core machine, two threads make
-    millisecond-sized ops ten times slower (thread hand-off dominates)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+def _on_one_thread(one_thread):
+    """Every test of these small models runs on one thread (tests/conftest.py)."""
 
 
 @pytest.fixture
