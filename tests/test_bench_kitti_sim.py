@@ -60,3 +60,50 @@ def test_every_checkpoint_loads_as_a_tiny_model_without_optimiser(manifest):
         raw = torch.load(path, map_location="cpu", weights_only=True)
         assert raw["meta"].get("usage_weight") == entry["lambda"], name
     assert total <= MAX_BYTES
+
+
+@pytest.fixture(scope="module")
+def training_seeds():
+    """bench/kitti_sim/training_seeds.py as a module (it imports the recipe beside it)."""
+    import sys
+
+    if not (REPO / "bench" / "kitti_sim" / "results" / "results.json").is_file():
+        pytest.skip("bench/kitti_sim has no committed results yet")
+    sys.path.insert(0, str(REPO / "bench" / "kitti_sim"))
+    try:
+        import training_seeds
+    finally:
+        sys.path.remove(str(REPO / "bench" / "kitti_sim"))
+    return training_seeds
+
+
+def _scaled(results: dict, method: str, factor: float) -> dict:
+    """``results`` with ``method``'s mean t_rel multiplied by ``factor``."""
+    import copy
+
+    out = copy.deepcopy(results)
+    out["methods"][method]["mean"]["t_rel"] *= factor
+    return out
+
+
+def test_training_seed_summary_reads_the_kept_run_and_its_ratios(training_seeds):
+    results = json.loads((REPO / "bench" / "kitti_sim" / "results" / "results.json").read_text())
+    kept = results["methods"]["random"]["matched_to"]["method"]
+    t = {name: m["mean"]["t_rel"] for name, m in results["methods"].items()}
+    row = training_seeds.summary(results)
+    assert row["methods"]["adaptive"]["t_rel"] == t[kept]
+    assert row["adaptive_over_full"] == pytest.approx(t[kept] / t["full"])
+    assert row["gain_over_random"] == pytest.approx(1 - t[kept] / t["random"])
+    assert row["gain_over_regular"] == pytest.approx(1 - t[kept] / t["regular"])
+
+
+def test_training_seed_table_gives_each_seed_and_the_sample_spread(training_seeds):
+    results = json.loads((REPO / "bench" / "kitti_sim" / "results" / "results.json").read_text())
+    full = results["methods"]["full"]["mean"]["t_rel"]
+    # three "seeds" whose full t_rel is x, 1.1x and 1.2x: mean 1.1x, sample std 0.1x
+    per_seed = {s: training_seeds.summary(_scaled(results, "full", 1 + 0.1 * s)) for s in range(3)}
+    table = training_seeds.spread_markdown(per_seed)
+    row = next(line for line in table.splitlines() if line.startswith("| t_rel `full`"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:4] == [f"{full * f:.2f}" for f in (1.0, 1.1, 1.2)]
+    assert cells[4] == f"**{1.1 * full:.2f} ± {0.1 * full:.2f}**"

@@ -4,7 +4,7 @@ A camera is rendered along the real KITTI ground-truth routes of 00 01 02 04 06 
 64×208, keeping each drive's real 100 Hz IMU (``vsvio simulate --trajectory … --imu …``).
 The tiny preset trains on 00 01 02 04 08 from the shipped flow-pretrained encoder
 (``sim-tiny-flownet``) with :func:`vsvio.variants.train_variants` (the code of the shipped
-models' recipe, bench/sim_models/make_models.py): adaptive at three λ sharing one warm-up,
+models' recipe, bench/sim_models/make_models.py): adaptive at seven λ sharing one warm-up,
 full modality, and random and regular skipping at the usage of the λ nearest 20 %. Everything
 is evaluated on 06 and 09 with 10 seeds through ``vsvio evaluate``'s pipeline, and again on
 06 and 09 rendered in new worlds (same motion, new world).

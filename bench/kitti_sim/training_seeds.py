@@ -1,0 +1,143 @@
+"""The KITTI-motion benchmark's spread across *training* seeds.
+
+The recipe (make_kitti_sim.py) trains each variant once, with ``train.seed=0``, and scores it
+with 10 evaluation seeds: the ± in its tables is the spread of the policy's and the random
+baseline's draws, not of training. This script retrains, with other training seeds, what the
+benchmark's conclusions compare: a warm-up, the kept λ's adaptive run, full modality, and
+random and regular skipping matched to that run's validation usage. Each is scored on 06
+and 09 with 10 evaluation seeds as the recipe does, and the table puts every training seed
+(the recipe's own committed run as seed 0) side by side with the mean and spread.
+
+Run from the repository root after the recipe, in the same working folder (it reuses the
+renders and the frame cache)::
+
+    python bench/kitti_sim/training_seeds.py --work kitti_sim_work --seeds 1,2
+
+Each seed's runs resume like the recipe's; two seeds may run at once as two processes
+(``--seeds 1`` and ``--seeds 2``, ``--no-report``), and a last call with every seed writes
+``results/training_seeds.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import statistics
+from dataclasses import replace
+from pathlib import Path
+
+import typer
+from make_kitti_sim import HERE, KITTI, SCALE, _evaluate, _kept, _render
+
+from vsvio.demo import PRETRAINED_ENCODER
+from vsvio.variants import train_variants
+
+logger = logging.getLogger("vsvio.bench.kitti_sim")
+
+#: The methods compared across training seeds (``results.json`` names): the kept λ's run
+#: is named ``adaptive-<λ>`` there and ``adaptive`` here.
+METHODS = ("full", "adaptive", "random", "regular", "imu-only-full")
+
+
+def seed_scale(seed: int, kept_lambda: float):
+    """The recipe's scale with training seed ``seed`` and the kept λ only."""
+    return replace(
+        SCALE,
+        lambdas=(kept_lambda,),
+        train_overrides=(*SCALE.train_overrides, f"train.seed={seed}"),
+    )
+
+
+def summary(results: dict) -> dict:
+    """t_rel (mean over evaluation seeds) and usage of each compared method, and the three
+    ratios the issue's goals are about."""
+    kept = _kept(results)
+    methods = results["methods"]
+    rows = {}
+    for name in METHODS:
+        m = methods[kept if name == "adaptive" else name]
+        rows[name] = {"t_rel": m["mean"]["t_rel"], "usage": m["mean"]["usage"],
+                      "selection": m["selection"]}  # fmt: skip
+    t = {name: row["t_rel"] for name, row in rows.items()}
+    return {
+        "methods": rows,
+        "adaptive_over_full": t["adaptive"] / t["full"],
+        "gain_over_random": 1.0 - t["adaptive"] / t["random"],
+        "gain_over_regular": 1.0 - t["adaptive"] / t["regular"],
+    }
+
+
+def spread_markdown(per_seed: dict[int, dict]) -> str:
+    """One column per training seed, then mean ± std across them."""
+    seeds = sorted(per_seed)
+
+    def stats(values: list[float], digits: int, percent: bool = False) -> list[str]:
+        scale = 100.0 if percent else 1.0
+        cells = [f"{scale * v:.{digits}f}" for v in values]
+        mean, std = statistics.mean(values), statistics.stdev(values)
+        return [*cells, f"**{scale * mean:.{digits}f} ± {scale * std:.{digits}f}**"]
+
+    head = ["", *[f"train seed {s}" for s in seeds], "mean ± std"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name in METHODS:
+        t = [per_seed[s]["methods"][name]["t_rel"] for s in seeds]
+        lines.append("| " + " | ".join([f"t_rel `{name}` %", *stats(t, 2)]) + " |")
+    usage = [per_seed[s]["methods"]["adaptive"]["usage"] for s in seeds]
+    lines.append("| " + " | ".join(["usage `adaptive` %", *stats(usage, 1)]) + " |")
+    sel = [f"`{per_seed[s]['methods']['random']['selection']}`, "
+           f"`{per_seed[s]['methods']['regular']['selection']}`" for s in seeds]  # fmt: skip
+    lines.append("| " + " | ".join(["matched baselines", *sel, ""]) + " |")
+    for key, label, percent in (
+        ("adaptive_over_full", "adaptive / full (goal ≤ 1.1)", False),
+        ("gain_over_random", "gain over random % (goal ≥ 15)", True),
+        ("gain_over_regular", "gain over regular % (goal ≥ 15)", True),
+    ):
+        values = [per_seed[s][key] for s in seeds]
+        lines.append(
+            "| " + " | ".join([label, *stats(values, 1 if percent else 2, percent)]) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(
+    work: Path = typer.Option(
+        Path("kitti_sim_work"), "--work", help="The recipe's working folder."
+    ),
+    kitti: Path = typer.Option(KITTI, "--kitti", help="KITTI poses/ and imus/ folder."),
+    seeds: str = typer.Option("1,2", "--seeds", help="Training seeds besides the recipe's 0."),
+    report: bool = typer.Option(
+        True, "--report/--no-report", help="Write results/training_seeds.*"
+    ),
+) -> None:
+    """Retrain the compared variants with other training seeds and tabulate the spread."""
+    import torch
+
+    from vsvio.cli._app import setup_logging
+
+    torch.set_num_threads(1)  # as the recipe: one thread for evaluation too
+    setup_logging()
+    committed = json.loads((HERE / "results" / "results.json").read_text())
+    manifest = json.loads((HERE / "checkpoints" / "manifest.json").read_text())["models"]
+    kept_lambda = next(m["lambda"] for m in manifest.values() if m.get("kept"))
+    _render(work, kitti, "train")
+    _render(work, kitti, "test")
+    per_seed = {0: summary(committed)}
+    for seed in (int(s) for s in seeds.split(",")):
+        root = work / "training_seeds" / f"seed{seed}"
+        variants = train_variants(
+            seed_scale(seed, kept_lambda), work / "data", work / "cache", root / "runs",
+            flownet=PRETRAINED_ENCODER,
+        )  # fmt: skip
+        title = f"KITTI motion, rendered camera: 06 and 09, training seed {seed}"
+        per_seed[seed] = summary(
+            _evaluate(root / "eval", work / "data", variants, SCALE.seeds, title)
+        )
+    if report:
+        out = HERE / "results"
+        (out / "training_seeds.json").write_text(json.dumps(per_seed, indent=2) + "\n")
+        (out / "training_seeds.md").write_text(spread_markdown(per_seed))
+        logger.info("wrote %s", out / "training_seeds.md")
+
+
+if __name__ == "__main__":
+    typer.run(main)
