@@ -6,8 +6,8 @@
 #   bash bench/kitti_sim/experiments/run.sh WORK OUT NAME   (from the repository root)
 #
 # WORK is the recipe's --work folder (renders, frame cache, runs/), OUT a folder for the runs,
-# NAME one of: long_joint, no_gyro, window31, window31_random, window31_regular,
-# full_window31, full16.
+# NAME one of: long_joint, no_gyro, window31, window31_5e-3, window31_random,
+# window31_regular, full_window31.
 # A finished step is skipped.
 set -euo pipefail
 WORK=$1 OUT=$2 NAME=$3
@@ -24,6 +24,9 @@ case $NAME in
   window31) # joint and fine-tune on 31-frame windows instead of 11, from the shared warm-up
     PRESET=$RUNS/adaptive-0.004/config.yaml SEL=learned
     ARGS=(--init-from "$WARMUP" --set data.window=31) ;;
+  window31_5e-3) # as window31 with λ 5e-3 instead of 4e-3, to land nearer 20 % usage
+    PRESET=$RUNS/adaptive-0.004/config.yaml SEL=learned
+    ARGS=(--init-from "$WARMUP" --set data.window=31 --set train.loss.usage_weight=0.005) ;;
   window31_random|window31_regular) # the baselines at window31's validation usage (30.7 %)
     KIND=${NAME#window31_}
     SEL=$([ "$KIND" = random ] && echo random:0.3070 || echo regular:3)
@@ -32,10 +35,6 @@ case $NAME in
           --set train.stages.finetune.selection=$SEL) ;;
   full_window31) # full modality on 31-frame windows in every stage, from scratch
     PRESET=$RUNS/full/config.yaml SEL=full ARGS=(--set data.window=31) ;;
-  full16) # full modality, 16 epochs (8/6/2) instead of 8 (4/3/1)
-    PRESET=$RUNS/full/config.yaml SEL=full
-    ARGS=(--set train.stages.warmup.epochs=8 --set train.stages.joint.epochs=6
-          --set train.stages.finetune.epochs=2) ;;
   *) echo "unknown experiment: $NAME" >&2; exit 2 ;;
 esac
 RUN=$OUT/$NAME
