@@ -7,7 +7,7 @@
 #
 # WORK is the recipe's --work folder (renders, frame cache, runs/), OUT a folder for the runs,
 # NAME one of: long_joint, no_gyro, window31, window31_5e-3, window31_random,
-# window31_regular, full_window31.
+# window31_regular, full_window31, stride3, full_stride3.
 # A finished step is skipped.
 set -euo pipefail
 WORK=$1 OUT=$2 NAME=$3
@@ -35,6 +35,14 @@ case $NAME in
           --set train.stages.finetune.selection=$SEL) ;;
   full_window31) # full modality on 31-frame windows in every stage, from scratch
     PRESET=$RUNS/full/config.yaml SEL=full ARGS=(--set data.window=31) ;;
+  stride3|full_stride3) # control for window31: 11-frame windows at stride 3, so an epoch
+    # holds as many frame gaps as window31's (in 3x the windows and optimiser steps)
+    if [ "$NAME" = stride3 ]; then
+      PRESET=$RUNS/adaptive-0.004/config.yaml SEL=learned
+      ARGS=(--init-from "$WARMUP" --set data.stride=3)
+    else
+      PRESET=$RUNS/full/config.yaml SEL=full ARGS=(--set data.stride=3)
+    fi ;;
   *) echo "unknown experiment: $NAME" >&2; exit 2 ;;
 esac
 RUN=$OUT/$NAME
