@@ -106,7 +106,7 @@ RENDERS = (
 logger = logging.getLogger("vsvio.bench.kitti_sim")  # under "vsvio": its handler prints it
 
 
-def _render(work: Path, kitti: Path, stage: str) -> None:
+def render_stage(work: Path, kitti: Path, stage: str) -> None:
     """Every :data:`RENDERS` job of ``stage`` not yet complete (rendered only when needed)."""
     from vsvio.data.sim import simulate
     from vsvio.data.sim.writer import sequence_paths
@@ -123,7 +123,11 @@ def _render(work: Path, kitti: Path, stage: str) -> None:
         )  # fmt: skip
 
 
-def _evaluate(out: Path, root: Path, variants: dict[str, Variant], seeds: int, title: str) -> dict:
+def evaluate_variants(
+    out: Path, root: Path, variants: dict[str, Variant], seeds: int, title: str
+) -> dict:
+    """Score every variant (each λ by name, the baselines, IMU only with both the kept and the
+    full model) on the test drives under ``root`` into ``out``; kept when already complete."""
     from vsvio.data.registry import build_dataset
     from vsvio.evaluate import evaluate_methods
 
@@ -183,7 +187,7 @@ KEPT_VS_FULL_MAX = 1.1
 GAIN_OVER_BASELINES_MIN = 0.15
 
 
-def _kept(results: dict) -> str:
+def kept_method(results: dict) -> str:
     """The adaptive method the baselines were matched to (the λ nearest 20 %)."""
     return results["methods"]["random"]["matched_to"]["method"]
 
@@ -191,7 +195,7 @@ def _kept(results: dict) -> str:
 def goals(results: dict) -> list[dict]:
     """Each goal of the issue judged on ``results``: ``{"goal", "value", "met"}``."""
     methods = results["methods"]
-    kept = _kept(results)
+    kept = kept_method(results)
     t_rel = {name: m["mean"]["t_rel"] for name, m in methods.items()}
     out = []
     for seq in results["sequences"]:
@@ -315,7 +319,7 @@ def main(
         timings_path.write_text(json.dumps(timings, indent=2) + "\n")
 
     t0 = time.perf_counter()
-    _render(work, kitti, "train")
+    render_stage(work, kitti, "train")
     step("render train", t0)
     t0 = time.perf_counter()
     spent: dict[str, float] = {}
@@ -335,10 +339,10 @@ def main(
          "KITTI motion, rendered camera: 06 and 09 in new worlds"),
     ):  # fmt: skip
         t0 = time.perf_counter()
-        _render(work, kitti, stage)
+        render_stage(work, kitti, stage)
         step(f"render {stage}", t0)
         t0 = time.perf_counter()
-        results = _evaluate(work / out, work / root, variants, seeds, title)
+        results = evaluate_variants(work / out, work / root, variants, seeds, title)
         motion = usage_by_motion(work / out, work / root, results)
         (work / out / "motion.json").write_text(json.dumps(motion, indent=2) + "\n")
         (work / out / "headline.md").write_text(headline_markdown(results, motion))

@@ -27,7 +27,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import typer
-from make_kitti_sim import HERE, KITTI, SCALE, _evaluate, _kept, _render
+from make_kitti_sim import HERE, KITTI, SCALE, evaluate_variants, kept_method, render_stage
 
 from vsvio.demo import PRETRAINED_ENCODER
 from vsvio.variants import train_variants
@@ -51,7 +51,7 @@ def seed_scale(seed: int, kept_lambda: float):
 def summary(results: dict) -> dict:
     """t_rel (mean over evaluation seeds) and usage of each compared method, and the three
     ratios the issue's goals are about."""
-    kept = _kept(results)
+    kept = kept_method(results)
     methods = results["methods"]
     rows = {}
     for name in METHODS:
@@ -119,8 +119,8 @@ def main(
     committed = json.loads((HERE / "results" / "results.json").read_text())
     manifest = json.loads((HERE / "checkpoints" / "manifest.json").read_text())["models"]
     kept_lambda = next(m["lambda"] for m in manifest.values() if m.get("kept"))
-    _render(work, kitti, "train")
-    _render(work, kitti, "test")
+    render_stage(work, kitti, "train")
+    render_stage(work, kitti, "test")
     per_seed = {0: summary(committed)}
     for seed in (int(s) for s in seeds.split(",")):
         root = work / "training_seeds" / f"seed{seed}"
@@ -130,7 +130,7 @@ def main(
         )  # fmt: skip
         title = f"KITTI motion, rendered camera: 06 and 09, training seed {seed}"
         per_seed[seed] = summary(
-            _evaluate(root / "eval", work / "data", variants, SCALE.seeds, title)
+            evaluate_variants(root / "eval", work / "data", variants, SCALE.seeds, title)
         )
     if report:
         out = HERE / "results"
