@@ -110,6 +110,12 @@ def main(
     ),
 ) -> None:
     """Retrain the compared variants with other training seeds and tabulate the spread."""
+    try:
+        extra = [int(s) for s in seeds.split(",")]
+    except ValueError:
+        raise typer.BadParameter(f"{seeds!r}: expected training seeds such as 1,2") from None
+    if any(s <= 0 for s in extra):
+        raise typer.BadParameter("seed 0 is the recipe's own run: give seeds from 1 on")
     import torch
 
     from vsvio.cli._app import setup_logging
@@ -122,7 +128,7 @@ def main(
     render_stage(work, kitti, "train")
     render_stage(work, kitti, "test")
     per_seed = {0: summary(committed)}
-    for seed in (int(s) for s in seeds.split(",")):
+    for seed in extra:
         root = work / "training_seeds" / f"seed{seed}"
         variants = train_variants(
             seed_scale(seed, kept_lambda), work / "data", work / "cache", root / "runs",
