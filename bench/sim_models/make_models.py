@@ -17,6 +17,7 @@ import json
 import logging
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -231,12 +232,11 @@ def main(
     an experiment on the same worlds and encoder (docs/generalization.md), best run with
     ``--no-ship`` and its own ``--work``.
     """
-    global SCALE
-    from dataclasses import replace
-
     from vsvio.cli._app import setup_logging
 
-    SCALE = replace(
+    # Only the training runs see an experiment's changes; the worlds, the encoder's
+    # pretraining and the evaluation keep the recipe's SCALE.
+    scale = replace(
         SCALE,
         train_overrides=(*SCALE.train_overrides, *sets),
         lambdas=tuple(float(x) for x in lambdas.split(",")) if lambdas else SCALE.lambdas,
@@ -253,10 +253,10 @@ def main(
     flownet = _pretrain(work, roots)
     timings["pretrain-flow"] = time.perf_counter() - t1
     runs = work / "runs"
-    variants = train_variants(SCALE, roots["train"], work / "cache", runs, flownet=str(flownet),
+    variants = train_variants(scale, roots["train"], work / "cache", runs, flownet=str(flownet),
                               timings=timings)  # fmt: skip
     # The same full-modality run without flow pretraining: the pretraining's effect.
-    scratch = SCALE.__class__(**{**SCALE.__dict__, "lambdas": ()})
+    scratch = replace(scale, lambdas=())
     from vsvio.variants import run_config, train_or_resume
 
     t2 = time.perf_counter()

@@ -30,6 +30,13 @@ def check_inputs(checkpoint: Path, selection: str) -> None:
         raise EvaluationError(f"--checkpoint {exc}") from None  # exc starts with the path
 
 
+#: ``--threads`` of ``run`` and ``evaluate``.
+_THREADS_HELP = (
+    "torch CPU threads (default 0: torch's, one per core). On a busy machine 1 is far "
+    "faster for small models: idle threads wait on a shared core."
+)
+
+
 def set_threads(threads: int) -> None:
     """``--threads``: 0 keeps torch's default; a negative count is refused."""
     from vsvio.errors import EvaluationError
@@ -84,12 +91,7 @@ def run(
     dtype: str = typer.Option(
         "fp32", "--dtype", help="fp32 (VIO.step, as evaluate) or bf16 (the fast step)."
     ),
-    threads: int = typer.Option(
-        0,
-        "--threads",
-        help="torch CPU threads (default 0: torch's, one per core). On a busy "
-        "machine 1 is far faster for small models: idle threads wait on a shared core.",
-    ),
+    threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
 ) -> None:
     """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv and,
     with ground truth, NN_metrics.json."""
@@ -151,12 +153,7 @@ def evaluate(
         "imu-shift (e.g. blur:9@200-260).",
     ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
-    threads: int = typer.Option(
-        0,
-        "--threads",
-        help="torch CPU threads (default 0: torch's, one per core). On a busy "
-        "machine 1 is far faster for small models: idle threads wait on a shared core.",
-    ),
+    threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
     from vsvio.atomic import atomic_directory
