@@ -225,6 +225,11 @@ def main(
         [], "--set", help="Extra config override for every VIO run (an experiment's change)."
     ),
     lambdas: str = typer.Option("", help="Comma-separated λ to sweep instead of the recipe's."),
+    encoder: str = typer.Option(
+        "",
+        help="Start every VIO run from this encoder (a shipped name such as "
+        "sim-tiny-flownet, or a file) instead of pretraining one; the encoder is not shipped.",
+    ),
 ) -> None:
     """Simulate, pretrain, train, evaluate and ship the sim-tiny models.
 
@@ -250,7 +255,7 @@ def main(
     roots = _simulate(work)
     timings["simulate"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    flownet = _pretrain(work, roots)
+    flownet = encoder or _pretrain(work, roots)
     timings["pretrain-flow"] = time.perf_counter() - t1
     runs = work / "runs"
     variants = train_variants(scale, roots["train"], work / "cache", runs, flownet=str(flownet),
@@ -271,7 +276,8 @@ def main(
     timings["evaluate"] = time.perf_counter() - t3
     (work / "timings.json").write_text(json.dumps(timings, indent=2))
     if ship:
-        ship_encoder(work)
+        if not encoder:
+            ship_encoder(work)
         ship_models(work, variants, results)
     logger.info("done: %s", json.dumps(timings))
 

@@ -154,3 +154,16 @@ def test_bad_engine_choices_are_refused(model):
     if not torch.cuda.is_available():
         with pytest.raises(ModelError, match="no CUDA"):
             build_engine(model, "fast", device="cuda")
+
+
+def test_fp32_fast_stream_matches_the_reference_with_a_standardized_policy(make_model, make_stream):
+    model = make_model(policy_standardize=True)
+    with torch.no_grad():  # statistics far from the identity, so a folding slip shows
+        norm = model.policy.input_norm
+        norm.running_mean.uniform_(-1, 1)
+        norm.running_var.uniform_(0.01, 4)
+    frames, imu = make_stream(model, 14)
+    ref = StreamingVIO(model, "learned", seed=4).run(frames, imu)
+    fast = StreamingVIO(model, "learned", seed=4, engine="fast", dtype="fp32").run(frames, imu)
+    assert np.array_equal(fast["decisions"], ref["decisions"])
+    assert np.allclose(fast["probs"], ref["probs"], atol=1e-5, equal_nan=True)

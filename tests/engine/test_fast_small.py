@@ -39,6 +39,20 @@ def test_policy_ops_equal_the_module(norm):
     assert torch.allclose(got, expected, atol=1e-5)
 
 
+def test_standardized_policy_ops_fold_the_input_norm_into_the_first_linear():
+    torch.manual_seed(2)
+    policy = Policy(8, 16, (12, 6), norm="layer", standardize=True).train()
+    policy(torch.randn(16, 8) * 2 + 1, torch.randn(16, 16) * 0.05)  # sets its statistics
+    policy.eval()
+    ops = folded_ops([policy.input_norm, *policy.net])
+    assert len(ops) == 7  # the standardisation is gone into the first linear
+    fi, h = torch.randn(1, 8), torch.randn(1, 16)
+    with torch.no_grad():
+        expected = policy(fi, h)
+        got = run_ops(ops, torch.cat([fi, h], -1))
+    assert torch.allclose(got, expected, atol=1e-5)
+
+
 def test_inertial_ops_equal_the_module():
     torch.manual_seed(1)
     enc = _random_bn(InertialEncoder((5, 7, 9), 11))

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from vsvio.model.gyro_prior import CAMERA_FROM_VEHICLE, IMU_PERIOD_S
+from vsvio.model.policy import RunningStandardize
 
 Op = Callable[[torch.Tensor], torch.Tensor]
 _CAMERA = np.asarray(CAMERA_FROM_VEHICLE)
@@ -33,15 +34,19 @@ def _bn_affine(bn: nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
 def folded_ops(modules: Iterable[nn.Module]) -> list[Op]:
     """An eval-mode stack of modules → functional ops computing the same function.
 
-    Conv1d → BN folds into the convolution; BN → Linear folds into the linear; a BN with
-    neither becomes one multiply-add. Dropout (eval: the identity) is dropped.
+    Conv1d → BN folds into the convolution; BN (or a :class:`RunningStandardize`) → Linear
+    folds into the linear; a BN with neither becomes one multiply-add. Dropout (eval: the
+    identity) and ``None`` (an absent optional module) are dropped.
 
     Raises:
         TypeError: a module this folding does not know.
     """
     items: list[list] = []  # [kind, tensors...] before folding
     for m in modules:
-        if isinstance(m, nn.Dropout | nn.Identity):
+        if m is None or isinstance(m, nn.Dropout | nn.Identity):
+            continue
+        if isinstance(m, RunningStandardize):
+            items.append(["affine", *(t.detach() for t in m.affine())])
             continue
         if isinstance(m, nn.Conv1d):
             bias = m.bias.detach() if m.bias is not None else torch.zeros(m.out_channels)

@@ -45,6 +45,11 @@ class ModelConfig:
             needed to import its checkpoints) or ``layer``. BatchNorm over small batches makes
             the policy's training-mode probabilities (batch statistics) differ from its
             inference-mode ones (running statistics); LayerNorm behaves the same in both.
+        policy_standardize: standardise each policy input feature with running statistics
+            before the MLP (:class:`vsvio.model.policy.RunningStandardize`); the paper feeds
+            the raw ``[x_imu, h_prev]``.
+        policy_detach_inertial: the policy's gradient stops at the inertial feature, as in
+            the paper (``false``: the usage penalty also trains the inertial encoder).
         rotation_prior: ``none`` (the paper: the regressor outputs the whole rotation) or
             ``gyro`` (it outputs a correction to the gyro's integrated rotation of the gap;
             :mod:`vsvio.model.gyro_prior`).
@@ -64,6 +69,8 @@ class ModelConfig:
     regressor_hidden: int = 128
     policy_hidden: tuple[int, int] = field(default=(256, 32))
     policy_norm: PolicyNorm = "batch"
+    policy_standardize: bool = False
+    policy_detach_inertial: bool = True
     rotation_prior: RotationPrior = "none"
 
     def __post_init__(self) -> None:

@@ -16,25 +16,80 @@ from torch import nn
 VISION = 0
 
 
+class RunningStandardize(nn.Module):
+    """Per-feature ``(x - mean) / std`` with running statistics, in training as at inference.
+
+    The policy's two inputs live on different scales: the inertial feature spreads by ~2 per
+    dimension, the LSTM state moves by ~0.02 from one gap to the next, and that small
+    movement is what says how long ago vision last ran (issue 21's probe: a LayerNorm over
+    the raw concatenation let the policy ignore it). Standardising every feature puts both
+    on one scale. BatchNorm would do that too, but with *batch* statistics in training: the
+    windows of a batch sit at the same step, so the batch mean removes exactly the "vision
+    ran k gaps ago" that they share. Here training updates an exponential moving average
+    and normalises with it, so the train-time and inference-time policies are one function
+    (an affine map, which the fast engine folds into the next linear layer).
+
+    Args:
+        dim: feature count.
+        momentum: weight of each new batch in the moving average (the first batch sets it).
+    """
+
+    def __init__(self, dim: int, momentum: float = 0.01, eps: float = 1e-6) -> None:
+        super().__init__()
+        self.momentum, self.eps = momentum, eps
+        self.register_buffer("running_mean", torch.zeros(dim))
+        self.register_buffer("running_var", torch.ones(dim))
+        self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training and x.shape[0] > 1:  # one row has no spread to learn from
+            with torch.no_grad():
+                rows = x.detach().reshape(-1, x.shape[-1]).float()
+                weight = 1.0 if int(self.batches_seen) == 0 else self.momentum
+                self.running_mean.lerp_(rows.mean(0), weight)
+                self.running_var.lerp_(rows.var(0, unbiased=False), weight)
+                self.batches_seen += 1
+        scale, shift = self.affine()
+        return x * scale + shift
+
+    def affine(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(scale, shift)`` with ``forward(x) == x * scale + shift``."""
+        scale = torch.rsqrt(self.running_var + self.eps)
+        return scale, -self.running_mean * scale
+
+
 class Policy(nn.Module):
     """3-layer MLP over ``[x_imu, h_prev]`` → 2 logits.
 
     Layout ``net = Sequential(Linear, LeakyReLU, BN, Linear, LeakyReLU, BN, Linear)``,
-    indices 0/2/3/5/6 as in the original ``Policy_net.net``.
+    indices 0/2/3/5/6 as in the original ``Policy_net.net``; with ``standardize`` the input
+    first goes through :class:`RunningStandardize` (``input_norm``, outside ``net`` so that
+    the original's names still map).
 
     Args:
         i_dim: inertial feature length.
         hidden: LSTM hidden size (``h_prev`` is the last layer's hidden state).
         widths: the two hidden widths (paper: 256, 32).
         norm: ``batch`` (the paper's BatchNorm) or ``layer`` (LayerNorm, same layout).
+        standardize: standardise each input feature first (see :class:`RunningStandardize`).
+        detach_inertial: cut the policy's gradient from the inertial feature too, as the
+            original does, so the usage penalty cannot reshape the inertial encoder.
     """
 
     def __init__(
-        self, i_dim: int, hidden: int, widths: tuple[int, int] = (256, 32), norm: str = "batch"
+        self,
+        i_dim: int,
+        hidden: int,
+        widths: tuple[int, int] = (256, 32),
+        norm: str = "batch",
+        standardize: bool = False,
+        detach_inertial: bool = True,
     ) -> None:
         super().__init__()
         w1, w2 = widths
         norm_layer = nn.BatchNorm1d if norm == "batch" else nn.LayerNorm
+        self.detach_inertial = detach_inertial
+        self.input_norm = RunningStandardize(i_dim + hidden) if standardize else None
         self.net = nn.Sequential(
             nn.Linear(i_dim + hidden, w1),
             nn.LeakyReLU(0.1, inplace=True),
@@ -56,7 +111,11 @@ class Policy(nn.Module):
         Returns:
             ``(B, 2)`` logits, index :data:`VISION` = use vision.
         """
+        if self.detach_inertial:
+            fi = fi.detach()
         x = torch.cat([fi, h_prev.detach()], dim=-1)
+        if self.input_norm is not None:
+            x = self.input_norm(x)
         for layer in self.net:
             if isinstance(layer, nn.BatchNorm1d) and self.training and x.shape[0] == 1:
                 # Batch statistics of one row are undefined; a single sequence in

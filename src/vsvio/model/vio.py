@@ -166,8 +166,9 @@ class VIO(nn.Module):
             config.lstm_dropout, config.regressor_hidden,
         )  # fmt: skip
         self.policy = Policy(
-            config.i_dim, config.lstm_hidden, config.policy_hidden, norm=config.policy_norm
-        )
+            config.i_dim, config.lstm_hidden, config.policy_hidden, norm=config.policy_norm,
+            standardize=config.policy_standardize, detach_inertial=config.policy_detach_inertial,
+        )  # fmt: skip
 
     # ----------------------------------------------------------------- building blocks
 
