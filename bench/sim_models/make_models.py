@@ -68,11 +68,12 @@ def _simulate(work: Path) -> dict[str, Path]:
          REFERENCE_TEST["frames"], REFERENCE_TEST["seed"], False),
     )  # fmt: skip
     for root, names, frames, seed, flow in jobs:
-        if (root / "sim.yaml").is_file():
-            continue  # sim.yaml is written last: the set is complete
         logger.info("simulating %s (%d drives, seed %d)", root, len(names), seed)
+        # Without force, sequences that sim.yaml records with these settings are kept: a
+        # rerun after an interruption writes only the rest (sim.yaml grows one sequence at
+        # a time, so its presence alone does not mean the set is complete).
         simulate(root, names=names, frames=frames, resolution=SCALE.resolution, seed=seed,
-                 flow=flow, workers=None, force=True)  # fmt: skip
+                 flow=flow, workers=None)  # fmt: skip
     return roots
 
 

@@ -64,3 +64,14 @@ def test_detach_inertial_decides_whether_the_policy_trains_the_inertial_feature(
     policy(fi, h).sum().backward()
     assert (fi.grad is None) == detach
     assert h.grad is None  # the LSTM state is always cut
+
+
+def test_unused_standardisation_statistics_load_either_way_and_used_ones_do_not():
+    plain = Policy(8, 16, (12, 4), norm="layer")
+    standardized = Policy(8, 16, (12, 4), norm="layer", standardize=True)
+    standardized.load_state_dict(plain.state_dict())  # an older checkpoint: fresh statistics
+    assert int(standardized.input_norm.batches_seen) == 0
+    plain.load_state_dict(standardized.state_dict())  # statistics never updated: dropped
+    standardized.train()(torch.randn(4, 8), torch.randn(4, 16))
+    with pytest.raises(RuntimeError, match="input_norm"):
+        plain.load_state_dict(standardized.state_dict())  # trained statistics are kept safe

@@ -100,6 +100,21 @@ class Policy(nn.Module):
             nn.Linear(w2, 2),
         )
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # Standardisation statistics that were never updated carry no information, so a
+        # checkpoint may go either way across them: a warm-up (which never runs the policy)
+        # is shared by runs with and without standardisation, and an older checkpoint
+        # without them starts a standardised fine-tuning with fresh ones.
+        norm = f"{prefix}input_norm."
+        seen = state_dict.get(norm + "batches_seen")
+        if self.input_norm is None and seen is not None and int(seen) == 0:
+            for key in [k for k in state_dict if k.startswith(norm)]:
+                del state_dict[key]
+        elif self.input_norm is not None and seen is None:
+            for name, buffer in self.input_norm.named_buffers():
+                state_dict[norm + name] = buffer.detach().clone()
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def forward(self, fi: torch.Tensor, h_prev: torch.Tensor) -> torch.Tensor:
         """Logits for one step.
 

@@ -35,17 +35,18 @@ logger = logging.getLogger("policy_when")
 #: What the shipped models were trained with, stated explicitly (the model's defaults moved).
 SHIPPED = ("model.policy_detach_inertial=false",)
 #: Candidate → (warm-up group, overrides). Candidates of one group share a warm-up: their
-#: model state dicts and warm-up stage are the same.
+#: warm-up stage is the same (it never runs the policy, and unused standardisation
+#: statistics load either way), and so are the warm-up's weights.
 CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "shipped": ("raw", SHIPPED),
-    "detach": ("raw", ()),
-    "std": ("std", ("model.policy_standardize=true",)),
-    "std-lr10": ("std", ("model.policy_standardize=true", "train.optimizer.policy_lr_scale=10")),
-    "std-nodetach": ("std", ("model.policy_standardize=true", *SHIPPED)),
+    "shipped": ("base", SHIPPED),
+    "detach": ("base", ()),
+    "std": ("base", ("model.policy_standardize=true",)),
+    "std-lr10": ("base", ("model.policy_standardize=true", "train.optimizer.policy_lr_scale=10")),
+    "std-nodetach": ("base", ("model.policy_standardize=true", *SHIPPED)),
     "bn": ("bn", ("model.policy_norm=batch",)),
     # trained-alike baselines: warm-up shared with the std group, fixed schedule afterwards
-    "random": ("std", ("model.policy_standardize=true",)),
-    "regular": ("std", ("model.policy_standardize=true",)),
+    "random": ("base", ("model.policy_standardize=true",)),
+    "regular": ("base", ("model.policy_standardize=true",)),
 }
 
 
