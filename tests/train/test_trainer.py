@@ -95,6 +95,24 @@ def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_
     assert usage[1.0] < usage[0.0] - 45, usage
 
 
+def test_init_from_a_warmup_may_switch_on_policy_standardisation(
+    tiny_run, sim_root, cache_dir, tmp_path
+):
+    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
+            "model.policy_standardize=true", "model.policy_detach_inertial=false"]  # fmt: skip
+    train(load_config("tiny", sets), tmp_path / "std", init_from=tiny_run / "warmup.pt")
+    from vsvio.model import load_checkpoint
+
+    model, _ = load_checkpoint(tmp_path / "std" / "last.pt")
+    norm = model.policy.input_norm
+    assert int(norm.batches_seen) > 0 and float(norm.running_var.min()) > 0
+    # the other fields still have to agree
+    wide = load_config("tiny", [*sets, "model.lstm_hidden=64"])
+    with pytest.raises(TrainingError, match="lstm_hidden"):
+        train(wide, tmp_path / "wide", init_from=tiny_run / "warmup.pt")
+
+
 def test_init_from_refuses_a_different_history(tiny_run, sim_root, tmp_path):
     cfg = load_config("tiny", [f"data.root={sim_root}", "train.selection_override=full"])
     with pytest.raises(TrainingError, match="differ"):

@@ -136,6 +136,12 @@ class ModelConfig:
         return ModelConfig.from_dict({**self.to_dict(), **overrides})
 
 
+#: Fields that change how the policy trains but not the weights a run starts from: a run
+#: may start from another's checkpoint (``--init-from``, e.g. a shared warm-up) across them.
+#: The standardisation statistics load either way only while unused
+#: (:class:`vsvio.model.policy.Policy` refuses trained ones).
+POLICY_TRAINING_FIELDS: tuple[str, ...] = ("policy_standardize", "policy_detach_inertial")
+
 #: Named configs. ``tiny`` was sized so that one training step of 16 windows of 11 frames
 #: takes well under 0.5 s on two CPU cores (see bench/bench_train.py for the figure).
 MODEL_PRESETS: dict[str, ModelConfig] = {

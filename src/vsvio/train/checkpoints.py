@@ -89,13 +89,25 @@ def save_training_checkpoint(
     save_checkpoint(path, model, extra=extra, meta=meta)
 
 
-def load_training_checkpoint(path: Path, model: Any, optimizer: Any, scaler: Any) -> TrainerState:
-    """Load ``path`` into ``model``/``optimizer``/``scaler``; return its trainer state."""
+def load_training_checkpoint(
+    path: Path, model: Any, optimizer: Any, scaler: Any, may_differ: tuple[str, ...] = ()
+) -> TrainerState:
+    """Load ``path`` into ``model``/``optimizer``/``scaler``; return its trainer state.
+
+    Args:
+        may_differ: model config fields allowed to differ between the checkpoint and
+            ``model`` (the weights must still load).
+    """
     from vsvio.model.checkpoint import read_checkpoint
 
     ckpt = read_checkpoint(path)
-    if ckpt["model_config"] != model.config.to_dict():
-        raise TrainingError(f"{path}: its model config differs from this run's model section")
+    theirs, ours = ckpt["model_config"], model.config.to_dict()
+    differ = sorted(k for k in set(theirs) | set(ours)
+                    if k not in may_differ and theirs.get(k) != ours.get(k))  # fmt: skip
+    if differ:
+        raise TrainingError(
+            f"{path}: its model config differs from this run's model section ({', '.join(differ)})"
+        )
     if "trainer" not in ckpt or "optimizer" not in ckpt:
         raise TrainingError(f"{path}: not a training checkpoint (no trainer/optimizer state)")
     model.load_state_dict(ckpt["state_dict"])
@@ -121,7 +133,10 @@ def init_from_checkpoint(
     """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up)."""
     from omegaconf import OmegaConf
 
-    state = load_training_checkpoint(path, model, optimizer, scaler)
+    from vsvio.model.config import POLICY_TRAINING_FIELDS
+
+    # A warm-up never runs the policy, so the policy's training switches may change here.
+    state = load_training_checkpoint(path, model, optimizer, scaler, POLICY_TRAINING_FIELDS)
     if state.step_in_epoch:
         raise TrainingError(f"{path}: stopped mid-epoch; --init-from needs an epoch-end checkpoint")
     theirs = OmegaConf.merge(OmegaConf.structured(RunConfig().train), state.run_config["train"])
