@@ -90,6 +90,8 @@ def test_overrides_by_index_name_and_section():
         ("model.fusion=avg", "expected one of"),
         ("train.selection_override=sometimes", "unknown selection"),
         ("train.selection_override=learned", "fixed strategy"),
+        ("train.selection_override=oracle:0.2", "needs the ground truth and is evaluation-only"),
+        ("train.stages.warmup.selection=oracle:0.2", "evaluation-only"),
         ("train.amp=fp8", "amp"),
         ("data.dataset=nuscenes", "unknown dataset"),
         ("data.imu_frame=sideways", "expected imu or vehicle"),

@@ -245,7 +245,7 @@ def test_evaluate_json_shape_and_files(evaluated):
     report = (out / "report.md").read_text()
     pngs = sorted((out / "plots").glob("*.png"))
     kinds = {p.name.split("_")[0] for p in pngs}
-    assert kinds == {"trajectory", "speed", "usage", "decisions"}
+    assert kinds == {"trajectory", "speed", "usage", "decisions", "anatomy"}
     plots = json.loads((out / "results.json").read_text())["plots"]
     # usage figures only for the methods whose decisions vary, not for the matched baselines
     assert set(plots["usage_heatmap"]) == set(plots["decisions"]) == {"learned", "random"}

@@ -272,11 +272,14 @@ def model_config(cfg: DictConfig, source: str = "config") -> Any:
 
 def _check_selection(text: str, where: str, source: str) -> None:
     from vsvio.model import parse_selection
+    from vsvio.model.selection import privileged_refusal
 
     try:
-        parse_selection(text)
+        privileged = parse_selection(text).privileged
     except Exception as exc:  # ModelError from the selection registry
         raise ConfigError(f"{source}: {where}: {exc}") from exc
+    if privileged:  # training has the GT, but a policy trained on an oracle learns nothing
+        raise ConfigError(f"{source}: {where}: {privileged_refusal(text)}")
 
 
 def validate(cfg: DictConfig, source: str = "config") -> None:

@@ -36,8 +36,12 @@ import numpy as np
 
 from vsvio.atomic import atomic_write_text
 from vsvio.metrics import json_ready
+from vsvio.report_matched import privileged_note, shown_name, table3_markdown
 from vsvio.tables import csv_value as _csv
-from vsvio.tables import fmt
+from vsvio.tables import (
+    fmt,  # noqa: F401  (callers format with report.fmt)
+    method_cell,
+)
 from vsvio.tables import markdown_table as _table
 
 METRICS: tuple[str, ...] = (
@@ -75,7 +79,9 @@ def _stats(values: Iterable[float]) -> dict:
     return {"mean": float(arr.mean()), "std": float(arr.std()), "n": int(arr.size)}
 
 
-def aggregate_runs(runs: list[Mapping], sequences: list[str] | None = None) -> dict:
+def aggregate_runs(
+    runs: list[Mapping], sequences: list[str] | None = None, metrics: tuple[str, ...] = METRICS
+) -> dict:
     """Mean ± std over seeds, per sequence and on average over sequences.
 
     The average is taken per seed first (plain mean over the sequences that seed ran; a
@@ -87,6 +93,7 @@ def aggregate_runs(runs: list[Mapping], sequences: list[str] | None = None) -> d
         runs: one row per (sequence, seed): ``{"sequence", "seed", METRIC: float | None}``.
         sequences: the order of the per-sequence entries; the order of first appearance
             when ``None``.
+        metrics: the row keys to aggregate (the policy anatomy has its own).
 
     Returns:
         ``{"sequences": {SEQ: {METRIC: {"mean", "std", "n"}}}, "mean": {METRIC: float |
@@ -97,11 +104,11 @@ def aggregate_runs(runs: list[Mapping], sequences: list[str] | None = None) -> d
     per_sequence = {}
     for seq in sequences:
         rows = [r for r in runs if str(r["sequence"]) == seq]
-        per_sequence[seq] = {m: _stats(_value(r, m) for r in rows) for m in METRICS}
+        per_sequence[seq] = {m: _stats(_value(r, m) for r in rows) for m in metrics}
     seeds = list(dict.fromkeys(int(r["seed"]) for r in runs))
     mean: dict[str, float | None] = {}
     std: dict[str, float | None] = {}
-    for metric in METRICS:
+    for metric in metrics:
         per_seed = []
         for seed in seeds:
             values = np.array([_value(r, metric) for r in runs if int(r["seed"]) == seed])
@@ -132,6 +139,10 @@ def summary(results: Mapping) -> dict:
                 "std": method["std"],
             }
         )
+        if method.get("anatomy"):
+            entry["anatomy"] = {
+                k: method["anatomy"][k] for k in ("mean", "std", "since_last_visual")
+            }
         methods[name] = entry
     out: dict = {"methods": methods}
     if results.get("robustness"):  # every fault's aggregates, without the per-run rows
@@ -146,13 +157,6 @@ def summary(results: Mapping) -> dict:
             },
         }
     return json_ready(out)
-
-
-def _cell(method: Mapping, metric: str, sequence: str | None = None) -> str:
-    if sequence is None:
-        return fmt(method["mean"].get(metric), method["std"].get(metric), metric)
-    stats = method["sequences"].get(sequence, {}).get(metric, {})
-    return fmt(stats.get("mean"), stats.get("std"), metric)
 
 
 def table1_markdown(results: Mapping) -> str:
@@ -171,8 +175,11 @@ def table1_markdown(results: Mapping) -> str:
     rows = []
     for name, m in results["methods"].items():
         rows.append(
-            [name, f"`{m['selection']}`", str(len(m.get("seeds", [])))]
-            + [_cell(m, k) for k in ("t_rmse", "r_rmse", "ate", "usage", "gflops", "ms_per_frame")]
+            [shown_name(name, m), f"`{m['selection']}`", str(len(m.get("seeds", [])))]
+            + [
+                method_cell(m, k)
+                for k in ("t_rmse", "r_rmse", "ate", "usage", "gflops", "ms_per_frame")
+            ]
         )
     return _table(header, rows, text_columns=2)
 
@@ -185,60 +192,11 @@ def table2_markdown(results: Mapping) -> str:
         header += [f"{seq} t_rel (%)", f"{seq} r_rel (°/100m)", f"{seq} usage (%)"]
     rows = []
     for name, m in results["methods"].items():
-        row = [name]
+        row = [shown_name(name, m)]
         for seq in sequences + [None]:
-            row += [_cell(m, k, seq) for k in ("t_rel", "r_rel", "usage")]
+            row += [method_cell(m, k, seq) for k in ("t_rel", "r_rel", "usage")]
         rows.append(row)
     return _table(header, rows)
-
-
-def table3_markdown(results: Mapping) -> str | None:
-    """Paper Table 3: each adaptive method against random and regular at its usage.
-
-    Rows come from methods whose ``matched_to`` names the adaptive method; ``None`` when no
-    method was matched.
-    """
-    groups: dict[str, list[str]] = {}
-    for name, m in results["methods"].items():
-        target = (m.get("matched_to") or {}).get("method")
-        if target is not None and target in results["methods"]:
-            groups.setdefault(target, []).append(name)
-    if not groups:
-        return None
-    header = [
-        "Adaptive method",
-        "Strategy",
-        "Selection",
-        "Checkpoint",
-        "Usage (%)",
-        "t_rel (%)",
-        "r_rel (°/100m)",
-        "t_rmse (m)",
-        "r_rmse (deg)",
-        "GFLOPs/frame",
-    ]
-    rows = []
-    for target, names in groups.items():
-        for name in [target] + names:
-            m = results["methods"][name]
-            strategy = "adaptive" if name == target else m["selection"].split(":")[0]
-            same = name != target and m.get("checkpoint") == results["methods"][target].get(
-                "checkpoint"
-            )
-            checkpoint = "the adaptive one" if same else f"`{_short_path(m.get('checkpoint'))}`"
-            rows.append(
-                [target, strategy, f"`{m['selection']}`", checkpoint]
-                + [_cell(m, k) for k in ("usage", "t_rel", "r_rel", "t_rmse", "r_rmse", "gflops")]
-            )
-    return _table(header, rows, text_columns=4)
-
-
-def _short_path(path: str | None) -> str:
-    """``…/RUN/last.pt`` → ``RUN/last.pt``: enough to tell checkpoints apart in a table."""
-    if not path:
-        return "?"
-    parts = Path(path).parts
-    return "/".join(parts[-2:])
 
 
 def _plot_lines(plots: Mapping) -> list[str]:
@@ -249,6 +207,7 @@ def _plot_lines(plots: Mapping) -> list[str]:
         "usage_heatmap": "Visual usage along the path (moving average over 31 frames)",
         "usage_by_motion": "Usage against angular velocity and speed (paper Fig. 6)",
         "decisions": "Decisions d_t and probabilities p_t (paper Fig. 5)",
+        "anatomy": "Policy anatomy: mean p by frames since the last visual frame",
     }
     lines: list[str] = []
     for kind, title in titles.items():
@@ -299,6 +258,7 @@ def markdown_report(results: Mapping) -> str:
             "by construction.",
             "",
         ]
+    lines += privileged_note(results)
     lines += ["## Table 1: accuracy and cost", "", table1_markdown(results), ""]
     lines += ["## Table 2: per sequence", "", table2_markdown(results), ""]
     lines += [
@@ -316,11 +276,15 @@ def markdown_report(results: Mapping) -> str:
             "usage) and regular skipping (`regular:N`, vision every N-th frame gap, "
             "N = round(100 / usage)) at its measured visual usage. The Checkpoint column "
             "says whether a row reuses the adaptive checkpoint with that selection at "
-            "inference, or is a model trained with that selection.",
+            "inference, or is a model trained with that selection. `oracle` rows "
+            "(`--matched-oracle`) are the privileged oracle at the same usage.",
             "",
             table3,
             "",
         ]
+    from vsvio.report_anatomy import anatomy_section
+
+    lines += anatomy_section(results)
     if results.get("robustness"):
         from vsvio.report_robustness import robustness_section
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 #: Decimal places per metric in the reports.
 DIGITS: dict[str, int] = {
@@ -14,6 +15,7 @@ DIGITS: dict[str, int] = {
     "usage": 1,
     "gflops": 3,
     "ms_per_frame": 2,
+    "p_std": 4,  # a flat policy's std is ~1e-4: three places would read 0
 }
 
 
@@ -25,6 +27,14 @@ def fmt(mean: float | None, std: float | None = None, metric: str = "") -> str:
     if std is None:
         return f"{mean:.{digits}f}"
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def method_cell(method: Mapping, metric: str, sequence: str | None = None) -> str:
+    """A method's ``mean ± std`` of ``metric``: on average, or on one sequence."""
+    if sequence is None:
+        return fmt(method["mean"].get(metric), method["std"].get(metric), metric)
+    stats = method["sequences"].get(sequence, {}).get(metric, {})
+    return fmt(stats.get("mean"), stats.get("std"), metric)
 
 
 def markdown_table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> str:

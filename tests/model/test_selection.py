@@ -100,8 +100,21 @@ def test_matched_selections_use_vision_as_often_as_the_usage():
     from vsvio.model.selection import matched_selections
 
     # 25 % usage: a random coin of 0.25, or vision every 4th frame
-    assert matched_selections(25.0) == {"random": "random:0.2500", "regular": "regular:4"}
+    assert matched_selections(25.0) == {"random": "random:0.2500", "regular": "regular:4",
+                                        "oracle": "oracle:0.2500"}  # fmt: skip
     assert matched_selections(40.0)["regular"] == "regular:2"  # round(2.5) = 2
     # a floor of 1 %: a method that almost never looks still gets a finite schedule
-    assert matched_selections(0.0) == {"random": "random:0.0100", "regular": "regular:100"}
+    assert matched_selections(0.0)["regular"] == "regular:100"
+    assert matched_selections(0.0)["random"] == "random:0.0100"
     assert matched_selections(130.0)["random"] == "random:1.0000"
+
+
+def test_the_oracle_parses_but_no_model_step_can_run_it():
+    sel = parse_selection("oracle:0.2")
+    assert sel.spec == "oracle:0.2" and sel.privileged and sel.deterministic
+    assert not parse_selection("random:0.2").privileged
+    for bad in ("oracle", "oracle:0", "oracle:1.5", "oracle:x"):
+        with pytest.raises(ModelError, match=repr(bad)):
+            parse_selection(bad)
+    with pytest.raises(ModelError, match="needs the ground truth and is evaluation-only"):
+        sel.schedule(0, 3, 1)

@@ -10,6 +10,10 @@ import typer
 from vsvio.cli._app import app, console, err_console, parse_list
 
 _SELECTION_HELP = "learned | learned:THRESH | full | imu-only | random:P | regular:N"
+_METHOD_HELP = (
+    "NAME=CKPT[:SELECTION], repeatable; selection defaults to learned. Besides those of "
+    "vsvio run: oracle:U, privileged (reads the ground truth) greedy timing at usage U."
+)
 _DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
 _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
@@ -17,13 +21,15 @@ _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up a
 def check_inputs(checkpoint: Path, selection: str) -> None:
     """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option."""
     from vsvio.errors import CheckpointError, EvaluationError, ModelError
-    from vsvio.model.selection import parse_selection
+    from vsvio.model.selection import parse_selection, privileged_refusal
     from vsvio.model.zoo import resolve_checkpoint
 
     try:
-        parse_selection(selection)
+        privileged = parse_selection(selection).privileged
     except ModelError as exc:
         raise EvaluationError(f"--selection {selection!r}: {exc}") from None
+    if privileged:  # an oracle reads the ground truth: a deployed run has none
+        raise EvaluationError(f"--selection: {privileged_refusal(selection)}")
     try:
         resolve_checkpoint(checkpoint)
     except CheckpointError as exc:
@@ -72,6 +78,20 @@ def check_out_dir(out: Path, force: bool) -> None:
         raise EvaluationError(
             f"--out {out}: not a vsvio evaluation folder (no results.json); refusing to replace it"
         )
+
+
+def anatomy_line(name: str, anatomy: dict) -> str:
+    """One console line of a learned method's policy anatomy (means over its runs)."""
+    from vsvio.tables import fmt
+
+    mean = anatomy["mean"]
+    return (
+        f"policy anatomy · {name}: p after a used gap {fmt(mean['p_after_used'])}, after a "
+        f"skipped one {fmt(mean['p_after_skipped'])} (ratio {fmt(mean['p_ratio'])}) · std "
+        f"of p {fmt(mean['p_std'], metric='p_std')} · ρ(p, speed) "
+        f"{fmt(mean['spearman_speed'])} · ρ(p, angular speed) "
+        f"{fmt(mean['spearman_angular_speed'])}"
+    )
 
 
 @app.command()
@@ -133,7 +153,7 @@ def evaluate(
     method: list[str] = typer.Option(
         ...,
         "--method",
-        help="NAME=CKPT[:SELECTION], repeatable; selection defaults to learned.",
+        help=_METHOD_HELP,
     ),
     seeds: int = typer.Option(10, "--seeds", help="Number of seeds (0 … N-1)."),
     out: Path = typer.Option(..., "--out", help="Output folder (new, or replaced with --force)."),
@@ -143,6 +163,11 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
     matched: bool = typer.Option(
         True, "--matched/--no-matched", help="Add random/regular at each learned usage."
+    ),
+    matched_oracle: bool = typer.Option(
+        False,
+        "--matched-oracle",
+        help="Also run the privileged oracle:U at each learned usage (up to 12 passes a drive).",
     ),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Draw the figures."),
     degrade: list[str] = typer.Option(
@@ -178,7 +203,7 @@ def evaluate(
         with atomic_directory(out, overwrite=True) as tmp:
             results = evaluate_methods(
                 spec, data_set, names, seeds, tmp, device=device, progress=not as_json,
-                matched=matched, plots=plots, degrade=faults,
+                matched=matched, matched_oracle=matched_oracle, plots=plots, degrade=faults,
             )  # fmt: skip
     except KeyboardInterrupt:
         raise Interrupted(
@@ -208,9 +233,18 @@ def evaluate(
         for key in columns:
             std = m["std"][key] if key == "usage" else None
             cells.append(fmt(m["mean"][key], std, key).replace(" ± ", "±"))
-        table.add_row(f"{name}\n[dim]{m['selection']}[/]", *cells)
+        tag = " [bold]privileged[/]" if m.get("privileged") else ""
+        table.add_row(f"{name}\n[dim]{m['selection']}[/]{tag}", *cells)
     table.caption = "mean over seeds (usage ± std); report.md has every metric with its std"
+    if any(m.get("privileged") for m in results["methods"].values()):
+        table.caption += (
+            "; privileged: the oracle reads the ground truth (greedy, evaluation only), "
+            "a bound on timing, not a method"
+        )
     console.print(table)
+    for name, m in results["methods"].items():
+        if m.get("anatomy"):
+            console.print(anatomy_line(name, m["anatomy"]), highlight=False)
     if faults:
         err_console.print(
             f"robustness under {len(faults)} fault(s): report.md and robustness.csv",

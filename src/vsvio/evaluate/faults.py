@@ -17,9 +17,9 @@ from pathlib import Path
 
 from vsvio.degrade import DegradedSequence, Fault
 from vsvio.evaluate.methods import method_slug
+from vsvio.evaluate.oracle import run_selection
 from vsvio.evaluate.run_files import write_run_files
 from vsvio.evaluate.score import run_row
-from vsvio.evaluate.stream import run_sequence
 
 logger = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ def evaluate_faults(
             for seq in names:
                 for seed in entry["seeds"]:
                     degraded = DegradedSequence(dataset.sequences[seq], [fault], seed)
-                    run = run_sequence(
+                    run = run_selection(
                         model, degraded, entry["selection"], seed, device, on_frame=on_frame
                     )
                     folder = out_dir / "faults" / fault_slug(fault) / method_slug(name)

@@ -66,6 +66,7 @@ def make_plots(
     Per sequence: the trajectories of all methods and the speed heatmap. Per method whose
     decisions vary (``learned``, ``random``; not the matched baselines): the usage heatmap
     and the decision plot per sequence, and one usage-by-motion figure pooled over sequences.
+    Per method that runs the policy: its anatomy (p by frames since the last visual frame).
     """
     import vsvio.draw as draw
     from vsvio.model.selection import Learned, Random, parse_selection
@@ -140,6 +141,19 @@ def make_plots(
                 plot_dir / "usage_by_motion.png",
                 pooled,
                 title="visual usage by motion, pooled over " + ", ".join(results["sequences"]),
+            )
+        )
+    profiles = {n: m["anatomy"]["since_last_visual"] for n, m in results["methods"].items()
+                if m.get("anatomy")}  # fmt: skip
+    if profiles:
+        from vsvio.draw_anatomy import plot_since_visual
+
+        out["anatomy"] = rel(
+            plot_since_visual(
+                plot_dir / "anatomy_since_visual.png",
+                profiles,
+                title="policy anatomy: p by frames since the last visual frame, pooled over "
+                + ", ".join(results["sequences"]),
             )
         )
     return {k: v for k, v in out.items() if v}

@@ -39,6 +39,14 @@ def is_deterministic(selection: str) -> bool:
     return parse_selection(selection).deterministic
 
 
+def is_privileged(selection: str) -> bool:
+    """Whether the selection reads the ground truth (``oracle:U``): evaluation only, and
+    labelled so wherever it is reported."""
+    from vsvio.model.selection import parse_selection
+
+    return parse_selection(selection).privileged
+
+
 def is_adaptive(selection: str) -> bool:
     """Whether the policy decides (``learned``, ``learned:THRESH``)."""
     from vsvio.model.selection import Learned, parse_selection

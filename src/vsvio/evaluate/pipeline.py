@@ -15,11 +15,19 @@ from pathlib import Path
 from vsvio.degrade import Fault, parse_fault
 from vsvio.errors import EvaluationError, VSVIOError
 from vsvio.evaluate.faults import check_faults, evaluate_faults
-from vsvio.evaluate.methods import is_deterministic, method_slug, normalize_methods
+from vsvio.evaluate.methods import (
+    is_adaptive,
+    is_deterministic,
+    is_privileged,
+    method_slug,
+    normalize_methods,
+)
+from vsvio.evaluate.oracle import run_selection
 from vsvio.evaluate.plan import PlannedMethod, plan_methods, planned_frames, seed_list
 from vsvio.evaluate.run_files import write_run_files
 from vsvio.evaluate.score import run_row
-from vsvio.evaluate.stream import SequenceRun, run_sequence
+from vsvio.evaluate.stream import SequenceRun
+from vsvio.metrics import json_ready
 from vsvio.progress import ProgressBar
 
 logger = logging.getLogger(__name__)
@@ -44,6 +52,7 @@ def evaluate_methods(
     device: str = "cpu",
     progress: bool = False,
     matched: bool = True,
+    matched_oracle: bool = False,
     plots: bool = True,
     title: str | None = None,
     notes: list[str] | None = None,
@@ -64,6 +73,9 @@ def evaluate_methods(
         progress: show a progress bar over all frames.
         matched: for each ``learned`` method also run ``random:P`` and ``regular:N`` at its
             measured usage (the paper's Table 3), named ``NAME@random`` / ``NAME@regular``.
+        matched_oracle: also run the privileged ``oracle:U`` at each ``learned`` method's
+            usage (``NAME@oracle``; several streaming passes per drive, see
+            :mod:`vsvio.evaluate.oracle`).
         plots: draw the figures.
         title: the report's heading (default "vsvio evaluation report").
         notes: Markdown lines placed under the heading (how the methods were made).
@@ -81,7 +93,7 @@ def evaluate_methods(
     names = _sequence_names(dataset, sequences)
     faults = [f if isinstance(f, Fault) else parse_fault(f) for f in degrade]
     check_faults(faults, dataset, names)
-    plan = plan_methods(spec, seeds, matched)
+    plan = plan_methods(spec, seeds, matched, matched_oracle)
     out_dir = Path(out_dir)
     results = _header(dataset, names, seeds, device, title, notes)
     kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the figures
@@ -102,8 +114,10 @@ def evaluate_methods(
             rows = [run_row(run, model) for run in runs]
             kept[method.name] = {r.sequence: r for r in runs if r.seed == method.seeds[0]}
             results["methods"][method.name] = _method_entry(
-                method, selection, matched_to, rows, names
+                method, selection, matched_to, runs, rows, names
             )
+            if is_adaptive(selection):  # the policy runs: its anatomy is worth reading
+                results["methods"][method.name]["anatomy"] = _anatomy(runs, dataset, names)
         if faults:
             results["robustness"] = evaluate_faults(
                 faults, results, dataset, names, models.get, device, out_dir, tick
@@ -165,7 +179,7 @@ def _stream_method(
     runs = []
     for seq in names:
         for seed in method.seeds:
-            run = run_sequence(
+            run = run_selection(
                 model, dataset.sequences[seq], selection, seed, device, on_frame=on_frame
             )
             logger.info("%s %s seed %d: usage %.1f %%", method.name, seq, seed, run.usage)
@@ -179,18 +193,46 @@ def _write_runs(runs: list[SequenceRun], method_dir: Path) -> None:
         write_run_files(run, method_dir / f"seed{run.seed}")
 
 
+def _anatomy(runs: list[SequenceRun], dataset, names: list[str]) -> dict:
+    """The policy's anatomy (:mod:`vsvio.evaluate.anatomy`) of every run, per drive and on
+    average, aggregated as the method's metrics are; the correlations need GT poses."""
+    from vsvio.evaluate.anatomy import KEYS, policy_anatomy, pool_since
+    from vsvio.report import aggregate_runs
+
+    rows = [
+        {"sequence": run.sequence, "seed": run.seed,
+         **policy_anatomy(run.decisions, run.probs, dataset.sequences[run.sequence].poses)}
+        for run in runs
+    ]  # fmt: skip
+    entry = {"runs": rows, **aggregate_runs(rows, names, KEYS)}
+    for seq in names:
+        profiles = [r["since_last_visual"] for r in rows if r["sequence"] == seq]
+        entry["sequences"][seq]["since_last_visual"] = pool_since(profiles)
+    entry["since_last_visual"] = pool_since([r["since_last_visual"] for r in rows])
+    return json_ready(entry)
+
+
 def _method_entry(
-    method: PlannedMethod, selection: str, matched_to: dict | None, rows: list[dict], names
+    method: PlannedMethod,
+    selection: str,
+    matched_to: dict | None,
+    runs: list[SequenceRun],
+    rows: list[dict],
+    names,
 ) -> dict:
     """A method's entry of the results: what it ran, every run's row and the aggregates."""
     from vsvio.report import aggregate_runs
 
-    return {
+    entry = {
         "checkpoint": str(method.checkpoint),
         "selection": selection,
         "deterministic": is_deterministic(selection),
+        "privileged": is_privileged(selection),
         "seeds": list(method.seeds),
         "matched_to": matched_to,
         "runs": rows,
         **aggregate_runs(rows, names),
     }
+    if entry["privileged"]:  # how each drive's threshold was fitted
+        entry["oracle"] = {run.sequence: run.extra for run in runs}
+    return entry

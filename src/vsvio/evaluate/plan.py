@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vsvio.errors import EvaluationError
-from vsvio.evaluate.methods import MethodSpec, is_adaptive, is_deterministic
+from vsvio.evaluate.methods import MethodSpec, is_adaptive, is_deterministic, is_privileged
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,8 @@ class PlannedMethod:
         selection: the selection string; ``None`` for a matched baseline until resolved.
         seeds: the seeds it runs with (only the first for a deterministic selection).
         matched_to: ``{"method": NAME, "usage": %}`` of a baseline given with a usage.
-        baseline: ``"random"`` or ``"regular"`` for a matched baseline the plan added.
+        baseline: ``"random"``, ``"regular"`` or ``"oracle"`` for a matched baseline the
+            plan added.
         target: the method whose measured usage a planned baseline matches.
     """
 
@@ -57,15 +58,20 @@ def seed_list(seeds: int | list[int]) -> list[int]:
     return out
 
 
-def plan_methods(spec: MethodSpec, seeds: list[int], matched: bool) -> list[PlannedMethod]:
+def plan_methods(
+    spec: MethodSpec, seeds: list[int], matched: bool, oracle: bool = False
+) -> list[PlannedMethod]:
     """Every method of ``spec`` in order; with ``matched``, each adaptive method (not itself
-    a baseline) is followed by ``NAME@random`` (every seed) and ``NAME@regular`` (once)."""
+    a baseline) is followed by ``NAME@random`` (every seed) and ``NAME@regular`` (once), and
+    with ``oracle`` by the privileged ``NAME@oracle`` (once)."""
     plan = []
+    baselines = [("random", seeds), ("regular", seeds[:1])] if matched else []
+    baselines += [("oracle", seeds[:1])] if oracle else []
     for name, (checkpoint, selection, matched_to) in spec.items():
         run_seeds = tuple(seeds[:1] if is_deterministic(selection) else seeds)
         plan.append(PlannedMethod(name, checkpoint, selection, run_seeds, matched_to))
-        if matched and matched_to is None and is_adaptive(selection):
-            for baseline, baseline_seeds in (("random", seeds), ("regular", seeds[:1])):
+        if matched_to is None and is_adaptive(selection):
+            for baseline, baseline_seeds in baselines:
                 plan.append(
                     PlannedMethod(
                         f"{name}@{baseline}",
@@ -80,5 +86,14 @@ def plan_methods(spec: MethodSpec, seeds: list[int], matched: bool) -> list[Plan
 
 
 def planned_frames(plan: list[PlannedMethod], frames: int) -> int:
-    """Frames the plan will push when one pass over the sequences is ``frames`` frames."""
-    return sum(len(method.seeds) for method in plan) * frames
+    """Frames the plan will push when one pass over the sequences is ``frames`` frames
+    (an oracle counts as its most passes)."""
+    from vsvio.evaluate.oracle import MAX_PASSES
+
+    def passes(method: PlannedMethod) -> int:
+        oracle = method.baseline == "oracle" or (
+            method.selection is not None and is_privileged(method.selection)
+        )
+        return MAX_PASSES if oracle else 1
+
+    return sum(len(method.seeds) * passes(method) for method in plan) * frames

@@ -33,6 +33,7 @@ class SequenceRun:
         ms_per_frame: mean wall time of one ``push``, ms.
         timestamps: ``(N,)`` seconds.
         metrics: :func:`vsvio.metrics.trajectory_metrics` output, ``None`` without GT.
+        extra: what a selection adds about its run (the oracle's fitted threshold).
     """
 
     sequence: str
@@ -45,6 +46,7 @@ class SequenceRun:
     ms_per_frame: float
     timestamps: np.ndarray
     metrics: dict | None
+    extra: dict | None = None
 
     @property
     def usage(self) -> float:

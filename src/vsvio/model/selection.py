@@ -10,6 +10,9 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 ``imu-only``       vision only at the first step
 ``random:P``       vision with probability ``P``
 ``regular:N``      vision at steps 0, N, 2N, …
+``oracle:U``       privileged, ``vsvio evaluate`` only: vision where it lowers the gap's
+                   error against the ground truth the most, at usage U
+                   (:mod:`vsvio.evaluate.oracle`); it cannot decide here
 =================  ======================================================================
 
 Every strategy uses vision at step 0 (the LSTM has no memory yet). Decisions are float
@@ -37,6 +40,8 @@ class Selection(ABC):
     """Base class: a rule mapping a step (and the policy's logits) to decisions."""
 
     uses_policy: ClassVar[bool] = False
+    #: Whether it reads the ground truth (evaluation only; no model step can run it).
+    privileged: ClassVar[bool] = False
 
     @property
     @abstractmethod
@@ -192,6 +197,32 @@ class Learned(Selection):
         return torch.bernoulli(probs, generator=generator), probs
 
 
+@dataclass(frozen=True)
+class Oracle(Selection):
+    """Greedy and privileged: at each gap, vision where it lowers that gap's error against
+    the ground truth by more than a threshold fitted to usage ``usage`` (a share in (0, 1]).
+
+    It needs the ground truth and both branches of every step, so only
+    :func:`vsvio.evaluate.oracle.run_oracle` runs it; a model step refuses it.
+    """
+
+    usage: float
+    privileged: ClassVar[bool] = True
+
+    @property
+    def spec(self) -> str:
+        return f"oracle:{self.usage:g}"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        raise ModelError(privileged_refusal(self.spec))
+
+
+def privileged_refusal(spec: str) -> str:
+    """Why a privileged selection cannot run outside ``vsvio evaluate``."""
+    return (f"selection {spec!r} needs the ground truth and is evaluation-only: use it in "
+            f"vsvio evaluate --method NAME=CHECKPOINT:{spec}")  # fmt: skip
+
+
 def _number(text: str, kind: type, spec: str) -> float | int:
     try:
         return kind(text)
@@ -226,6 +257,15 @@ def _regular(arg: str | None, spec: str) -> Selection:
     return Regular(int(n))
 
 
+def _oracle(arg: str | None, spec: str) -> Selection:
+    if arg is None:
+        raise ModelError(f"selection {spec!r}: write oracle:U with U in (0, 1]")
+    usage = _number(arg, float, spec)
+    if not 0.0 < usage <= 1.0:
+        raise ModelError(f"selection {spec!r}: U must be in (0, 1]")
+    return Oracle(float(usage))
+
+
 def _no_arg(factory: Callable[[], Selection]) -> Callable[[str | None, str], Selection]:
     def parse(arg: str | None, spec: str) -> Selection:
         if arg is not None:
@@ -242,6 +282,7 @@ SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
     "imu-only": (_no_arg(ImuOnly), "imu-only"),
     "random": (_random, "random:P"),
     "regular": (_regular, "regular:N"),
+    "oracle": (_oracle, "oracle:U (vsvio evaluate only)"),
 }
 
 SELECTION_CHOICES = ", ".join(usage for _, usage in SELECTIONS.values())
@@ -281,8 +322,12 @@ def matched_selections(usage: float) -> dict[str, str]:
         usage: visual usage in % (share of frame gaps whose encoder ran).
 
     Returns:
-        ``{"random": "random:P", "regular": "regular:N"}`` with ``P = usage/100`` clamped to
-        ``[MIN_MATCHED_SHARE, 1]`` and ``N = round(1/P)``.
+        ``{"random": "random:P", "regular": "regular:N", "oracle": "oracle:P"}`` with
+        ``P = usage/100`` clamped to ``[MIN_MATCHED_SHARE, 1]`` and ``N = round(1/P)``.
     """
     share = min(1.0, max(MIN_MATCHED_SHARE, float(usage) / 100.0))
-    return {"random": f"random:{share:.4f}", "regular": f"regular:{max(1, round(1.0 / share))}"}
+    return {
+        "random": f"random:{share:.4f}",
+        "regular": f"regular:{max(1, round(1.0 / share))}",
+        "oracle": f"oracle:{share:.4f}",
+    }
