@@ -64,12 +64,13 @@ def make_plots(
     """Draw every figure into ``out_dir/plots``; return kind → paths relative to ``out_dir``.
 
     Per sequence: the trajectories of all methods and the speed heatmap. Per method whose
-    decisions vary (``learned``, ``random``; not the matched baselines): the usage heatmap
-    and the decision plot per sequence, and one usage-by-motion figure pooled over sequences.
+    decisions vary (``learned``, ``random``, ``oracle``; not the matched baselines): the
+    usage heatmap and the decision plot per sequence, and one usage-by-motion figure pooled
+    over sequences.
     Per method that runs the policy: its anatomy (p by frames since the last visual frame).
     """
     import vsvio.draw as draw
-    from vsvio.model.selection import Learned, Random, parse_selection
+    from vsvio.model.selection import Learned, Oracle, Random, parse_selection
 
     plot_dir = out_dir / "plots"
     plane = ("x", "y") if results.get("dataset") == "euroc" else ("x", "z")
@@ -77,7 +78,7 @@ def make_plots(
     varying = [
         n
         for n, m in results["methods"].items()
-        if isinstance(parse_selection(m["selection"]), (Learned, Random))
+        if isinstance(parse_selection(m["selection"]), (Learned, Random, Oracle))
         and m.get("matched_to") is None  # Table 3's baselines only add clutter here
     ]
     motion: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {n: [] for n in varying}
