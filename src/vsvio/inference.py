@@ -20,7 +20,7 @@ from vsvio.data.preprocess import resize_uint8
 from vsvio.engine import StepEngine, build_engine
 from vsvio.errors import ModelError
 from vsvio.geometry import pose_from_vector
-from vsvio.model.selection import Selection, parse_selection
+from vsvio.model.selection import Selection, parse_selection, privileged_refusal
 from vsvio.model.vio import VIO
 
 logger = logging.getLogger(__name__)
@@ -73,6 +73,9 @@ class StreamingVIO:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.selection = parse_selection(selection)
+        if self.selection.privileged and isinstance(engine, str):
+            # only an engine that holds the ground truth (the evaluation's oracle) can run it
+            raise ModelError(privileged_refusal(self.selection.spec))
         self.seed = seed
         self.temperature = temperature
         self.image_size = tuple(model.config.image_size)

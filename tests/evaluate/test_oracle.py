@@ -104,6 +104,14 @@ def test_oracle_needs_ground_truth(tiny_random, sim_drive):
         run_oracle(tiny_random, replace(sim_drive, poses=None), "oracle:0.2")
 
 
+def test_streaming_refuses_the_oracle(tiny_random):
+    from vsvio.errors import ModelError
+    from vsvio.inference import StreamingVIO
+
+    with pytest.raises(ModelError, match="needs the ground truth and is evaluation-only"):
+        StreamingVIO(tiny_random, selection="oracle:0.2")
+
+
 def test_vsvio_run_refuses_the_oracle(sim_root, tmp_path, capsys):
     argv = ["run", "--checkpoint", "sim-tiny-random", "--data", str(sim_root), "--sequence",
             "00", "--selection", "oracle:0.2", "--out", str(tmp_path / "out")]  # fmt: skip
