@@ -126,9 +126,10 @@ def summary(results: Mapping) -> dict:
     "std"}}}}``.
 
     Besides the aggregates each method keeps ``checkpoint``, ``selection``,
-    ``deterministic`` and ``seeds`` so that the numbers can be traced to their runs.
+    ``deterministic``, ``privileged`` and ``seeds`` so that the numbers can be traced to
+    their runs, and a learned method its ``anatomy`` (mean, std, since_last_visual).
     """
-    keep = ("checkpoint", "selection", "deterministic", "seeds", "matched_to")
+    keep = ("checkpoint", "selection", "deterministic", "privileged", "seeds", "matched_to")
     methods = {}
     for name, method in results["methods"].items():
         entry = {k: method[k] for k in keep if k in method}

@@ -76,6 +76,11 @@ def test_the_oracle_is_labelled_privileged_everywhere(evaluated):
     assert "| oracle † | `oracle:0.2` |" in report  # Table 1
     assert "| adaptive | oracle † |" in report  # Table 3
     assert "privileged" in console
+    from vsvio.report import summary
+
+    printed = summary(results)["methods"]  # what --json prints
+    assert printed["oracle"]["privileged"] is True and printed["rand"]["privileged"] is False
+    assert set(printed["adaptive"]["anatomy"]["mean"]) == set(KEYS)
     # where the oracle looks is drawn like the other varying selections (not the matched one)
     plots = results["plots"]
     assert set(plots["usage_heatmap"]) == set(plots["decisions"]) == {"adaptive", "rand", "oracle"}
