@@ -95,6 +95,8 @@ def test_overrides_by_index_name_and_section():
         ("train.amp=fp8", "amp"),
         ("data.dataset=nuscenes", "unknown dataset"),
         ("data.imu_frame=sideways", "expected imu or vehicle"),
+        ("train.burn_in=10", "train.burn_in: must be in [0, data.window - 2] = [0, 9]"),
+        ("train.burn_in=-1", "train.burn_in"),
         ("train.batch_size", "expected KEY=VALUE"),
     ],
 )

@@ -343,6 +343,9 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("data.window", f"a window needs at least 2 frames, got {data.window}")
     if data.stride < 1:
         raise bad("data.stride", f"must be ≥ 1, got {data.stride}")
+    if not 0 <= train.burn_in <= data.window - 2:
+        raise bad("train.burn_in", f"must be in [0, data.window - 2] = [0, {data.window - 2}] "
+                  f"(at least one gap left to train), got {train.burn_in}")  # fmt: skip
     if data.workers < 0:
         raise bad("data.workers", f"must be ≥ 0, got {data.workers}")
     from vsvio.data.registry import DATASETS

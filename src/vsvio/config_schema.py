@@ -94,6 +94,9 @@ class TrainConfig:
     temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
     selection_override: str | None = None  # baseline: this selection in every stage
     grad_clip: float | None = None  # max global L2 norm of the gradients
+    # frame gaps at each window's start run without loss or gradient, so that the trained
+    # gaps start from a state that has seen the drive, as in streaming (docs/policy.md)
+    burn_in: int = 0
     amp: AmpMode = AmpMode.off
     compile: bool = False
     seed: int = 0

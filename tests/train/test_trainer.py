@@ -95,6 +95,22 @@ def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_
     assert usage[1.0] < usage[0.0] - 45, usage
 
 
+def test_burn_in_removes_the_free_visual_frame_from_the_trained_gaps(
+    tiny_run, sim_root, cache_dir, tmp_path
+):
+    # With λ = 1 usage falls to its floor. Without burn-in that floor is the forced first
+    # gap of every 10-gap window (10 %, the test above); with 5 burn-in gaps the trained
+    # gaps continue a state and get no free frame, so the floor is gone.
+    cfg = load_config("tiny", [
+        f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+        "train.stages.finetune.epochs=0", "train.loss.usage_weight=1.0", "data.window=16",
+        "train.burn_in=5",
+    ])  # fmt: skip
+    result = train(cfg, tmp_path / "burn", init_from=tiny_run / "warmup.pt")
+    joint = [h for h in result.state.history if h["stage"] == "joint"]
+    assert joint[-1]["usage"] < 5.0, joint[-1]
+
+
 def test_init_from_a_warmup_may_switch_on_policy_standardisation(
     tiny_run, sim_root, cache_dir, tmp_path
 ):

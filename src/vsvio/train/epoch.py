@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 import vsvio.train.distributed as ddp
 from vsvio.config import model_config
+from vsvio.conventions import IMU_PER_FRAME
 from vsvio.errors import TrainingError
 from vsvio.progress import ProgressBar
 from vsvio.train.logs import Meter, RunLog
@@ -179,8 +180,19 @@ def train_step(
         if ctx.amp is not None
         else contextlib.nullcontext()
     )
+    burn = int(ctx.cfg.train.burn_in)
     with autocast:
-        out = ctx.forward(images, imu, selection=selection, temperature=temperature)
+        state = None
+        if burn:
+            # The first gaps run without loss or gradient: the trained gaps then start from
+            # an LSTM state that has seen the drive, as every streaming step does, instead of
+            # a fresh one just handed a free visual frame, which taught the policy that
+            # vision pays most right after vision (docs/policy.md, P2).
+            with torch.no_grad():
+                state = ctx.forward(images[:, : burn + 1], imu[:, : IMU_PER_FRAME * burn + 1],
+                                    selection=selection, temperature=temperature).state  # fmt: skip
+            images, imu, target = images[:, burn:], imu[:, IMU_PER_FRAME * burn :], target[:, burn:]
+        out = ctx.forward(images, imu, selection=selection, temperature=temperature, state=state)
     parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, lc.usage_weight)
     ctx.optimizer.zero_grad(set_to_none=True)
     ctx.scaler.scale(parts.total).backward()

@@ -34,6 +34,7 @@ logger = logging.getLogger("policy_when")
 
 #: What the shipped models were trained with, stated explicitly (the model's defaults moved).
 SHIPPED = ("model.policy_detach_inertial=false",)
+BURN_IN = ("data.window=21", "train.burn_in=10")
 #: Candidate → (warm-up group, overrides). Candidates of one group share a warm-up: their
 #: warm-up stage is the same (it never runs the policy, and unused standardisation
 #: statistics load either way), and so are the warm-up's weights.
@@ -44,6 +45,11 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     "std-lr10": ("base", ("model.policy_standardize=true", "train.optimizer.policy_lr_scale=10")),
     "std-nodetach": ("base", ("model.policy_standardize=true", *SHIPPED)),
     "bn": ("bn", ("model.policy_norm=batch",)),
+    # the joint and fine-tune stages on 21-frame windows whose first 10 gaps only warm the
+    # LSTM state up (train.burn_in): no fresh state, no free visual frame in the trained gaps
+    "std-burn": ("base", ("model.policy_standardize=true", *BURN_IN)),
+    "bn-burn": ("bn", ("model.policy_norm=batch", *BURN_IN)),
+    "shipped-burn": ("base", (*SHIPPED, *BURN_IN)),
     # trained-alike baselines: warm-up shared with the std group, fixed schedule afterwards
     "random": ("base", ("model.policy_standardize=true",)),
     "regular": ("base", ("model.policy_standardize=true",)),
@@ -162,7 +168,7 @@ def score(
         rows = {}
         sels = [info["selection"]]
         for sel in sels:
-            runs = [run_sequence(model, dataset.sequences[n], sel, seed=s)
+            runs = [run_sequence(model, dataset.sequences[n], sel, seed=s, engine="fast")
                     for n in names for s in range(seeds)]  # fmt: skip
             rows[sel] = {
                 "t_rel": float(np.mean([r.metrics["t_rel"] for r in runs])),
