@@ -106,34 +106,25 @@ def train(
          "warmup_from": str(warmup) if warmup else None}, indent=2))  # fmt: skip
 
 
-def anatomy(decisions: np.ndarray, probs: np.ndarray, gt_poses: np.ndarray) -> dict:
-    """The policy's anatomy on one drive (gaps ≥ 1, where the policy decided)."""
-    from scipy.stats import spearmanr
+def _stream(model, frames, start_pose, selection: str, seed: int):
+    """Decisions, probabilities and poses of one streaming run over decoded frames."""
+    from vsvio.inference import StreamingVIO
 
-    from vsvio.conventions import FRAME_PERIOD_S
-    from vsvio.geometry import invert
+    vio = StreamingVIO(model, selection=selection, seed=seed, engine="fast", dtype="fp32")
+    vio.reset(initial_pose=start_pose)
+    results = [vio.push(image, imu) for image, imu in frames]
+    poses = np.stack([start_pose, *[r.pose for r in results[1:]]])
+    decisions = np.array([int(bool(r.used_visual)) for r in results[1:]])
+    probs = np.array([np.nan if r.p_visual is None else r.p_visual for r in results[1:]])
+    return decisions, probs, poses
 
-    rel = invert(gt_poses[:-1]) @ gt_poses[1:]
-    speed = np.linalg.norm(rel[:, :3, 3], axis=1) / FRAME_PERIOD_S
-    cos = np.clip((np.trace(rel[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1)
-    ang = np.arccos(cos) / FRAME_PERIOD_S
-    p, d = probs[1:], decisions[:-1]
-    after_used, after_skip = p[d == 1].mean(), p[d == 0].mean() if (d == 0).any() else np.nan
-    since = np.zeros(len(decisions), dtype=int)  # gaps since the last visual one, at gap g
-    count = 0
-    for g in range(len(decisions)):
-        since[g] = count
-        count = 1 if decisions[g] else count + 1
-    by_since = {k: float(p[since[1:] == k].mean()) for k in range(1, 11) if (since[1:] == k).any()}
-    return {
-        "p_after_used": float(after_used),
-        "p_after_skipped": float(after_skip),
-        "ratio": float(after_used / after_skip),
-        "p_std": float(p.std()),
-        "spearman_speed": float(spearmanr(p, speed[1:]).statistic),
-        "spearman_angular": float(spearmanr(p, ang[1:]).statistic),
-        "p_by_since": by_since,
-    }
+
+def _drives(test: Path, names: list[str]) -> dict:
+    """Each test drive's sequence and its frames, decoded once (decoding dominated a run)."""
+    from vsvio.data.registry import build_dataset
+
+    sequences = build_dataset("kitti", test, names).sequences
+    return {n: (sequences[n], [(f.image, f.imu) for f in sequences[n].frames()]) for n in names}
 
 
 @app.command()
@@ -143,17 +134,18 @@ def score(
     seeds: int = typer.Option(3, help="Evaluation seeds."),
     only: str = typer.Option("", help="Score only runs whose name contains this."),
 ) -> None:
-    """Score every finished run not yet scored into ``work/scores.jsonl``."""
+    """Score every finished run not yet scored into ``work/scores.jsonl``: t_rel and usage of
+    its selection (for learned runs also the anatomy, and random/regular at its usage with
+    the same weights)."""
     import torch
 
-    from vsvio.data.registry import build_dataset
-    from vsvio.evaluate.stream import run_sequence
+    from vsvio.evaluate.anatomy import policy_anatomy
+    from vsvio.metrics import trajectory_metrics
     from vsvio.model import load_checkpoint
     from vsvio.model.selection import matched_selections
 
     torch.set_num_threads(1)
-    names = ["00", "01", "02"]
-    dataset = build_dataset("kitti", test, names)
+    drives = _drives(test, ["00", "01", "02"])
     out = work / "scores.jsonl"
     done = set()
     if out.is_file():
@@ -164,39 +156,60 @@ def score(
             continue
         info = json.loads(info_file.read_text())
         model, _ = load_checkpoint(run_dir / "last.pt")
-        learned = info["selection"] == "learned"
-        rows = {}
-        sels = [info["selection"]]
+        rows, sels = {}, [info["selection"]]
         for sel in sels:
-            runs = [run_sequence(model, dataset.sequences[n], sel, seed=s, engine="fast")
-                    for n in names for s in range(seeds)]  # fmt: skip
+            t_rel, usage, per = {n: [] for n in drives}, [], []
+            for name, (seq, frames) in drives.items():
+                for s in range(seeds):
+                    decisions, probs, poses = _stream(model, frames, seq.poses[0], sel, s)
+                    t_rel[name].append(trajectory_metrics(seq.poses, poses)["t_rel"])
+                    usage.append(100.0 * decisions.mean())
+                    if sel == "learned":
+                        per.append(policy_anatomy(decisions, probs, seq.poses))
             rows[sel] = {
-                "t_rel": float(np.mean([r.metrics["t_rel"] for r in runs])),
-                "t_rel_per_drive": [
-                    float(np.mean([r.metrics["t_rel"] for r in runs if r.sequence == n]))
-                    for n in names
-                ],
-                "usage": float(np.mean([r.usage for r in runs])),
+                "t_rel": float(np.mean([v for vs in t_rel.values() for v in vs])),
+                "t_rel_per_drive": [float(np.mean(vs)) for vs in t_rel.values()],
+                "usage": float(np.mean(usage)),
             }
-            if learned:
-                per = [anatomy(r.decisions, r.probs, dataset.sequences[r.sequence].poses)
-                       for r in runs]  # fmt: skip
+            if per:
                 rows[sel]["anatomy"] = {
-                    k: float(np.nanmean([a[k] for a in per])) for k in per[0] if k != "p_by_since"
-                }
-                rows[sel]["anatomy"]["p_by_since"] = {
-                    k: float(np.mean([a["p_by_since"][k] for a in per if k in a["p_by_since"]]))
-                    for k in range(1, 11)
-                    if any(k in a["p_by_since"] for a in per)
-                }
-                usage = rows[sel]["usage"]
-                sels.extend(matched_selections(usage).values())
+                    k: float(np.nanmean([a[k] for a in per]))
+                    for k in per[0] if k != "since_last_visual"
+                }  # fmt: skip
+                rows[sel]["anatomy"]["p_by_since"] = np.nanmean(
+                    [a["since_last_visual"]["mean"] for a in per], axis=0
+                ).tolist()
+                matched = matched_selections(rows[sel]["usage"])
+                sels.extend([matched["random"], matched["regular"]])  # the oracle: vsvio evaluate
         entry = {"run": run_dir.name, **info, "results": rows}
         with out.open("a") as f:
             f.write(json.dumps(entry) + "\n")
-        print(json.dumps({"run": run_dir.name, **{
-            s: {k: v for k, v in r.items() if k != "anatomy"} | r.get("anatomy", {})
-            for s, r in rows.items()}}, indent=1))  # fmt: skip
+        print(json.dumps({"run": run_dir.name, **rows}, default=float))
+
+
+@app.command("anatomy")
+def anatomy_command(
+    checkpoints: list[Path] = typer.Argument(..., help="last.pt files to stream."),
+    test: Path = typer.Option(..., help="The recipe's reference test root."),
+    drive: str = typer.Option("00", help="Test drive."),
+    seed: int = typer.Option(0, help="Seed of the Bernoulli decisions."),
+) -> None:
+    """Quick look: usage and anatomy of ``learned`` on one drive."""
+    import torch
+
+    from vsvio.evaluate.anatomy import policy_anatomy
+    from vsvio.model import load_checkpoint
+
+    torch.set_num_threads(1)
+    seq, frames = _drives(test, [drive])[drive]
+    for path in checkpoints:
+        model, _ = load_checkpoint(path)
+        decisions, probs, _ = _stream(model, frames, seq.poses[0], "learned", seed)
+        found = policy_anatomy(decisions, probs, seq.poses)
+        found["p_by_since"] = [round(v, 3) for v in found.pop("since_last_visual")["mean"]]
+        print(json.dumps({"run": path.parent.name, "usage": round(100 * decisions.mean(), 1),
+                          **{k: round(v, 3) if isinstance(v, float) else v
+                             for k, v in found.items()}}))  # fmt: skip
 
 
 if __name__ == "__main__":
