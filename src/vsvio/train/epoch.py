@@ -1,36 +1,36 @@
-"""One training epoch: what it needs (:class:`TrainContext`) and the loop over its steps.
+"""VIO training's batch step: what an epoch needs (:class:`TrainContext`) and one step.
 
-:func:`train_epoch` continues from ``state.step_in_epoch`` (a mid-epoch resume), restores
-or re-seeds the random streams, and stops early on SIGINT/SIGTERM with the position and
-RNG states saved in ``state``; :func:`train_step` is one optimiser step under the stage's
-selection and Gumbel temperature.
+:class:`TrainContext` holds the model, optimiser and loaders of a run with its stage plan,
+and gives the shared loop (:mod:`vsvio.train.loop`) the epochs, the stage switch and the
+step; :func:`train_step` is one optimiser step under the stage's selection and Gumbel
+temperature. The epoch-level hooks (summary, validation, checkpoints) are those of
+:class:`vsvio.train.trainer.VIOTask`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from omegaconf import DictConfig
 
 import vsvio.train.distributed as ddp
-from vsvio.config import model_config
 from vsvio.conventions import IMU_PER_FRAME
 from vsvio.errors import TrainingError
-from vsvio.progress import ProgressBar
-from vsvio.train.logs import Meter, RunLog
+from vsvio.train.logs import RunLog
+from vsvio.train.loop import Epoch
 from vsvio.train.losses import vio_loss
-from vsvio.train.runtime import StopFlag, amp_dtype, build_optimizer, set_policy_trainable
-from vsvio.train.stages import EpochPlan, StagePlan
-from vsvio.train.state import TrainerState, capture_rng, epoch_seed, restore_rng, seed_everything
+from vsvio.train.runtime import set_lr, set_policy_trainable
+from vsvio.train.stages import StagePlan
 
 
 @dataclass
 class TrainContext:
-    """Everything an epoch needs, built once per run (and re-wrapped per stage)."""
+    """Everything a VIO run's epochs need, built once per run (and re-wrapped per stage)."""
 
     cfg: DictConfig
     info: ddp.DistInfo
@@ -49,6 +49,9 @@ class TrainContext:
     log: RunLog | None  # set once the run folder exists
     started: list[str]  # start-up facts, logged into train.log once it exists
     progress: bool  # show a progress bar (rank 0 only)
+    checkpoint_meta: dict[str, Any] | None = None
+    step_scalars: tuple[str, ...] | None = None  # every loss part
+    wrapped_stage: int | None = field(default=None, repr=False)
 
     def trainable(self) -> list[torch.nn.Parameter]:
         """Parameters that get gradients in this stage."""
@@ -71,100 +74,26 @@ class TrainContext:
             forward = torch.compile(forward)
         self.forward = forward
 
+    # --- the loop's hooks (vsvio.train.loop.Task) ---------------------------------------
 
-def steps_per_epoch(cfg: DictConfig, train_set: Any, sampler: Any) -> int:
-    """Full batches per process and epoch (capped by ``train.max_steps_per_epoch``)."""
-    steps = len(sampler) // int(cfg.train.batch_size)
-    if cfg.train.max_steps_per_epoch is not None:
-        steps = min(steps, int(cfg.train.max_steps_per_epoch))
-    if steps < 1:
-        raise TrainingError(
-            f"{len(train_set)} training windows are fewer than one batch of "
-            f"{cfg.train.batch_size} per process; lower train.batch_size or data.stride"
-        )
-    return steps
+    def epochs(self, start: int) -> Iterator[Epoch]:
+        """The plan's epochs from ``start``."""
+        total = self.plan.total_epochs
+        for p in self.plan.epochs(start):
+            yield Epoch(p.epoch, total, p.stage.name, p.stage.lr, plan=p)
 
+    def begin_epoch(self, epoch: Epoch) -> None:
+        """A new stage gets its wrapper (policy frozen or not) and its learning rate."""
+        if self.wrapped_stage != epoch.plan.stage_index:
+            stage = epoch.plan.stage
+            self.wrap_for_stage(stage.policy_trainable and stage.learned)
+            set_lr(self.optimizer, stage.lr)
+            self.wrapped_stage = epoch.plan.stage_index
 
-def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tuple) -> TrainContext:
-    """The model, optimiser and loaders of a run, with its stage plan, on this process."""
-    from vsvio.model import build_model, load_flownet
-
-    if cfg.train.deterministic:
-        torch.use_deterministic_algorithms(True, warn_only=True)
-        torch.backends.cudnn.benchmark = False
-    seed_everything(epoch_seed(cfg.train.seed, -1))  # the initial weights depend on the seed
-    model = build_model(model_config(cfg), device=info.device)
-    started = []  # logged once the run folder (and train.log) exists
-    if cfg.train.flownet:
-        report = load_flownet(cfg.train.flownet, model)
-        started.append(f"visual encoder initialised from {cfg.train.flownet}: {report}")
-    optimizer = build_optimizer(model, cfg)
-    amp = amp_dtype(cfg.train.amp, info.device)
-    scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
-    train_set, sampler, loader, generator, val_sequences = data
-    steps = steps_per_epoch(cfg, train_set, sampler)
-    started.append(
-        f"{len(train_set)} training windows, {steps} steps per epoch, {info.world_size} "
-        f"process(es), device {info.device}, amp {amp}"
-    )
-    return TrainContext(
-        cfg=cfg, info=info, plan=StagePlan.from_config(cfg.train), model=model, forward=model,
-        optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
-        loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
-        log=None, started=started, progress=progress and info.is_main,
-    )  # fmt: skip
-
-
-def train_epoch(
-    ctx: TrainContext, epoch: EpochPlan, state: TrainerState, stop: StopFlag
-) -> tuple[Meter, bool]:
-    """Train one epoch from ``state.step_in_epoch``; return its meter and whether it stopped."""
-    cfg, info = ctx.cfg, ctx.info
-    bs = int(cfg.train.batch_size)
-    ctx.sampler.set_epoch(epoch.epoch)
-    ctx.train_set.set_epoch(epoch.epoch)
-    ctx.sampler.set_start(state.step_in_epoch * bs)
-    ctx.generator.manual_seed(epoch_seed(cfg.train.seed, epoch.epoch, info.rank) + 17)
-    total = ctx.steps_per_epoch
-    meter = Meter()
-    if state.rng and state.step_in_epoch:
-        if len(state.rng) != info.world_size:
-            raise TrainingError(
-                f"the checkpoint stopped mid-epoch with {len(state.rng)} processes; "
-                f"resume it with the same number (got {info.world_size})"
-            )
-        restore_rng(state.rng[info.rank])
-        if len(state.meters) == info.world_size:
-            meter = Meter.from_dict(state.meters[info.rank])
-    else:
-        seed_everything(epoch_seed(cfg.train.seed, epoch.epoch, info.rank))
-    state.rng, state.meters = [], []
-    selection = epoch.stage.selection
-    label = f"epoch {epoch.epoch + 1}/{ctx.plan.total_epochs} {epoch.stage.name}"
-    ctx.model.train()
-    stopped = False
-    with ProgressBar(ctx.progress, fields=("loss",)) as bar:
-        task = bar.add_task(label, total, completed=state.step_in_epoch)
-        for batch in ctx.loader:
-            if state.step_in_epoch >= total:
-                break
-            parts = train_step(ctx, batch, selection, epoch.temperature)
-            meter.add(parts, int(batch["poses"].shape[0]))
-            state.step_in_epoch += 1
-            state.global_step += 1
-            bar.advance(task, loss=f"{meter.mean('loss'):.4g}")
-            if state.global_step % cfg.train.log_every == 0:
-                ctx.log.scalars(
-                    {f"step/{k}": v for k, v in parts.items()} | {"step/lr": epoch.stage.lr},
-                    state.global_step,
-                )
-            if ddp.any_rank(bool(stop), info):
-                stopped = state.step_in_epoch < total
-                if stopped:
-                    state.rng = [dict(s) for s in ddp.gather_objects(capture_rng(), info)]
-                    state.meters = [dict(m) for m in ddp.gather_objects(meter.to_dict(), info)]
-                break
-    return meter, stopped
+    def step(self, batch: dict, epoch: Epoch) -> tuple[dict[str, float], int]:
+        """:func:`train_step` under the epoch's selection and temperature."""
+        parts = train_step(self, batch, epoch.plan.stage.selection, epoch.plan.temperature)
+        return parts, int(batch["poses"].shape[0])
 
 
 def train_step(
