@@ -106,6 +106,31 @@ def test_bad_overrides_raise_config_error(item, needle):
     assert needle in str(info.value)
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "problem"),
+    [
+        ("train.batch_size", "0", "must be ≥ 1, got 0"),
+        ("train.val_every", "0", "must be ≥ 1, got 0"),
+        ("train.log_every", "0", "must be ≥ 1, got 0"),
+        ("train.max_steps_per_epoch", "0", "must be ≥ 1 or null, got 0"),
+        ("train.threads", "0", "must be ≥ 1 or null, got 0"),
+        ("train.grad_clip", "0", "must be > 0 or null, got 0.0"),
+        ("train.device", "tpu", "expected cpu, cuda or cuda:N, got 'tpu'"),
+        ("data.stride", "0", "must be ≥ 1, got 0"),
+        ("data.workers", "-1", "must be ≥ 0, got -1"),
+        ("betas", "[0.9, 1.0]", "must lie in [0, 1), got [0.9, 1.0]"),
+    ],
+)
+def test_train_and_pretrain_flow_share_the_training_rules(key, value, problem):
+    from vsvio.flow.config import load_flow_config
+
+    for load, betas in ((load_config, "train.optimizer.betas"), (load_flow_config, "train.betas")):
+        name = betas if key == "betas" else key
+        with pytest.raises(ConfigError) as info:
+            load("tiny", [f"{name}={value}"])
+        assert str(info.value).endswith(f"with --set: {name}: {problem}"), str(info.value)
+
+
 def test_unknown_preset_lists_choices():
     with pytest.raises(ConfigError, match="paper"):
         load_config("huge")

@@ -282,6 +282,43 @@ def _check_selection(text: str, where: str, source: str) -> None:
         raise ConfigError(f"{source}: {where}: {privileged_refusal(text)}")
 
 
+def check_training_rules(cfg: DictConfig, source: str, betas: str) -> None:
+    """The rules every training run shares: ``vsvio train`` (:func:`validate`) and
+    ``vsvio pretrain-flow`` (:func:`vsvio.flow.config.validate_flow_config`).
+
+    Args:
+        cfg: a config with ``train`` (batch size, Adam's betas, grad_clip, device, threads,
+            the step counts) and ``data`` (stride, workers) sections.
+        source: where the config came from, for the message.
+        betas: the key of Adam's betas in this config (e.g. ``train.optimizer.betas``).
+
+    Raises:
+        ConfigError: naming ``source`` and the offending key.
+    """
+    train, data = cfg.train, cfg.data
+
+    def bad(key: str, problem: str) -> ConfigError:
+        return ConfigError(f"{source}: {key}: {problem}")
+
+    for key in ("batch_size", "val_every", "log_every"):
+        if train[key] < 1:
+            raise bad(f"train.{key}", f"must be ≥ 1, got {train[key]}")
+    for key in ("max_steps_per_epoch", "threads"):
+        if train[key] is not None and train[key] < 1:
+            raise bad(f"train.{key}", f"must be ≥ 1 or null, got {train[key]}")
+    beta1, beta2 = OmegaConf.select(cfg, betas)
+    if not (0 <= beta1 < 1 and 0 <= beta2 < 1):
+        raise bad(betas, f"must lie in [0, 1), got {[beta1, beta2]}")
+    if train.grad_clip is not None and not train.grad_clip > 0:
+        raise bad("train.grad_clip", f"must be > 0 or null, got {train.grad_clip}")
+    if not (train.device == "cpu" or train.device.startswith(("cuda", "mps"))):
+        raise bad("train.device", f"expected cpu, cuda or cuda:N, got {train.device!r}")
+    if data.stride < 1:
+        raise bad("data.stride", f"must be ≥ 1, got {data.stride}")
+    if data.workers < 0:
+        raise bad("data.workers", f"must be ≥ 0, got {data.workers}")
+
+
 def validate(cfg: DictConfig, source: str = "config") -> None:
     """Check the values that types alone cannot (ranges, names, selection strings).
 
@@ -316,38 +353,18 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
             raise bad("train.selection_override", "a baseline override must be a fixed strategy")
     if train.val_selection is not None:
         _check_selection(train.val_selection, "train.val_selection", source)
-    if train.batch_size < 1:
-        raise bad("train.batch_size", f"must be ≥ 1, got {train.batch_size}")
-    beta1, beta2 = train.optimizer.betas
-    if not (0 <= beta1 < 1 and 0 <= beta2 < 1):
-        raise bad("train.optimizer.betas", f"must lie in [0, 1), got {list(train.optimizer.betas)}")
+    check_training_rules(cfg, source, betas="train.optimizer.betas")
     if not train.optimizer.policy_lr_scale > 0:
         raise bad("train.optimizer.policy_lr_scale", "must be > 0")
     if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
         raise bad("train.loss", "weights must be ≥ 0")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:
         raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
-    if train.grad_clip is not None and not train.grad_clip > 0:
-        raise bad("train.grad_clip", f"must be > 0 or null, got {train.grad_clip}")
-    if train.max_steps_per_epoch is not None and train.max_steps_per_epoch < 1:
-        raise bad("train.max_steps_per_epoch", "must be ≥ 1 or null")
-    if train.val_every < 1:
-        raise bad("train.val_every", f"must be ≥ 1, got {train.val_every}")
-    if train.threads is not None and train.threads < 1:
-        raise bad("train.threads", f"must be ≥ 1 or null, got {train.threads}")
-    if train.log_every < 1:
-        raise bad("train.log_every", f"must be ≥ 1, got {train.log_every}")
-    if not (train.device == "cpu" or train.device.startswith(("cuda", "mps"))):
-        raise bad("train.device", f"expected cpu, cuda or cuda:N, got {train.device!r}")
     if data.window < 2:
         raise bad("data.window", f"a window needs at least 2 frames, got {data.window}")
-    if data.stride < 1:
-        raise bad("data.stride", f"must be ≥ 1, got {data.stride}")
     if not 0 <= train.burn_in <= data.window - 2:
         raise bad("train.burn_in", f"must be in [0, data.window - 2] = [0, {data.window - 2}] "
                   f"(at least one gap left to train), got {train.burn_in}")  # fmt: skip
-    if data.workers < 0:
-        raise bad("data.workers", f"must be ≥ 0, got {data.workers}")
     from vsvio.data.registry import DATASETS
 
     if data.dataset not in DATASETS:

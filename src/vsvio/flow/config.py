@@ -16,7 +16,13 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from vsvio.config import model_config, read_preset, read_yaml_mapping, structured_config
+from vsvio.config import (
+    check_training_rules,
+    model_config,
+    read_preset,
+    read_yaml_mapping,
+    structured_config,
+)
 from vsvio.errors import ConfigError
 from vsvio.flow.loss import MULTISCALE_WEIGHTS
 from vsvio.flow.network import DIV_FLOW
@@ -114,7 +120,8 @@ def load_flow_run_config(path: Path) -> DictConfig:
 
 
 def validate_flow_config(cfg: DictConfig, source: str = "config") -> None:
-    """Check what types alone cannot (ranges, lengths, device).
+    """Check what types alone cannot (ranges, lengths); the rules ``vsvio train`` shares
+    are :func:`vsvio.config.check_training_rules`.
 
     Raises:
         ConfigError: naming ``source`` and the offending key.
@@ -133,12 +140,9 @@ def validate_flow_config(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.lr_decay_epochs", "epochs are counted from 1")
     if not 0 < train.lr_decay <= 1:
         raise bad("train.lr_decay", f"must be in (0, 1], got {train.lr_decay}")
-    for key in ("batch_size", "val_batch_size", "val_every", "log_every"):
-        if train[key] < 1:
-            raise bad(f"train.{key}", f"must be ≥ 1, got {train[key]}")
-    beta1, beta2 = train.betas
-    if not (0 <= beta1 < 1 and 0 <= beta2 < 1):
-        raise bad("train.betas", f"must lie in [0, 1), got {list(train.betas)}")
+    check_training_rules(cfg, source, betas="train.betas")
+    if train.val_batch_size < 1:
+        raise bad("train.val_batch_size", f"must be ≥ 1, got {train.val_batch_size}")
     if train.weight_decay < 0:
         raise bad("train.weight_decay", "must be ≥ 0")
     if len(train.loss_weights) != len(MULTISCALE_WEIGHTS) or min(train.loss_weights) < 0:
@@ -147,18 +151,8 @@ def validate_flow_config(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.div_flow", "must be > 0")
     if not train.outlier_px > 0:
         raise bad("train.outlier_px", "must be > 0")
-    if train.grad_clip is not None and not train.grad_clip > 0:
-        raise bad("train.grad_clip", f"must be > 0 or null, got {train.grad_clip}")
-    for key in ("max_steps_per_epoch", "threads"):
-        if train[key] is not None and train[key] < 1:
-            raise bad(f"train.{key}", "must be ≥ 1 or null")
-    if not (train.device == "cpu" or train.device.startswith(("cuda", "mps"))):
-        raise bad("train.device", f"expected cpu, cuda or cuda:N, got {train.device!r}")
-    for key in ("stride", "val_stride"):
-        if data[key] < 1:
-            raise bad(f"data.{key}", f"must be ≥ 1, got {data[key]}")
-    if data.workers < 0:
-        raise bad("data.workers", f"must be ≥ 0, got {data.workers}")
+    if data.val_stride < 1:
+        raise bad("data.val_stride", f"must be ≥ 1, got {data.val_stride}")
     aug = data.augment
     if not 0 <= aug.flip_prob <= 1:
         raise bad("data.augment.flip_prob", f"must be in [0, 1], got {aug.flip_prob}")
