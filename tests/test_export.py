@@ -95,10 +95,13 @@ def test_export_writes_the_graphs_and_the_manifest(exported):
 @pytest.mark.parametrize("selection", ["full", "regular:3", "learned"])
 def test_onnxruntime_matches_pytorch_and_skips_the_encoder_graph(exported, selection):
     from vsvio.engine.onnx import OnnxEngine
+    from vsvio.export import read_export
+    from vsvio.model.config import ModelConfig
 
     model, _, folder = exported
     frames, imu = _stream(model)
-    engine = OnnxEngine.from_folder(folder, threads=1)
+    info, graphs = read_export(folder)  # what `vsvio export` wrote
+    engine = OnnxEngine(graphs, ModelConfig.from_dict(info["model_config"]), threads=1)
     counter = engine.sessions["encoder"] = _CountingSession(engine.sessions["encoder"])
     ref = StreamingVIO(model, selection, seed=3).run(frames, imu)
     got = StreamingVIO(model, selection, seed=3, engine=engine).run(frames, imu)

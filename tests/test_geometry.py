@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from helpers.kitti import exact_rotations
 from vsvio import geometry
 from vsvio.trajectory_io import read_kitti
 
@@ -90,7 +91,7 @@ def test_relative_pose_of_a_known_step():
 def test_round_trip_on_real_kitti_ground_truth(shared_data, seq):
     # The files hold 6 digits, so their rotations are projected onto SO(3) first; the chain
     # itself must then be exact to 1e-9 over thousands of frames.
-    poses = geometry.project_to_se3(read_kitti(shared_data / "kitti" / "poses" / f"{seq}.txt"))
+    poses = exact_rotations(read_kitti(shared_data / "kitti" / "poses" / f"{seq}.txt"))
     back = geometry.accumulate(geometry.relative_poses(poses), poses[0])
     assert np.abs(back - poses).max() < 1e-9
 

@@ -134,14 +134,6 @@ def rotation_error(rotations: np.ndarray) -> np.ndarray:
     return np.maximum(ortho, np.abs(np.linalg.det(rotations) - 1.0))
 
 
-def project_to_se3(poses: np.ndarray) -> np.ndarray:
-    """Replace each rotation block by its nearest rotation (files store ~6 digits)."""
-    poses = np.asarray(poses, dtype=np.float64)
-    flat = poses.reshape(-1, 4, 4)
-    rots = Rotation.from_matrix(flat[:, :3, :3]).as_matrix()
-    return make_pose(rots, flat[:, :3, 3]).reshape(poses.shape)
-
-
 def path_length(poses: np.ndarray) -> np.ndarray:
     """Cumulative distance along a trajectory in metres, ``(N,)``, starting at 0."""
     pos = np.asarray(poses, dtype=np.float64)[:, :3, 3]

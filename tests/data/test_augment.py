@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
+from helpers.kitti import exact_rotations
 from vsvio.data.augment import (
     IMU_FLIP_SIGNS,
     POSE_FLIP_SIGNS,
@@ -20,7 +21,7 @@ from vsvio.data.augment import (
     flip_window,
     photometric,
 )
-from vsvio.geometry import accumulate, make_pose, project_to_se3, relative_poses
+from vsvio.geometry import accumulate, make_pose, relative_poses
 from vsvio.trajectory_io import read_kitti
 
 MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])  # camera x → -x: a left↔right image flip
@@ -47,7 +48,7 @@ def _random_3d_vehicle_drive(n: int, dt: float, seed: int) -> tuple[np.ndarray, 
 
 def test_flipped_relative_poses_accumulate_to_the_mirrored_trajectory(shared_data: Path) -> None:
     # the file stores 6 digits; exact rotations make the accumulation exact too
-    gt = project_to_se3(read_kitti(shared_data / "kitti/poses/04.txt")[:120])
+    gt = exact_rotations(read_kitti(shared_data / "kitti/poses/04.txt")[:120])
     flipped = accumulate(relative_poses(gt) * POSE_FLIP_SIGNS, start=MIRROR @ gt[0] @ MIRROR)
     np.testing.assert_allclose(flipped, MIRROR @ gt @ MIRROR, atol=1e-9)
 

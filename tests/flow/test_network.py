@@ -5,9 +5,14 @@ from __future__ import annotations
 import pytest
 import torch
 
-from vsvio.flow.network import FLOW_STRIDES, FlowNetS
+from vsvio.flow.network import ENCODER_LAYERS, FLOW_STRIDES, FlowNetS
 from vsvio.model import build_model, load_flownet
 from vsvio.model.config import preset_config
+
+
+def encoder_weights(net: FlowNetS) -> dict[str, torch.Tensor]:
+    """The encoder's part of the network's weights (FlowNet names)."""
+    return {k: v for k, v in net.state_dict().items() if k.split(".", 1)[0] in ENCODER_LAYERS}
 
 
 def test_encoder_keys_and_shapes_are_the_vio_encoders():
@@ -17,7 +22,7 @@ def test_encoder_keys_and_shapes_are_the_vio_encoders():
     encoder = {
         k: v.shape for k, v in vio.visual_encoder.state_dict().items() if "visual_head" not in k
     }
-    ours = {k: v.shape for k, v in net.encoder_state_dict().items()}
+    ours = {k: v.shape for k, v in encoder_weights(net).items()}
     assert ours == encoder
     decoder = set(net.state_dict()) - set(ours)
     assert {"deconv5.0.weight", "deconv2.0.weight", "predict_flow6.weight"} <= decoder
@@ -54,5 +59,5 @@ def test_load_flownet_takes_the_encoder_and_ignores_the_decoder(tmp_path):
     report = load_flownet(path, vio)
     assert all(k.startswith(("deconv", "predict_flow", "upsampled_flow")) for k in report.ignored)
     assert set(report.missing) == {"visual_head.weight", "visual_head.bias"}
-    for key, value in net.encoder_state_dict().items():
+    for key, value in encoder_weights(net).items():
         torch.testing.assert_close(vio.visual_encoder.state_dict()[key], value, msg=key)

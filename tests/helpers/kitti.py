@@ -84,3 +84,20 @@ def write_kitti_dataset(
             write_kitti(root / "poses" / f"{name}.txt", poses)
         write_imu_mat(root / "imus" / f"{name}.mat", imu)
     return root
+
+
+def read_depth(path: Path) -> np.ndarray:
+    """A KITTI depth PNG as float32 metres: the uint16 value / 256, 0 where there is none."""
+    return np.asarray(Image.open(path), dtype=np.float32) / 256.0
+
+
+def exact_rotations(poses: np.ndarray) -> np.ndarray:
+    """``(N, 4, 4)`` poses with each rotation block replaced by its nearest rotation.
+
+    Pose files store about 6 digits, so their blocks are a little off SO(3); a test that
+    chains thousands of them exactly needs exact rotations.
+    """
+    from scipy.spatial.transform import Rotation
+
+    poses = np.asarray(poses, dtype=np.float64)
+    return make_pose(Rotation.from_matrix(poses[:, :3, :3]).as_matrix(), poses[:, :3, 3])

@@ -28,7 +28,6 @@ def test_paper_plan_epochs_and_stages():
     )  # fmt: skip
     assert plan.at(99).stage.name == "finetune" and plan.at(99).stage.lr == 1e-6
     assert not plan.at(0).stage.policy_trainable and plan.at(0).stage.selection == "random:0.5"
-    assert plan.stage_end(0) == 40 and plan.stage_end(2) == 100
     with pytest.raises(TrainingError):
         plan.at(100)
 

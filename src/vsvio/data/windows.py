@@ -148,11 +148,6 @@ class WindowDataset(torch.utils.data.Dataset):
         for cache in self.caches or []:
             cache.build(progress=progress)
 
-    def window_location(self, i: int) -> tuple[Sequence, int]:
-        """``(sequence, first frame)`` of window ``i``."""
-        s, start = self._index[i]
-        return self.sequences[int(s)], int(start)
-
     def _images(self, s: int, start: int) -> torch.Tensor:
         stop = start + self.window
         if self.caches is not None:

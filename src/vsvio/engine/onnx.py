@@ -7,8 +7,6 @@ frame that uses vision, then ``step.onnx`` with the feature or zeros. fp32 only.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import torch
 
@@ -78,17 +76,6 @@ class OnnxEngine(DecideFirstEngine):
         from vsvio.export import export_graphs
 
         return cls(export_graphs(model), model.config, device=device, threads=threads)
-
-    @classmethod
-    def from_folder(
-        cls, folder: str | os.PathLike, device="cpu", threads: int | None = None
-    ) -> OnnxEngine:
-        """Open a folder written by ``vsvio export``."""
-        from vsvio.export import read_export
-
-        info, graphs = read_export(folder)
-        config = ModelConfig.from_dict(info["model_config"])
-        return cls(graphs, config, device=device, threads=threads)
 
     def reset(self) -> None:
         self._h[:] = 0.0

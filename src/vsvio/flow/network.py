@@ -146,10 +146,6 @@ class FlowNetS(nn.Module):
         )
         return self.div_flow * up[..., : size[0], : size[1]]
 
-    def encoder_state_dict(self) -> dict[str, Any]:
-        """The encoder's weights under FlowNet names (what a VIO model takes)."""
-        return {k: v for k, v in self.state_dict().items() if k.split(".", 1)[0] in ENCODER_LAYERS}
-
 
 def build_flownet(
     config: ModelConfig, preset: str = "custom", div_flow: float = DIV_FLOW, device: Any = "cpu"

@@ -139,10 +139,6 @@ class StagePlan:
             count += stage.epochs
         return count
 
-    def stage_end(self, stage_index: int) -> int:
-        """Global epoch index one past the stage's last epoch."""
-        return sum(stage.epochs for stage in self.stages[: stage_index + 1])
-
     def at(self, epoch: int) -> EpochPlan:
         """The plan of global epoch ``epoch`` (0-based)."""
         if not 0 <= epoch < self.total_epochs:

@@ -9,9 +9,9 @@ import yaml
 from PIL import Image
 from scipy import ndimage
 
+from helpers.kitti import read_depth
 from vsvio.data.flow_io import read_flow
 from vsvio.data.sim.flow import flow_from_depth
-from vsvio.data.sim.writer import decode_depth
 from vsvio.geometry import make_pose
 from vsvio.trajectory_io import read_kitti
 
@@ -147,7 +147,7 @@ def test_flow_agrees_with_an_independent_reprojection_of_depth_2(exact_root):
     checked = 0
     for t in (4, 21, 40):
         flow, valid = read_flow(seq / "flow_2" / f"{t:06d}.png")
-        depth = decode_depth(np.asarray(Image.open(seq / "depth_2" / f"{t:06d}.png")))
+        depth = read_depth(seq / "depth_2" / f"{t:06d}.png")
         h, w = depth.shape
         to_t1 = np.linalg.inv(poses[t + 1]) @ poses[t]
         rows, cols = rng.integers(0, h, 400), rng.integers(0, w, 400)

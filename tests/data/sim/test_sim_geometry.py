@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from vsvio.data.sim.writer import decode_depth
+from helpers.kitti import read_depth
 from vsvio.geometry import invert
 from vsvio.trajectory_io import read_kitti
 
@@ -22,7 +22,7 @@ def _load(root):
         np.array(Image.open(p)).astype(np.float64).mean(axis=2)
         for p in sorted((seq / "image_2").glob("*.png"))
     ]
-    depth = [decode_depth(np.array(Image.open(p))) for p in sorted((seq / "depth_2").glob("*.png"))]
+    depth = [read_depth(p) for p in sorted((seq / "depth_2").glob("*.png"))]
     return grey, depth, p2[:, :3], read_kitti(root / "poses" / "00.txt")
 
 

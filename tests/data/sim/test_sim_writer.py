@@ -34,7 +34,7 @@ def test_round_trip(tmp_path):
         assert np.array_equal(np.array(Image.open(seq / "image_2" / f"{i:06d}.png")), image)
     png = np.array(Image.open(seq / "depth_2" / "000000.png"))
     assert png.dtype == np.uint16
-    decoded = writer.decode_depth(png)
+    decoded = png.astype(np.float32) / 256.0  # KITTI: value / 256 = metres, 0 = none
     assert decoded[0, 0] == 0  # no depth
     # KITTI: 1/256 m steps; beyond 255.99 m there is no depth either
     ok = (depth[0] > 0) & (depth[0] < 255.99)

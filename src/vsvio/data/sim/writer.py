@@ -155,11 +155,6 @@ def encode_depth(depth: np.ndarray) -> np.ndarray:
     return scaled.astype(np.uint16)
 
 
-def decode_depth(png: np.ndarray) -> np.ndarray:
-    """uint16 KITTI depth → float32 metres, 0 where there is no depth."""
-    return (np.asarray(png).astype(np.float32) / DEPTH_SCALE).astype(np.float32)
-
-
 def format_calib(calib: dict[str, np.ndarray]) -> str:
     """``calib.txt`` text: one ``NAME: 12 numbers`` line per entry."""
     names = [n for n in CALIB_ORDER if n in calib] + sorted(set(calib) - set(CALIB_ORDER))
