@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import logging
 import os
+import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -181,19 +184,49 @@ class StreamingVIO:
         if imu.shape != (imu_samples(n), 6):
             raise ModelError(f"imu must be (10(N-1)+1, 6) = ({imu_samples(n)}, 6) for {n} "
                              f"frames, got {imu.shape}")  # fmt: skip
-        out = {
-            "rel_poses": np.zeros((n - 1, 6)),
-            "poses": np.zeros((n, 4, 4)),
-            "decisions": np.zeros(n - 1, dtype=np.int64),
-            "probs": np.full(n - 1, np.nan),
-        }
-        out["poses"][0] = self.pose
-        self.push_resized(frames[0], None)
-        for k in range(1, n):
-            r = self.push_resized(frames[k], imu[IMU_PER_FRAME * (k - 1) : IMU_PER_FRAME * k + 1])
-            out["rel_poses"][k - 1] = r.rel_pose
-            out["poses"][k] = r.pose
-            out["decisions"][k - 1] = int(r.used_visual)
-            if r.p_visual is not None:
-                out["probs"][k - 1] = r.p_visual
+        windows = (imu[IMU_PER_FRAME * (k - 1) : IMU_PER_FRAME * k + 1] for k in range(1, n))
+        out = self.stream(zip(frames, [None, *windows], strict=True), resized=True)
+        del out["seconds"]
         return out
+
+    def stream(
+        self,
+        pushes: Iterable[tuple[Any, np.ndarray | None]],
+        resized: bool = False,
+        after_push: Callable[[], None] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Push ``(frame, imu window)`` pairs in order from the current state: the one loop
+        that :meth:`run` and ``vsvio evaluate`` (:func:`vsvio.evaluate.run_sequence`) use.
+
+        Args:
+            pushes: ``(image, imu)`` as :meth:`push` takes them (``imu`` ignored on the first),
+                or, with ``resized``, ``(frame, imu)`` as :meth:`push_resized` takes them.
+            resized: the frames are already at the model size.
+            after_push: called after every push (e.g. a progress bar).
+
+        Returns:
+            ``rel_poses (N-1, 6)``, ``poses (N, 4, 4)`` (the first is the pose before the
+            first push), ``decisions (N-1,)`` int {0, 1}, ``probs (N-1,)`` (NaN where there
+            was no policy probability) and ``seconds (N-1,)``, the wall time of each push
+            after the first.
+        """
+        push = self.push_resized if resized else self.push
+        poses, rel, decisions, probs, seconds = [self.pose.copy()], [], [], [], []
+        for k, (frame, imu) in enumerate(pushes):
+            tick = time.perf_counter()
+            r = push(frame, imu)
+            if k > 0:  # the first push only stores the frame
+                seconds.append(time.perf_counter() - tick)
+                rel.append(np.array(r.rel_pose, dtype=np.float64))  # engines may reuse it
+                poses.append(r.pose)
+                decisions.append(int(r.used_visual))
+                probs.append(np.nan if r.p_visual is None else float(r.p_visual))
+            if after_push is not None:
+                after_push()
+        return {
+            "rel_poses": np.array(rel, dtype=np.float64).reshape(-1, 6),
+            "poses": np.array(poses, dtype=np.float64),
+            "decisions": np.array(decisions, dtype=np.int64),
+            "probs": np.array(probs, dtype=np.float64),
+            "seconds": np.array(seconds, dtype=np.float64),
+        }

@@ -7,7 +7,6 @@ during evaluation, and training validation calls it too, so a validation t_rel a
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -106,35 +105,19 @@ def _stream(
                        dtype=dtype)  # fmt: skip
     start = None if sequence.poses is None else sequence.poses[0]
     vio.reset(initial_pose=start)
-    n = len(sequence)
-    rel = np.zeros((n - 1, 6))
-    poses = np.zeros((n, 4, 4))
-    poses[0] = np.eye(4) if start is None else start
-    decisions = np.zeros(n - 1, dtype=np.int64)
-    probs = np.full(n - 1, np.nan)
-    elapsed = 0.0
-    for frame in sequence.frames():
-        tick = time.perf_counter()
-        result = vio.push(frame.image, frame.imu)
-        if frame.index > 0:  # the first push only stores the frame
-            elapsed += time.perf_counter() - tick
-            gap = frame.index - 1
-            rel[gap] = result.rel_pose
-            poses[frame.index] = result.pose
-            decisions[gap] = int(bool(result.used_visual))
-            if result.p_visual is not None:
-                probs[gap] = float(result.p_visual)
-        advance()
+    pushes = ((frame.image, frame.imu) for frame in sequence.frames())
+    out = vio.stream(pushes, after_push=advance)
+    poses = out["poses"]
     metrics = None if sequence.poses is None else trajectory_metrics(sequence.poses, poses)
     return SequenceRun(
         sequence=sequence.name,
         selection=selection,
         seed=int(seed),
-        rel_poses=rel,
+        rel_poses=out["rel_poses"],
         poses=poses,
-        decisions=decisions,
-        probs=probs,
-        ms_per_frame=1000.0 * elapsed / max(1, n - 1),
+        decisions=out["decisions"],
+        probs=out["probs"],
+        ms_per_frame=1000.0 * float(out["seconds"].sum()) / max(1, len(sequence) - 1),
         timestamps=np.asarray(sequence.timestamps, dtype=np.float64),
         metrics=metrics,
     )
