@@ -16,6 +16,9 @@ IMU_WINDOW = IMU_PER_FRAME + 1
 #: Seconds between KITTI frames (10 Hz): the devkit's speed and the default ``times.txt``.
 FRAME_PERIOD_S = 0.1
 
+#: Seconds between IMU samples: ``IMU_PER_FRAME`` intervals a frame gap (KITTI's 100 Hz).
+IMU_PERIOD_S = FRAME_PERIOD_S / IMU_PER_FRAME
+
 
 def imu_samples(frames: int) -> int:
     """IMU rows of a sequence of ``frames`` frames: ``10(N-1)+1``."""

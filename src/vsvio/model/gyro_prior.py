@@ -17,10 +17,7 @@ from __future__ import annotations
 
 import torch
 
-from vsvio.conventions import IMU_WINDOW
-
-#: Seconds between IMU samples: 10 intervals a 0.1 s frame gap.
-IMU_PERIOD_S = 0.1 / (IMU_WINDOW - 1)
+from vsvio.conventions import IMU_PERIOD_S
 
 #: Rotation camera ← vehicle: camera x = -vehicle y, camera y = -vehicle z, camera z = vehicle x.
 CAMERA_FROM_VEHICLE = ((0.0, -1.0, 0.0), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0))
