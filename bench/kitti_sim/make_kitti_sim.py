@@ -108,8 +108,8 @@ logger = logging.getLogger("vsvio.bench.kitti_sim")  # under "vsvio": its handle
 
 def render_stage(work: Path, kitti: Path, stage: str) -> None:
     """Every :data:`RENDERS` job of ``stage`` not yet complete (rendered only when needed)."""
+    from vsvio.data.kitti import sequence_paths
     from vsvio.data.sim import simulate
-    from vsvio.data.sim.writer import sequence_paths
 
     for job in (j for j in RENDERS if j.stage == stage):
         paths = sequence_paths(work / job.root, job.name)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from vsvio.data.extrinsics import ImuFrame, Rig, imu_to_vehicle, parse_imu_frame, read_rig_yaml
+from vsvio.data.kitti import sequence_paths
 from vsvio.data.streams import NS, SensorStreams, align, select_frames
 from vsvio.errors import DataError
 
@@ -213,17 +214,8 @@ def _check_name(name: str) -> None:
         raise DataError(f"--sequence-id {name!r}: use letters, digits, '_', '.' or '-' (e.g. 00)")
 
 
-def _paths(root: str | os.PathLike, name: str) -> dict[str, Path]:
-    root = Path(root)
-    return {
-        "sequence": root / "sequences" / name,
-        "poses": root / "poses" / f"{name}.txt",
-        "imu": root / "imus" / f"{name}.mat",
-    }
-
-
 def _check_free(root: str | os.PathLike, name: str, force: bool) -> None:
-    existing = [p for p in _paths(root, name).values() if p.exists()]
+    existing = [p for p in sequence_paths(root, name).values() if p.exists()]
     if existing and not force:
         raise DataError(
             f"{existing[0]}: sequence {name} already exists; pass --force to replace it"
@@ -305,7 +297,7 @@ def _write_sequence(
     from vsvio.data.sim.writer import format_calib
     from vsvio.trajectory_io import write_kitti
 
-    paths = _paths(root, name)
+    paths = sequence_paths(root, name)
     with atomic_directory(paths["sequence"], overwrite=force) as tmp:
         image_dir = tmp / "image_2"
         image_dir.mkdir()

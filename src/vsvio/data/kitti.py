@@ -28,6 +28,18 @@ from vsvio.errors import DataError, TrajectoryFormatError
 
 logger = logging.getLogger(__name__)
 
+
+def sequence_paths(root: str | os.PathLike, name: str) -> dict[str, Path]:
+    """Where sequence ``name`` of a KITTI-layout ``root`` lives: ``sequence`` (its folder),
+    ``poses`` and ``imu``; what the reader, the importer and the simulator agree on."""
+    root = Path(root)
+    return {
+        "sequence": root / "sequences" / name,
+        "poses": root / "poses" / f"{name}.txt",
+        "imu": root / "imus" / f"{name}.mat",
+    }
+
+
 SPACING_TOLERANCE = 0.5  # a frame gap may differ from the median gap by at most 50 %
 
 
@@ -133,11 +145,9 @@ def load_kitti_sequence(
         DataError: naming the file for every inconsistency (counts, non-finite values,
             missing files).
     """
-    root = Path(root)
-    seq_dir = root / "sequences" / name
+    paths = sequence_paths(root, name)
+    seq_dir, imu_path, pose_path = paths["sequence"], paths["imu"], paths["poses"]
     image_dir = seq_dir / "image_2"
-    imu_path = root / "imus" / f"{name}.mat"
-    pose_path = root / "poses" / f"{name}.txt"
 
     image_paths: list[Path] = []
     if image_dir.is_dir():
@@ -247,7 +257,7 @@ class KITTIOdometry(SequenceSet):
         names = found if sequences is None else list(sequences)
         for n in names:
             if n not in found and not (
-                not require_images and (self.root / "imus" / f"{n}.mat").is_file()
+                not require_images and sequence_paths(self.root, n)["imu"].is_file()
             ):
                 raise DataError(
                     f"{self.root}: no sequence {n!r}; the dataset has {', '.join(found)}"

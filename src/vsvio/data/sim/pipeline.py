@@ -13,6 +13,7 @@ import yaml
 
 from vsvio.atomic import unwritable_reason
 from vsvio.conventions import imu_samples
+from vsvio.data.kitti import sequence_paths
 from vsvio.data.sim.diversity import draw_style
 from vsvio.data.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
 from vsvio.data.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
@@ -22,7 +23,7 @@ from vsvio.data.sim.render import RenderOptions
 from vsvio.data.sim.render_jobs import RenderJob, render_frames, worker_count
 from vsvio.data.sim.style import Camera, Style
 from vsvio.data.sim.world import World, build_world
-from vsvio.data.sim.writer import check_overwrite, sequence_paths, write_config, write_sequence
+from vsvio.data.sim.writer import check_overwrite, write_config, write_sequence
 from vsvio.errors import Interrupted, SimulationError, TrajectoryFormatError
 from vsvio.geometry import invert, path_length
 from vsvio.progress import ProgressBar

@@ -20,6 +20,7 @@ from vsvio.atomic import atomic_directory, atomic_write_text
 from vsvio.conventions import imu_samples
 from vsvio.data.flow_io import write_flow
 from vsvio.data.imu_io import write_imu_mat
+from vsvio.data.kitti import sequence_paths
 from vsvio.errors import SimulationError
 from vsvio.trajectory_io import write_kitti
 
@@ -28,16 +29,6 @@ logger = logging.getLogger(__name__)
 DEPTH_SCALE = 256.0  # KITTI depth PNGs: metres = value / 256, 0 = no depth
 PNG_LEVEL = 1  # zlib level: half the encoding time of the default 6 for 13 % larger files
 CALIB_ORDER = ("P0", "P1", "P2", "P3", "Tr")
-
-
-def sequence_paths(root: str | os.PathLike, name: str) -> dict[str, Path]:
-    """The three final paths of sequence ``name``: ``sequence``, ``poses``, ``imu``."""
-    root = Path(root)
-    return {
-        "sequence": root / "sequences" / name,
-        "poses": root / "poses" / f"{name}.txt",
-        "imu": root / "imus" / f"{name}.mat",
-    }
 
 
 def check_overwrite(root: str | os.PathLike, name: str, force: bool) -> None:
