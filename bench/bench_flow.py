@@ -63,7 +63,7 @@ def main(
             from vsvio.data.sim import simulate
 
             root = work / "sim"
-            simulate(root, names=["00", "01"], frames=121, resolution=(64, 208), flow=True)
+            simulate(root, names=["00", "01"], frames=121, flow=True)  # the tiny preset's size
         table = Table(title=f"vsvio pretrain-flow, tiny preset, {threads} thread(s)")
         for column in ("what", "pairs/s", "pairs per epoch"):
             table.add_column(column)

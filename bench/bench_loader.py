@@ -31,9 +31,10 @@ from vsvio.data.imu_io import write_imu_mat
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.windows import WindowDataset
 from vsvio.geometry import make_pose
+from vsvio.model.config import preset_config
 from vsvio.trajectory_io import write_kitti
 
-SIZES = {"tiny": (64, 208), "paper": (256, 512)}
+SIZES = {name: preset_config(name).image_size for name in ("tiny", "paper")}
 
 
 def write_source(root: Path, frames: int, size: tuple[int, int], seed: int = 0) -> None:

@@ -35,8 +35,11 @@ from vsvio.data.sim.pipeline import STYLE_STREAM, _route
 from vsvio.data.sim.render import Renderer
 from vsvio.data.sim.style import Style
 from vsvio.data.sim.world import build_world
+from vsvio.model.config import preset_config
 
-RESOLUTIONS = {"256x512": (256, 512), "64x208": (64, 208)}
+RESOLUTIONS = {  # the paper's and the tiny preset's input sizes
+    f"{h}x{w}": (h, w) for h, w in (preset_config(name).image_size for name in ("paper", "tiny"))
+}
 
 
 def bench_render(

@@ -46,7 +46,7 @@ def bench_tiny(root: Path | None, epochs: int, work: Path) -> list[tuple[str, fl
         from vsvio.data.sim import simulate
 
         root = work / "sim"
-        simulate(root, names=["00", "01"], frames=120, resolution=(64, 208), seed=0)
+        simulate(root, names=["00", "01"], frames=120, seed=0)  # at the tiny preset's size
     cfg = load_config(
         "tiny",
         [

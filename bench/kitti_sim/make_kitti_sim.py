@@ -42,7 +42,6 @@ KITTI = REPO.parent / "shared" / "data" / "kitti"  # ../shared/data/kitti from t
 TRAIN = ("00", "01", "02", "04", "08")
 TEST = ("06", "09")
 VAL = "90"  # the first 600 frames of 00's route in a world of its own (no test drive used)
-RESOLUTION = (64, 208)  # the shipped encoder's size; see the README for the measured costs
 SEED_BASE = 1200  # sequence NN renders its world from seed SEED_BASE + NN
 NEW_WORLD_SEED_BASE = 1300  # the same test routes in new worlds
 WORKERS = 2  # rendering processes; the files do not depend on it
@@ -53,7 +52,6 @@ SCALE = DemoScale(
     test=TEST,
     frames=0,  # every pose of each route
     test_frames=0,
-    resolution=RESOLUTION,
     seeds=10,
     # The shared schedule with the tiny preset's own epochs (warm-up 4, joint 3, fine-tune
     # 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
@@ -72,6 +70,7 @@ SCALE = DemoScale(
     # nearest 20 % (within 10–30 %).
     usage_band=(10.0, 30.0),
 )
+RESOLUTION = SCALE.resolution  # the shipped (tiny) encoder's size; costs in the README
 NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep the recipe near 100 minutes
 
 

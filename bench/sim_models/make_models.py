@@ -37,7 +37,6 @@ SCALE = DemoScale(
     test=(),
     frames=250,
     test_frames=0,
-    resolution=(64, 208),
     seeds=10,
     train_overrides=BENCH_SCHEDULE,
     lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),

@@ -54,7 +54,6 @@ SCALES: dict[str, DemoScale] = {
         test=("17", "18", "19"),
         frames=250,
         test_frames=500,
-        resolution=(64, 208),
         seeds=3,
         train_overrides=(
             "data.augment=true",
@@ -69,7 +68,6 @@ SCALES: dict[str, DemoScale] = {
         test=("05",),
         frames=130,
         test_frames=130,
-        resolution=(64, 208),
         seeds=2,
         train_overrides=(
             "data.augment=true",
@@ -211,7 +209,8 @@ def run_demo(
     if replace:
         shutil.rmtree(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    marker = {"scale": scale_name, "config": asdict(scale), "from_scratch": from_scratch,
+    config = asdict(scale) | {"resolution": list(scale.resolution)}
+    marker = {"scale": scale_name, "config": config, "from_scratch": from_scratch,
               "done": False}  # fmt: skip
     atomic_write_text(out_dir / MARKER, json.dumps(marker, indent=2))
     timings: dict[str, float] = {}

@@ -53,13 +53,20 @@ class DemoScale:
     test: tuple[str, ...]
     frames: int  # per training and validation drive, 10 Hz
     test_frames: int  # per test drive: long enough for KITTI's 100 m segments
-    resolution: tuple[int, int]
     seeds: int
     train_overrides: tuple[str, ...] = field(default_factory=tuple)
     lambdas: tuple[float, ...] = field(default_factory=tuple)
     train_seed: int = 0  # simulator seed of the training and validation drives
     test_seed: int = 1  # simulator seed of the test drives: worlds of their own
     usage_band: tuple[float, float] = USAGE_BAND  # the kept λ's validation usage (%)
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """``(H, W)`` of the simulated frames: the tiny preset's input size, which every
+        variant trains at, so that the frames reach the model unresized."""
+        from vsvio.model.config import preset_config
+
+        return preset_config("tiny").image_size
 
 
 @dataclass

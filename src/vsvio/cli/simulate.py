@@ -10,7 +10,7 @@ from vsvio.cli._app import app, console, parse_list
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
-    """``"64x208"`` → ``(64, 208)`` (height × width)."""
+    """``"96x320"`` → ``(96, 320)`` (height × width)."""
     from vsvio.errors import SimulationError
 
     parts = text.lower().replace("×", "x").split("x")
@@ -66,7 +66,9 @@ def simulate(
         "--frames",
         help="Frames per sequence at 10 Hz (default 100; with --trajectory: every pose).",
     ),
-    resolution: str = typer.Option("64x208", "--resolution", help="Image size HEIGHTxWIDTH."),
+    resolution: str | None = typer.Option(
+        None, "--resolution", help="Image size HEIGHTxWIDTH (default: the tiny preset's input)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Master seed: same seed, byte-identical files."),
     trajectory: Path | None = typer.Option(
         None, "--trajectory", help="KITTI camera pose file to drive along (e.g. poses/04.txt)."
@@ -111,7 +113,7 @@ def simulate(
         out_root,
         names=names,
         frames=frames,
-        resolution=parse_resolution(resolution),
+        resolution=None if resolution is None else parse_resolution(resolution),
         seed=seed,
         noise=noise,
         depth=depth,

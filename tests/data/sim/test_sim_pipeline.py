@@ -16,6 +16,16 @@ def _files(root):
     return {p.relative_to(root): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+def test_the_default_resolution_is_the_tiny_models_input(tmp_path):
+    from vsvio.data.kitti import KITTIOdometry
+    from vsvio.model.config import preset_config
+
+    simulate(tmp_path, frames=2, seed=0)
+    tiny = preset_config("tiny").image_size
+    assert yaml.safe_load((tmp_path / "sim.yaml").read_text())["resolution"] == list(tiny)
+    assert KITTIOdometry(tmp_path)["00"].load_image(0).shape == (*tiny, 3)
+
+
 def test_layout_loads_with_the_kitti_reader(exact_root):
     from vsvio.data.kitti import KITTIOdometry
 

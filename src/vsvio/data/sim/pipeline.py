@@ -39,7 +39,7 @@ def simulate(
     root: str | os.PathLike,
     names: Sequence[str] = ("00",),
     frames: int | None = 100,
-    resolution: tuple[int, int] = (64, 208),
+    resolution: tuple[int, int] | None = None,
     seed: int = 0,
     noise: bool = True,
     depth: bool = False,
@@ -59,7 +59,7 @@ def simulate(
         names: sequence names; sequence ``i`` draws its drive and world from ``(seed, i)``.
         frames: frames per sequence (10 Hz). With ``trajectory``: the first ``frames`` poses,
             or all of them when ``None``.
-        resolution: ``(H, W)`` pixels.
+        resolution: ``(H, W)`` pixels; ``None``: the tiny preset's input size.
         seed: the master seed; the same arguments give byte-identical files.
         noise: IMU noise (white + bias walk), sensor noise, exposure drift and vignetting;
             ``False`` gives an exact IMU and images whose brightness constancy is exact (the
@@ -297,7 +297,11 @@ def _check_names(names: Sequence[str]) -> list[str]:
     return names
 
 
-def _check_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
+def _check_resolution(resolution: tuple[int, int] | None) -> tuple[int, int]:
+    if resolution is None:  # frames that reach the tiny model unresized
+        from vsvio.model.config import preset_config
+
+        resolution = preset_config("tiny").image_size
     try:
         height, width = (int(v) for v in resolution)
     except (TypeError, ValueError):
