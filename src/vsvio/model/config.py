@@ -161,6 +161,9 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         # small CPU batches: BatchNorm's batch statistics would make training-mode and
         # inference-mode usage disagree (measured: p 0.33 in training, 0.003 at inference)
         policy_norm="layer",
+        # the shipped sim-tiny models were trained so; detaching (the paper's choice) alone
+        # changes nothing measurable (docs/policy.md, P1), and the recipes stay regenerable
+        policy_detach_inertial=False,
         # a 96-unit LSTM regresses rotation far less precisely than the gyro integrates it
         # (docs/generalization.md, E5)
         rotation_prior="gyro",

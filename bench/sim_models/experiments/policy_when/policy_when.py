@@ -32,27 +32,31 @@ from vsvio.variants import _fixed_after_warmup, run_config, train_or_resume  # n
 app = typer.Typer(add_completion=False)
 logger = logging.getLogger("policy_when")
 
-#: What the shipped models were trained with, stated explicitly (the model's defaults moved).
+#: What the shipped models were trained with, stated explicitly (the runs were made while the
+#: tiny preset detached the inertial feature; it no longer does, as the shipped models).
 SHIPPED = ("model.policy_detach_inertial=false",)
+DETACH = ("model.policy_detach_inertial=true",)
+STD = ("model.policy_standardize=true", *DETACH)
+BN = ("model.policy_norm=batch", *DETACH)
 BURN_IN = ("data.window=21", "train.burn_in=10")
 #: Candidate → (warm-up group, overrides). Candidates of one group share a warm-up: their
 #: warm-up stage is the same (it never runs the policy, and unused standardisation
 #: statistics load either way), and so are the warm-up's weights.
 CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     "shipped": ("base", SHIPPED),
-    "detach": ("base", ()),
-    "std": ("base", ("model.policy_standardize=true",)),
-    "std-lr10": ("base", ("model.policy_standardize=true", "train.optimizer.policy_lr_scale=10")),
+    "detach": ("base", DETACH),
+    "std": ("base", STD),
+    "std-lr10": ("base", (*STD, "train.optimizer.policy_lr_scale=10")),
     "std-nodetach": ("base", ("model.policy_standardize=true", *SHIPPED)),
-    "bn": ("bn", ("model.policy_norm=batch",)),
+    "bn": ("bn", BN),
     # the joint and fine-tune stages on 21-frame windows whose first 10 gaps only warm the
     # LSTM state up (train.burn_in): no fresh state, no free visual frame in the trained gaps
-    "std-burn": ("base", ("model.policy_standardize=true", *BURN_IN)),
-    "bn-burn": ("bn", ("model.policy_norm=batch", *BURN_IN)),
+    "std-burn": ("base", (*STD, *BURN_IN)),
+    "bn-burn": ("bn", (*BN, *BURN_IN)),
     "shipped-burn": ("base", (*SHIPPED, *BURN_IN)),
     # trained-alike baselines: warm-up shared with the std group, fixed schedule afterwards
-    "random": ("base", ("model.policy_standardize=true",)),
-    "regular": ("base", ("model.policy_standardize=true",)),
+    "random": ("base", STD),
+    "regular": ("base", STD),
 }
 
 
