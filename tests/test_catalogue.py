@@ -207,9 +207,9 @@ def _other_architecture(work: Path) -> None:
     torch.save(tiny, work / "tiny.pt")
 
 
-def _used_out(work: Path) -> None:
-    (work / "eval").mkdir()
-    (work / "eval" / "notes.txt").write_text("my own notes\n")
+def _used_out(work: Path, name: str = "eval") -> None:
+    (work / name).mkdir()
+    (work / name / "notes.txt").write_text("my own notes\n")
 
 
 def _run(*options: str, checkpoint: str = "TINY") -> Callable:
@@ -480,6 +480,16 @@ CASES = [
         "run-checkpoint-is-a-folder",
         _run(checkpoint="WORK"),
         "is a folder, not a checkpoint file; it holds tiny.pt",
+    ),
+    Case(
+        "run-out-used",
+        _with(lambda work: _used_out(work, "run01"), _run()),
+        "run01: folder exists and is not empty; add --force",
+    ),
+    Case(
+        "run-force-on-a-foreign-folder",
+        _with(lambda work: _used_out(work, "run01"), _run("--force")),
+        "run01: not a vsvio run folder (no run.json)",
     ),
     Case(
         "run-selection-typo",

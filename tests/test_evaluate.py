@@ -327,6 +327,23 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
     assert tum.shape == (FRAMES["01"], 8)
 
 
+def test_cli_run_force_replaces_only_its_own_earlier_run(kitti_root, checkpoint, tmp_path, capsys):
+    """A second run into the same --out needs --force, and then leaves only the new run."""
+    out = tmp_path / "run"
+    argv = ["run", "--checkpoint", str(checkpoint), "--data", str(kitti_root), "--sequence",
+            "01", "--selection", "full", "--out", str(out)]  # fmt: skip
+    assert _run_cli(argv, capsys)[0] == 0
+    settings = json.loads((out / "run.json").read_text())
+    assert settings["selection"] == "full" and settings["sequence"] == "01"
+    assert _run_cli([*argv[:-1], str(out)], capsys)[0] == 2  # no --force: refused
+    argv[argv.index("full")] = "imu-only"
+    assert _run_cli([*argv, "--force"], capsys)[0] == 0
+    assert json.loads((out / "run.json").read_text())["selection"] == "imu-only"
+    decisions = _decisions(out / "01_decisions.csv")
+    assert decisions.sum() < len(decisions)  # the new run (imu-only), not the old (full)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no partial folder left
+
+
 def test_cli_run_threads_sets_torch_and_keeps_the_result(kitti_root, checkpoint, tmp_path, capsys):
     """--threads 1 (for a busy machine) streams the same poses as torch's default threads."""
     import torch

@@ -55,28 +55,30 @@ def set_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
-def check_out_dir(out: Path, force: bool) -> None:
-    """Refuse an ``--out`` that holds anything, unless ``--force`` and it is an evaluation.
+def check_out_dir(out: Path, force: bool, marker: str = "results.json",
+                  what: str = "evaluation") -> None:  # fmt: skip
+    """Refuse an ``--out`` that holds anything, unless ``--force`` and it is vsvio's own.
 
-    ``--force`` replaces the whole folder at the end, so it must be one that ``vsvio
-    evaluate`` wrote (a ``results.json``), never a folder of the user's own.
+    ``--force`` replaces the whole folder at the end, so it must be one that this command
+    wrote earlier (its ``marker`` file, ``results.json`` for ``evaluate``, ``run.json`` for
+    ``run``), never a folder of the user's own.
     """
     from vsvio.atomic import unwritable_reason
     from vsvio.errors import EvaluationError
 
     problem = unwritable_reason(out)
     if problem:
-        raise EvaluationError(f"--out {out}: cannot write the evaluation here: {problem}")
+        raise EvaluationError(f"--out {out}: cannot write the {what} here: {problem}")
     if not out.is_dir() or not any(out.iterdir()):
         return
     if not force:
         raise EvaluationError(
             f"--out {out}: folder exists and is not empty; add --force to replace an "
-            "earlier evaluation, or choose a new folder"
+            f"earlier {what}, or choose a new folder"
         )
-    if not (out / "results.json").is_file():
+    if not (out / marker).is_file():
         raise EvaluationError(
-            f"--out {out}: not a vsvio evaluation folder (no results.json); refusing to replace it"
+            f"--out {out}: not a vsvio {what} folder (no {marker}); refusing to replace it"
         )
 
 
@@ -103,7 +105,10 @@ def run(
     sequence: str = typer.Option(..., "--sequence", help="Sequence name, e.g. 05."),
     selection: str = typer.Option("learned", "--selection", help=_SELECTION_HELP),
     seed: int = typer.Option(0, "--seed", help="Seed of the selection's random source."),
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = typer.Option(..., "--out", help="Output folder (new, or replaced with --force)."),
+    force: bool = typer.Option(
+        False, "--force", help="Replace an earlier run in --out (run.json there)."
+    ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
     backend: str = typer.Option(
         "torch", "--backend", help="torch, or onnx: the exported graphs through onnxruntime."
@@ -113,8 +118,9 @@ def run(
     ),
     threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
 ) -> None:
-    """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv and,
-    with ground truth, NN_metrics.json."""
+    """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv,
+    run.json and, with ground truth, NN_metrics.json."""
+    from vsvio.atomic import atomic_directory, atomic_write_text
     from vsvio.cli.metrics import metrics_table
     from vsvio.engine import stream_engine
     from vsvio.errors import EvaluationError
@@ -124,6 +130,7 @@ def run(
     engine = stream_engine(backend, dtype)  # checks the names before any loading
     set_threads(threads)
     check_inputs(checkpoint, selection)
+    check_out_dir(out, force, marker="run.json", what="run")
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
     if not seq.has_images:
@@ -131,7 +138,13 @@ def run(
     model, _ = load_checkpoint(checkpoint, device=device)
     result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True,
                           engine=engine, dtype=dtype)  # fmt: skip
-    paths = write_run_files(result, out)
+    settings = {"checkpoint": str(checkpoint), "data": str(data), "dataset": dataset,
+                "imu_frame": imu_frame, "sequence": sequence, "selection": selection,
+                "seed": seed, "backend": backend, "dtype": dtype}  # fmt: skip
+    with atomic_directory(out, overwrite=True) as tmp:  # a folder check_out_dir allowed
+        written = write_run_files(result, tmp)
+        atomic_write_text(tmp / "run.json", json.dumps(settings, indent=2) + "\n")
+    paths = {kind: out / path.name for kind, path in written.items()}
     gflops = run_gflops(result, model)
     if result.metrics is not None:
         console.print(metrics_table(result.metrics, title=f"sequence {sequence} · {selection}"))
