@@ -422,6 +422,16 @@ CASES = [
         "unknown selection 'regualr:5'; did you mean 'regular:5'?",
     ),
     Case(
+        "evaluate-selection-typo-on-a-shipped-model",
+        _evaluate(method="a=sim-tiny-adaptive:learnd"),
+        "unknown selection 'learnd'; did you mean 'learned'?",
+    ),
+    Case(
+        "evaluate-random-without-p-on-a-shipped-model",
+        _evaluate(method="a=sim-tiny-adaptive:random"),
+        "selection 'random': write random:P",
+    ),
+    Case(
         "evaluate-truncated-checkpoint",
         _with(_damaged_checkpoint, _evaluate()),
         "tiny.pt: not a readable torch checkpoint",

@@ -76,9 +76,13 @@ def parse_method(text: str) -> tuple[str, Path, str]:
                 raise EvaluationError(f"method {text!r}: the checkpoint path is empty")
             return name, Path(checkpoint), candidate
     if not Path(rest).exists():
-        # ``a.pt:regualr:5``: when a prefix is a file, the typo is in the selection
+        # ``a.pt:regualr:5``: when a prefix is a file or a shipped model's name, the typo
+        # is in the selection
+        from vsvio.model.zoo import shipped_models
+
         for match in re.finditer(":", rest):
-            if Path(rest[: match.start()]).is_file():
+            prefix = rest[: match.start()]
+            if Path(prefix).is_file() or prefix in shipped_models():
                 from vsvio.model.selection import parse_selection
 
                 try:
