@@ -344,6 +344,16 @@ CASES = [
         lambda work, base: ["simulate", str(work / "o"), "--resolution", "64by208"],
         "--resolution '64by208'",
     ),
+    Case(
+        "simulate-threads-zero",
+        lambda work, base: ["simulate", str(work / "o"), "--frames", "3", "--threads", "0"],
+        "--threads 0: give 1 or more",
+    ),
+    Case(
+        "demo-threads-negative",
+        lambda work, base: ["demo", "--out", str(work / "demo"), "--threads", "-1"],
+        "--threads -1: give 1 or more",
+    ),
     # --- train ------------------------------------------------------------------------
     Case(
         "train-flownet-missing",
@@ -391,6 +401,22 @@ CASES = [
         ],  # fmt: skip
         "--val-seqs not given, and the tiny preset names 02",
     ),
+    Case(
+        "train-validates-on-a-training-drive",
+        lambda work, base: [
+            "train",
+            "--data",
+            str(_data(work, base)),
+            "--train-seqs",
+            "00,01",
+            "--val-seqs",
+            "01",
+            "--out",
+            str(work / "run"),
+        ],  # fmt: skip
+        "--val-seqs 01: 01 is also in --train-seqs; validating on a training drive",
+    ),
+    Case("train-threads-zero", _train("--threads", "0"), "train.threads"),
     Case(
         "train-resume-foreign-folder",
         lambda work, base: (

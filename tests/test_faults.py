@@ -232,8 +232,11 @@ def test_sigint_in_train_saves_and_says_how_to_resume(reference, sim, tmp_path):
     epochs = Epochs(run)
     wait_for(lambda: epochs.poll() >= 2, proc)
     time.sleep(0.3 * per_epoch)
-    line = assert_one_interrupted_line(*stop(proc, signal.SIGINT))
+    code, err = stop(proc, signal.SIGINT)
+    line = assert_one_interrupted_line(code, err)
     assert f"vsvio train --resume {run}" in line
+    # one message, not a log record beside it that names another epoch
+    assert sum("epoch" in x for x in err.splitlines()) == 1, err[-2000:]
     again = vsvio("train", "--resume", str(run), "--no-progress")
     assert again.returncode == 0, again.stderr[-3000:]
     assert_bit_identical(state(run / "last.pt")["state_dict"],

@@ -150,14 +150,15 @@ def train_variants(
     """Train adaptive (one run per λ, sharing a warm-up), full, random and regular.
 
     Args:
-        flownet: encoder initialisation for every run (``train.flownet``), or ``None``.
+        flownet: encoder initialisation for every run (``train.flownet``), or ``None`` for
+            random weights.
 
     Returns:
         ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>`` for
         every λ tried; the ``adaptive`` entry is the one :func:`pick_adaptive` chose.
     """
     timings = {} if timings is None else timings
-    init = [f"train.flownet={flownet}"] if flownet else []
+    init = [f"train.flownet={flownet or 'null'}"]  # null: from scratch, whatever the preset
 
     def timed(name: str, cfg, init_from: Path | None = None):
         logger.info("training %s", name)

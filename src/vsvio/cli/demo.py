@@ -15,6 +15,9 @@ def demo(
     quick: bool = typer.Option(False, "--quick", help="Toy scale: same path in about a minute."),
     force: bool = typer.Option(False, "--force", help="Replace a previous demo in --out."),
     device: str = typer.Option("cpu", "--device", help="Torch device, e.g. cpu or cuda:0."),
+    threads: int = typer.Option(
+        0, "--threads", help="torch CPU threads (default 0: torch's, one per core)."
+    ),
     from_scratch: bool = typer.Option(
         False,
         "--from-scratch",
@@ -22,8 +25,10 @@ def demo(
     ),
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
+    from vsvio.cli.evaluate import set_threads
     from vsvio.demo import run_demo
 
+    set_threads(threads)
     setup_logging()
     result = run_demo(
         out, quick=quick, force=force, device=device, progress=True, from_scratch=from_scratch

@@ -98,14 +98,19 @@ def simulate(
     ),
     workers: int | None = typer.Option(
         None,
+        "--threads",
         "--workers",
-        help="Rendering processes (default: one per core for long sequences). "
+        help="Rendering processes, one CPU core each (default: one per core for long "
+        "sequences). "
         "The files do not depend on it.",
     ),
 ) -> None:
     """Simulate car drives with a physically consistent IMU and a rendered camera."""
     from vsvio.data.sim import simulate as run_simulation
+    from vsvio.errors import SimulationError
 
+    if workers is not None and workers < 1:
+        raise SimulationError(f"--threads {workers}: give 1 or more rendering processes")
     names = sequence_names(count, sequence_id, trajectory)
     if frames is None and trajectory is None:
         frames = 100

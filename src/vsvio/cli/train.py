@@ -75,6 +75,19 @@ def _check_default_sequences(
         )
 
 
+def _check_disjoint(cfg) -> None:
+    """Refuse validation drives that are also training drives: that measures memorisation."""
+    from vsvio.errors import ConfigError
+
+    both = [name for name in cfg.data.val_sequences if name in set(cfg.data.train_sequences)]
+    if both:
+        raise ConfigError(
+            f"--val-seqs {','.join(cfg.data.val_sequences)}: {', '.join(both)} is also in "
+            "--train-seqs; validating on a training drive measures memorisation, not "
+            "odometry: give drives that training does not see"
+        )
+
+
 @app.command()
 def train(
     preset: str = typer.Option("tiny", "--preset", help="Run preset (paper, tiny) or a YAML file."),
@@ -98,6 +111,15 @@ def train(
         "--init-from",
         help="Start from another run's end-of-epoch checkpoint, e.g. RUN/warmup.pt.",
     ),
+    from_scratch: bool = typer.Option(
+        False,
+        "--from-scratch",
+        help="Random encoder weights (train.flownet=null), not the preset's start (the tiny "
+        "preset's is the shipped flow-pretrained sim-tiny-flownet).",
+    ),
+    threads: int | None = typer.Option(
+        None, "--threads", help="torch CPU threads (sets train.threads; default torch's)."
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Debug logging."),
 ) -> None:
@@ -112,6 +134,10 @@ def train(
 
     setup_logging(verbose)
     overrides = _cli_overrides(data, train_seqs, val_seqs, baseline, device)
+    if threads is not None:
+        overrides.append(f"train.threads={threads}")
+    if from_scratch:
+        overrides.append("train.flownet=null")
     if resume is not None:
         if out is not None and out.resolve() != resume.resolve():
             raise ConfigError(f"--resume {resume} and --out {out} name different run folders")
@@ -127,6 +153,7 @@ def train(
             raise ConfigError("give --out RUN_DIR for a new run (or --resume RUN_DIR)")
         cfg = load_config(preset, [*overrides, *sets])
         _check_default_sequences(cfg, preset, train_seqs, val_seqs, sets)
+        _check_disjoint(cfg)
         run_dir = out
     result = run_training(
         cfg, run_dir, resume=resume is not None, init_from=init_from, progress=progress
@@ -135,8 +162,13 @@ def train(
         return
     state = result.state
     if result.interrupted:
+        where = (
+            f"in epoch {state.epoch + 1} (step {state.step_in_epoch})"
+            if state.step_in_epoch
+            else f"after epoch {state.epoch}"
+        )
         err_console.print(
-            f"interrupted at epoch {state.epoch + 1}; continue with: "
+            f"interrupted {where}, saved to {run_dir / 'last.pt'}; continue with: "
             f"vsvio train --resume {run_dir}",
             highlight=False,
             soft_wrap=True,  # one line however long the path: scripts read it

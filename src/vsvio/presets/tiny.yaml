@@ -14,6 +14,11 @@ train:
     - {name: joint, epochs: 3, lr: 3.0e-4, selection: learned, policy_trainable: true}
     - {name: finetune, epochs: 1, lr: 1.0e-5, selection: learned, policy_trainable: true}
   batch_size: 8
+  # The paper starts from FlowNet-S; the tiny model starts from the shipped encoder that
+  # vsvio pretrained on simulated optical flow (bench/sim_models). From random weights a
+  # short tiny run does worse than a constant-motion guess. --from-scratch (or
+  # --set train.flownet=null) starts from random weights.
+  flownet: sim-tiny-flownet
   # A tiny run has hundreds of joint steps, not the paper's ~56k: the policy gets 100x the
   # stage lr. λ is sized to the pose loss such a run reaches on simulated drives from the
   # flow-pretrained encoder with the gyro prior (~0.0015): at 3e-3 the penalty outweighs the

@@ -220,7 +220,8 @@ def fit(task: Task, state: TrainerState, run_dir: Path, stop: StopFlag | None = 
             if stopped:
                 if info.is_main:
                     save_training(task, state, run_dir / LAST)
-                    logger.warning(
+                    # debug: the command says it once (vsvio train / pretrain-flow print a line)
+                    logger.debug(
                         "interrupted at epoch %d step %d; continue with --resume %s",
                         epoch.index + 1, state.step_in_epoch, run_dir,
                     )  # fmt: skip
@@ -238,7 +239,7 @@ def fit(task: Task, state: TrainerState, run_dir: Path, stop: StopFlag | None = 
                 task.log.flush()
             ddp.barrier(info)
             if ddp.any_rank(bool(stop), info):
-                logger.warning("stopped after epoch %d; continue with --resume", state.epoch)
+                logger.debug("stopped after epoch %d; continue with --resume", state.epoch)
                 return not epoch.last
     state.stage = "done"
     return False

@@ -186,6 +186,15 @@ def train(
         # fails here, before the run folder is written: a retry then finds no debris.
         ctx = build_context(cfg, info, progress, build_loaders(cfg, info))
         state = loop.start_state(ctx, run_dir, resume, lambda: _fresh_state(ctx, init_from))
+        if resume:
+            # last.pt's weights replaced the train.flownet start: say so, not that the
+            # encoder was initialised (which reads as a reset)
+            ctx.started = [
+                f"weights, optimiser and random state from {run_dir / loop.LAST} "
+                "(train.flownet was only the first epoch's start)"
+                if line.startswith("visual encoder initialised") else line
+                for line in ctx.started
+            ]  # fmt: skip
         loop.write_run_config(run_dir, cfg, resume, info)
         with RunLog(run_dir, enabled=info.is_main) as log:
             ctx.log = log
