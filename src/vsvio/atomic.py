@@ -61,6 +61,9 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterat
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+    # mkdtemp makes 0700, and the rename keeps it: give what mkdir() would, so that others
+    # on a shared machine can read the output as the user's umask allows
+    os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
         if target.exists():
