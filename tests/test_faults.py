@@ -236,7 +236,8 @@ def test_sigint_in_train_saves_and_says_how_to_resume(reference, sim, tmp_path):
     line = assert_one_interrupted_line(code, err)
     assert f"vsvio train --resume {run}" in line
     # one message, not a log record beside it that names another epoch
-    assert sum("epoch" in x for x in err.splitlines()) == 1, err[-2000:]
+    assert sum("--resume" in x for x in err.splitlines()) == 1, err[-2000:]
+    assert "stopped after" not in err, err[-2000:]
     again = vsvio("train", "--resume", str(run), "--no-progress")
     assert again.returncode == 0, again.stderr[-3000:]
     assert_bit_identical(state(run / "last.pt")["state_dict"],
