@@ -46,6 +46,24 @@ def test_metrics_table(shared_data, capsys):
     assert "t_rel" in out and "958" in out
 
 
+def test_the_ate_line_never_wraps(tmp_path):
+    """At 80 columns the ATE figure stays on one line with its unit ("8.672 ↵ m" before)."""
+    from rich.console import Console
+
+    from vsvio.cli.metrics import metrics_table
+    from vsvio.metrics import trajectory_metrics
+
+    gt = geometry.accumulate(np.tile([0.02, 0.0, 0.0, 0.0, 0.0, 1.0], (300, 1)))
+    est = geometry.accumulate(np.tile([0.025, 0.0, 0.0, 0.01, 0.0, 1.1], (300, 1)))
+    result = trajectory_metrics(gt, est)
+    console = Console(width=80, record=True, color_system=None)
+    console.print(metrics_table(result, title="est vs gt"))
+    lines = console.export_text().splitlines()
+    ate = [line for line in lines if line.startswith("ATE (SE3):")]
+    assert len(ate) == 1 and ate[0].endswith(f"{result['ate_sim3_rmse']:.3f} m"), lines
+    assert f"{result['ate_rmse']:.3f} m · ATE (Sim3)" in ate[0]
+
+
 def _pose_file(tmp_path, name, n):
     poses = geometry.accumulate(np.tile([0, 0.01, 0, 0, 0, 1.0], (n - 1, 1)))
     write_kitti(tmp_path / name, poses)

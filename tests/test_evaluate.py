@@ -344,6 +344,20 @@ def test_cli_run_force_replaces_only_its_own_earlier_run(kitti_root, checkpoint,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no partial folder left
 
 
+def test_the_first_pose_is_an_exact_identity_in_gt_and_prediction(checkpoint, tmp_path, capsys):
+    """KITTI's convention: frame 0 at the identity, exactly (it held 1e-18 off the axes)."""
+    from vsvio.data.sim import simulate
+    from vsvio.trajectory_io import read_kitti
+
+    simulate(tmp_path / "sim", names=["00"], frames=6, resolution=(32, 64), seed=3)
+    assert np.array_equal(read_kitti(tmp_path / "sim" / "poses" / "00.txt")[0], np.eye(4))
+    argv = ["run", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "sim"),
+            "--sequence", "00", "--selection", "full", "--out", str(tmp_path / "run")]  # fmt: skip
+    assert _run_cli(argv, capsys)[0] == 0
+    first = (tmp_path / "run" / "00_pred.txt").read_text().splitlines()[0].split()
+    assert [float(x) for x in first] == [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]
+
+
 def test_cli_run_threads_sets_torch_and_keeps_the_result(kitti_root, checkpoint, tmp_path, capsys):
     """--threads 1 (for a busy machine) streams the same poses as torch's default threads."""
     import torch
@@ -384,6 +398,21 @@ def test_cli_evaluate_errors_are_one_line_exit_2(
     code, _, err = _run_cli(argv, capsys)
     assert code == 2
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_matched_baselines_at_full_usage_are_skipped_and_the_report_says_why(
+    kitti_root, checkpoint, tmp_path
+):
+    """learned:0 uses vision on every gap: random:1 and regular:1 would repeat full vision."""
+    dataset = load_dataset("kitti", kitti_root, ["01"])
+    results = evaluate_methods({"always": (checkpoint, "learned:0")}, dataset, ["01"], 2,
+                               tmp_path / "out", plots=False)  # fmt: skip
+    assert results["methods"]["always"]["mean"]["usage"] == 100.0
+    assert list(results["methods"]) == ["always"]
+    report = (tmp_path / "out" / "report.md").read_text()
+    for baseline in ("random", "regular"):
+        assert f"always@{baseline} is skipped: at always's usage of 100.0 %" in report
+    assert not (tmp_path / "out" / "runs" / "always@random").exists()
 
 
 def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tmp_path):

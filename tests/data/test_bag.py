@@ -162,6 +162,8 @@ def test_export_import_round_trip_of_a_rendered_drive(
     np.testing.assert_allclose(back.poses, np.linalg.inv(src.poses[0]) @ src.poses, atol=1e-9)
     for i in (0, 17, 39):
         np.testing.assert_array_equal(back.load_image(i), src.load_image(i))
+    # no --calib: the calibration is unknown, and calib.txt (optional) is not written empty
+    assert not (out / "sequences" / "00" / "calib.txt").exists()
 
 
 @pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "bgra8", "mono16", "png", "jpeg"])
@@ -213,3 +215,35 @@ def test_ground_truth_message_types(robot: Recording, tmp_path: Path, gt_type: s
     assert main(["import-bag", str(other), "--out", str(tmp_path / "kb"), *args]) == 0
     a, b = KITTIOdometry(tmp_path / "ka")["00"], KITTIOdometry(tmp_path / "kb")["00"]
     np.testing.assert_allclose(b.poses, a.poses, atol=1e-12)
+
+
+def test_euroc_bag_round_trip_keeps_every_frame_import_asl_keeps(
+    sim_root: Path, tmp_path: Path
+) -> None:
+    """A 20 Hz EuRoC recording exported as a bag and imported at 10 Hz keeps the frames
+    that ``import-asl`` keeps from the recording itself (the bag lost the last one: its
+    times, float seconds of a 1.4e9 s epoch, put the last frame a few 1e-7 s early)."""
+    import dataclasses
+
+    from helpers.euroc import write_euroc
+
+    src = KITTIOdometry(sim_root)["00"]
+    # 39 frames at 20 Hz (1.9 s: the last frame falls on a 10 Hz target), IMU at 200 Hz,
+    # from euroc_micro's epoch
+    n = 39
+    fast = dataclasses.replace(src, image_paths=src.image_paths[:n], imu=src.imu[: 10 * n - 9],
+                               timestamps=np.arange(n) * 0.05, poses=None)  # fmt: skip
+    write_euroc(tmp_path / "euroc" / "E00", fast, with_gt=False, start_ns=1403715273262142976)
+    bag = tmp_path / "e.bag"
+    argv = ["export-bag", "--data", str(tmp_path / "euroc"), "--dataset", "euroc"]
+    assert main([*argv, "--sequence", "E00", "--out", str(bag)]) == 0
+    topics = ["--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data"]
+    rate = ["--frame-rate", "10"]
+    assert main(["import-bag", str(bag), "--out", str(tmp_path / "bag10"), *topics, *rate]) == 0
+    asl = ["import-asl", str(tmp_path / "euroc" / "E00"), "--out", str(tmp_path / "asl10")]
+    assert main([*asl, *rate]) == 0
+    from_bag = KITTIOdometry(tmp_path / "bag10")["00"]
+    from_asl = KITTIOdometry(tmp_path / "asl10")["00"]
+    assert len(from_bag) == len(from_asl) == 20  # frames 0, 2, … 38 of 39
+    np.testing.assert_allclose(from_bag.timestamps, from_asl.timestamps, atol=1e-6)
+    np.testing.assert_array_equal(from_bag.load_image(19), from_asl.load_image(19))

@@ -22,6 +22,15 @@ def test_select_frames_to_a_lower_rate_keeps_a_dropped_frame_a_gap() -> None:
     np.testing.assert_allclose(t[index], [0.0, 0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
 
 
+def test_select_frames_keeps_a_last_frame_that_comes_a_little_early() -> None:
+    """The euroc_micro bag round trip lost its last frame: 4.6999995 s is the 4.7 s target."""
+    t = np.arange(95) * 0.05  # 20 Hz, 4.7 s
+    t[-1] -= 5e-7  # clock jitter (or float seconds of a 1.4e9 s epoch)
+    index = select_frames(ns(t), rate_hz=10)
+    assert len(index) == 48 and index[-1] == 94
+    assert np.array_equal(index, np.arange(0, 95, 2))
+
+
 def test_select_frames_window_and_rate() -> None:
     t = np.arange(61) * (1 / 30)  # 30 Hz, 2 s
     index = select_frames(ns(t), start_s=0.5, duration_s=1.0, rate_hz=10)

@@ -6,7 +6,9 @@ import json
 from pathlib import Path
 
 import typer
+from rich.console import Group
 from rich.table import Table
+from rich.text import Text
 
 from vsvio.cli._app import app, console
 
@@ -42,8 +44,13 @@ def _fmt(value: float | None, digits: int = 4) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
-def metrics_table(result: dict, title: str = "") -> Table:
-    """A rich table of :func:`vsvio.metrics.trajectory_metrics` output."""
+def metrics_table(result: dict, title: str = "") -> Group:
+    """A rich table of :func:`vsvio.metrics.trajectory_metrics` output, then its RMSE and
+    ATE lines.
+
+    The RMSE and ATE figures are lines of their own, not the table's caption: a caption
+    wraps at the table's width and split "8.672 m" across two lines.
+    """
     table = Table(title=title)
     table.add_column("segment length")
     table.add_column("t_rel (%)", justify="right")
@@ -55,14 +62,14 @@ def metrics_table(result: dict, title: str = "") -> Table:
     table.add_row(
         "all", _fmt(result["t_rel"]), _fmt(result["r_rel"]), str(result["segments"]), style="bold"
     )
-    table.caption = (
-        f"relative-pose RMSE: {_fmt(result['t_rmse'])} m, {_fmt(result['r_rmse'])} deg · "
+    lines = [
+        f"relative-pose RMSE: {_fmt(result['t_rmse'])} m, {_fmt(result['r_rmse'])} deg",
         f"ATE (SE3): {_fmt(result['ate_rmse'], 3)} m · ATE (Sim3): "
-        f"{_fmt(result['ate_sim3_rmse'], 3)} m"
-    )
+        f"{_fmt(result['ate_sim3_rmse'], 3)} m",
+    ]
     if result["ate_rmse"] is None and result.get("ate_origin_rmse") is not None:
-        table.caption += (
-            f" (alignment undetermined: collinear path; first poses aligned: "
-            f"{_fmt(result['ate_origin_rmse'], 3)} m)"
+        lines.append(
+            f"ATE alignment undetermined (collinear path); first poses aligned: "
+            f"{_fmt(result['ate_origin_rmse'], 3)} m"
         )
-    return table
+    return Group(table, *(Text(line, no_wrap=True, overflow="ellipsis") for line in lines))

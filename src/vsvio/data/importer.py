@@ -249,6 +249,7 @@ def _convert(
     if aligned.gt_poses is not None:
         cams = aligned.gt_poses @ rig.t_gt_cam
         poses = np.linalg.inv(cams[0]) @ cams  # KITTI's convention: frame 0 at the identity
+        poses[0] = np.eye(4)  # exactly, not with rounding off the axes
     calib = Rig(t_cam_imu, rig.t_gt_cam, rig.camera_matrix).calib()
     times = (aligned.frame_ns - aligned.frame_ns[0]) * NS
     rep = aligned.report
@@ -316,7 +317,8 @@ def _write_sequence(
         if written != len(times):
             raise DataError(f"sequence {name}: wrote {written} frames, expected {len(times)}")
         (tmp / "times.txt").write_text("".join(f"{t:.9f}\n" for t in times))
-        (tmp / "calib.txt").write_text(format_calib(calib) if calib else "")
+        if calib:  # calib.txt is optional in the layout: none beats an empty one
+            (tmp / "calib.txt").write_text(format_calib(calib))
         (tmp / "import.yaml").write_text(yaml.safe_dump(report.to_dict(), sort_keys=False))
         # The old sequence goes before its poses/IMU are replaced, as the simulator does.
         if force and paths["sequence"].exists():

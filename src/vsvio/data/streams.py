@@ -353,9 +353,11 @@ def select_frames(
             f"--frame-rate {rate_hz:g}: must be > 0 and at most the camera's {1.0 / period:.4g} Hz"
         )
     kept = t[index]
-    targets = (
-        kept[0] + np.arange(int(np.floor((kept[-1] - kept[0]) * rate_hz + 1e-6)) + 1) / rate_hz
-    )
+    # Targets up to half a source period past the last frame: camera clocks jitter (EuRoC's
+    # 20 Hz frames are 50.000128 ms apart), and a last frame a few ns early must still
+    # fill the last target. A target with no frame near it is dropped below.
+    count = int(np.floor((kept[-1] - kept[0] + period / 2) * rate_hz)) + 1
+    targets = kept[0] + np.arange(count) / rate_hz
     nearest = np.clip(np.searchsorted(kept, targets), 1, len(kept) - 1)
     left_closer = (targets - kept[nearest - 1]) <= (kept[nearest] - targets)
     nearest = np.where(left_closer, nearest - 1, nearest)

@@ -108,6 +108,9 @@ def evaluate_methods(
 
         for method in plan:
             selection, matched_to = method.resolve(results["methods"])
+            if _matched_at_full_usage(method, selection, matched_to, results):
+                bar.advance(task, planned_frames([method], frames) * (1 + len(faults)))
+                continue
             model = models.get(method.checkpoint)
             runs = _stream_method(method, model, selection, dataset, names, device, tick)
             _write_runs(runs, out_dir / "runs" / method_slug(method.name))
@@ -128,6 +131,25 @@ def evaluate_methods(
         results["plots"] = make_plots(results, dataset, kept, out_dir)
     write_report(results, out_dir)
     return results
+
+
+def _matched_at_full_usage(method, selection: str, matched_to, results: dict) -> bool:
+    """Whether ``method`` is a matched baseline whose schedule is full vision.
+
+    At 100 % usage ``random:1`` is full vision, and from 67 % ``regular:1`` is: their rows
+    would repeat the full-vision result and say nothing about the policy, so they are
+    skipped and the report says why.
+    """
+    if method.baseline is None or selection not in ("random:1.0000", "regular:1"):
+        return False
+    note = (
+        f"{method.name} is skipped: at {method.target}'s usage of "
+        f"{matched_to['usage']:.1f} %, {selection} uses vision on every frame gap, which is "
+        "full vision."
+    )
+    results["notes"].append(note)
+    logger.info("%s", note)
+    return True
 
 
 def _sequence_names(dataset, sequences: list[str] | None) -> list[str]:

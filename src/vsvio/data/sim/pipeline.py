@@ -136,6 +136,7 @@ def simulate(
                     traj, _, ground = random_drive(n_frames, rng, motion=style.motion)
                     world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
                     poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
+                    poses[0] = np.eye(4)  # exactly, not with 1e-18 rounding off the axes
                 else:
                     traj, to_world, ground = trajectory_from_camera_poses(given_poses)
                     world_poses = to_world @ given_poses
