@@ -549,6 +549,23 @@ CASES = [
         )[1],
         "short.txt: 21 poses, but",
     ),
+    Case(
+        "metrics-neither-kitti-nor-tum",
+        lambda work, base: (
+            (work / "est.txt").write_text("0 1 2 3 4 5 6\n"),
+            ["metrics", str(base["data"] / "poses/00.txt"), str(work / "est.txt")],
+        )[1],
+        "est.txt: 7 numbers on the first line; expected KITTI (12",
+    ),
+    Case(
+        "metrics-tum-pairs-none-in-time",
+        lambda work, base: (
+            (work / "a.tum").write_text("".join(f"{k} 0 0 {k} 0 0 0 1\n" for k in range(5))),
+            (work / "b.tum").write_text("".join(f"{k + 50} 0 0 {k} 0 0 0 1\n" for k in range(5))),
+            ["metrics", str(work / "a.tum"), str(work / "b.tum")],
+        )[2],
+        "b.tum: no pose pairs in time with the ground truth",
+    ),
 ]
 
 

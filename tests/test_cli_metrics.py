@@ -64,6 +64,64 @@ def test_the_ate_line_never_wraps(tmp_path):
     assert f"{result['ate_rmse']:.3f} m · ATE (Sim3)" in ate[0]
 
 
+def test_tum_is_read_as_evo_reads_it(tmp_path, capsys):
+    """A TUM estimate (what ``vsvio run`` writes) against KITTI ground truth, and two TUM
+    files paired by time (a comment line, an estimate at other times and rates)."""
+    from evo.tools import file_interface
+
+    from vsvio.trajectory_io import write_tum
+
+    gt = geometry.accumulate(np.tile([0.001, 0.002, 0.0, 0.0, 0.05, 1.0], (1200, 1)))
+    est = geometry.accumulate(np.tile([0.001, 0.002, 0.0, 0.001, 0.05, 1.02], (1200, 1)))
+    write_kitti(tmp_path / "gt.txt", gt)
+    write_kitti(tmp_path / "est.txt", est)
+    times = np.arange(1201) * 0.1
+    write_tum(tmp_path / "est.tum", est, times)
+    assert main(["metrics", str(tmp_path / "gt.txt"), str(tmp_path / "est.txt"), "--json"]) == 0
+    kitti = json.loads(capsys.readouterr().out)
+    assert main(["metrics", str(tmp_path / "gt.txt"), str(tmp_path / "est.tum"), "--json"]) == 0
+    tum = json.loads(capsys.readouterr().out)
+    assert tum["segments"] == kitti["segments"] > 0
+    for key in ("t_rel", "t_rmse", "ate_rmse"):
+        assert tum[key] == pytest.approx(kitti[key], rel=1e-6), key
+    assert tum["r_rel"] == pytest.approx(kitti["r_rel"], abs=1e-3)  # 9-decimal quaternions
+    # both TUM: the estimate at every other frame, 3 ms late, with a header
+    write_tum(tmp_path / "gt.tum", gt, 1000.0 + times)
+    lines = (tmp_path / "est.tum").read_text().splitlines()[::2]
+    rows = [[float(x) for x in line.split()] for line in lines]
+    text = "# timestamp tx ty tz qx qy qz qw\n" + "".join(
+        " ".join([f"{1000.003 + r[0]:.6f}", *(f"{v:.9f}" for v in r[1:])]) + "\n" for r in rows
+    )
+    (tmp_path / "half.tum").write_text(text)
+    assert main(["metrics", str(tmp_path / "gt.tum"), str(tmp_path / "half.tum"), "--json"]) == 0
+    paired = json.loads(capsys.readouterr().out)
+    # the independent reference: evo's own reader and association of the same files
+    from evo.core import sync
+
+    ref, est_evo = sync.associate_trajectories(
+        file_interface.read_tum_trajectory_file(str(tmp_path / "gt.tum")),
+        file_interface.read_tum_trajectory_file(str(tmp_path / "half.tum")),
+        max_diff=0.01,
+    )
+    assert ref.num_poses == 601
+    from vsvio.metrics import trajectory_metrics
+
+    expected = trajectory_metrics(np.asarray(ref.poses_se3), np.asarray(est_evo.poses_se3))
+    assert paired["t_rel"] == pytest.approx(expected["t_rel"], rel=1e-9)
+    assert paired["ate_rmse"] == pytest.approx(expected["ate_rmse"], rel=1e-9)
+
+
+def test_metrics_draws_its_plots_on_request(tmp_path, capsys):
+    from PIL import Image
+
+    gt = _pose_file(tmp_path, "gt.txt", 40)
+    assert main(["metrics", str(gt), str(gt), "--plots", str(tmp_path / "plots")]) == 0
+    for name in ("gt_trajectory.png", "gt_errors.png"):
+        with Image.open(tmp_path / "plots" / name) as image:
+            assert image.format == "PNG" and image.size[0] > 500
+    assert "wrote" in capsys.readouterr().err
+
+
 def _pose_file(tmp_path, name, n):
     poses = geometry.accumulate(np.tile([0, 0.01, 0, 0, 0, 1.0], (n - 1, 1)))
     write_kitti(tmp_path / name, poses)

@@ -325,6 +325,11 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     tum = np.loadtxt(tmp_path / "01_pred.tum")
     assert tum.shape == (FRAMES["01"], 8)
+    from PIL import Image
+
+    for kind in ("trajectory", "errors", "decisions", "usage"):  # the figures evaluate has
+        with Image.open(tmp_path / f"01_{kind}.png") as image:
+            assert image.format == "PNG", kind
 
 
 def test_cli_run_force_replaces_only_its_own_earlier_run(kitti_root, checkpoint, tmp_path, capsys):

@@ -15,6 +15,7 @@ Figures:
 - :func:`plot_speed_heatmap`: speed along the path.
 - :func:`plot_usage_by_motion`: usage in angular-velocity and speed bins (paper Fig. 6).
 - :func:`plot_decisions`: decision pulses d_t and probabilities p_t over segments (Fig. 5).
+- :func:`plot_errors`: position error along the drive, t_rel and r_rel by segment length.
 """
 
 from __future__ import annotations
@@ -385,4 +386,57 @@ def decisions_figure(
     axes[0].legend(loc="upper right", fontsize=8, ncols=2)
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_errors(
+    path: str | os.PathLike,
+    ground_truth: np.ndarray,
+    estimate: np.ndarray,
+    per_length: Mapping,
+    title: str = "",
+) -> Path:
+    """:func:`errors_figure` as a PNG at ``path``."""
+    return _save(errors_figure(ground_truth, estimate, per_length, title), path)
+
+
+def errors_figure(
+    ground_truth: np.ndarray, estimate: np.ndarray, per_length: Mapping, title: str = ""
+):
+    """Position error along the drive, and t_rel / r_rel by segment length (the devkit's).
+
+    Args:
+        ground_truth, estimate: ``(N, 4, 4)`` poses in one frame (the estimate starts at the
+            ground truth's first pose, as vsvio's runs do).
+        per_length: ``{length_m: {"t_rel", "r_rel", "segments"}}`` of
+            :func:`vsvio.metrics.trajectory_metrics`; lengths without a segment are left out.
+    """
+    gt = np.asarray(ground_truth, dtype=np.float64)[:, :3, 3]
+    est = np.asarray(estimate, dtype=np.float64)[:, :3, 3]
+    distance = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt, axis=0), axis=1))])
+    fig = _figure(12.0, 3.4)
+    axes = fig.subplots(1, 3)
+    axes[0].plot(distance, np.linalg.norm(est - gt, axis=1), color="tab:red", lw=1.2)
+    axes[0].set_xlabel("distance travelled (m)")
+    axes[0].set_ylabel("position error (m)")
+    axes[0].set_ylim(bottom=0)
+    axes[0].grid(True, alpha=0.3)
+    rows = sorted(
+        (int(k), v) for k, v in per_length.items() if v.get("segments") and v["t_rel"] is not None
+    )
+    for ax, key, label in (
+        (axes[1], "t_rel", "translation error (%)"),
+        (axes[2], "r_rel", "rotation error (deg/100 m)"),
+    ):
+        if not rows:
+            ax.text(0.5, 0.5, f"{label}:\nno KITTI segment\n(the drive is under 100 m)",
+                    ha="center", va="center", transform=ax.transAxes)  # fmt: skip
+            ax.set_axis_off()
+            continue
+        ax.plot([k for k, _ in rows], [v[key] for _, v in rows], "o-", color="tab:blue")
+        ax.set_xlabel("segment length (m)")
+        ax.set_ylabel(label)
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title or "errors")
     return fig

@@ -154,3 +154,37 @@ def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     table = np.asarray(rows)
     rots = Rotation.from_quat(table[:, 4:8]).as_matrix()
     return table[:, 0], make_pose(rots, table[:, 1:4])
+
+
+def read_trajectory(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """Read a KITTI or a TUM pose file, told apart by its first line's column count.
+
+    Returns:
+        ``(poses (N, 4, 4), timestamps (N,) or None, "kitti" | "tum")``.
+
+    Raises:
+        TrajectoryFormatError: neither layout, or what :func:`read_kitti` /
+            :func:`read_tum` refuse.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise TrajectoryFormatError(f"{path}: no such pose file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TrajectoryFormatError(f"{path}: cannot read pose file ({exc})") from None
+    for line in text.splitlines():
+        fields = line.split("#", 1)[0].split()
+        if fields:
+            break
+    else:
+        raise TrajectoryFormatError(f"{path}: empty pose file (no poses)")
+    if len(fields) == 8:
+        timestamps, poses = read_tum(path)
+        return poses, timestamps, "tum"
+    if len(fields) in (12, 13):
+        return read_kitti(path), None, "kitti"
+    raise TrajectoryFormatError(
+        f"{path}: {len(fields)} numbers on the first line; expected KITTI (12, or 13 with a "
+        "frame index) or TUM (8: t x y z qx qy qz qw)"
+    )

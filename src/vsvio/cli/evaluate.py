@@ -117,9 +117,12 @@ def run(
         "fp32", "--dtype", help="fp32 (VIO.step, as evaluate) or bf16 (the fast step)."
     ),
     threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
+    plots: bool = typer.Option(
+        True, "--plots/--no-plots", help="Draw the top view, errors, decisions and usage."
+    ),
 ) -> None:
     """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv,
-    run.json and, with ground truth, NN_metrics.json."""
+    run.json, the plots and, with ground truth, NN_metrics.json."""
     from vsvio.atomic import atomic_directory, atomic_write_text
     from vsvio.cli.metrics import metrics_table
     from vsvio.engine import stream_engine
@@ -143,6 +146,10 @@ def run(
                 "seed": seed, "backend": backend, "dtype": dtype}  # fmt: skip
     with atomic_directory(out, overwrite=True) as tmp:  # a folder check_out_dir allowed
         written = write_run_files(result, tmp)
+        if plots:
+            from vsvio.evaluate.run_figures import plot_run
+
+            written.update(plot_run(result, seq, tmp, dataset))
         atomic_write_text(tmp / "run.json", json.dumps(settings, indent=2) + "\n")
     paths = {kind: out / path.name for kind, path in written.items()}
     gflops = run_gflops(result, model)

@@ -5,39 +5,98 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import typer
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from vsvio.cli._app import app, console
+from vsvio.cli._app import app, console, err_console
 
 
 @app.command()
 def metrics(
-    gt_poses: Path = typer.Argument(..., help="Ground-truth KITTI pose file."),
-    est_poses: Path = typer.Argument(..., help="Estimated KITTI pose file, one pose a frame."),
+    gt_poses: Path = typer.Argument(..., help="Ground-truth pose file (KITTI or TUM)."),
+    est_poses: Path = typer.Argument(..., help="Estimated pose file (KITTI or TUM)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+    plots: Path | None = typer.Option(
+        None, "--plots", help="Also draw the top view and the error by segment length here."
+    ),
+    max_diff: float = typer.Option(
+        0.01, "--max-diff", help="Two TUM files: the largest time difference of a pair (s)."
+    ),
 ) -> None:
-    """KITTI t_rel / r_rel (devkit-exact), relative-pose RMSE and ATE of one trajectory."""
-    from vsvio.errors import MetricError
-    from vsvio.metrics import trajectory_metrics
-    from vsvio.trajectory_io import read_kitti
+    """KITTI t_rel / r_rel (devkit-exact), relative-pose RMSE and ATE of one trajectory.
 
-    gt = read_kitti(gt_poses)
-    est = read_kitti(est_poses)
-    if len(gt) != len(est):
+    Each file is KITTI (12 numbers a line) or TUM (t x y z qx qy qz qw), told apart by its
+    columns. Two TUM files are paired by time, as evo does; otherwise the estimate needs one
+    pose per ground-truth pose.
+    """
+    from vsvio.metrics import trajectory_metrics
+
+    gt, est = read_pair(gt_poses, est_poses, max_diff)
+    result = trajectory_metrics(gt, est)
+    if plots is not None:
+        from vsvio.atomic import unwritable_reason
+        from vsvio.errors import MetricError
+        from vsvio.evaluate.run_figures import plot_pair
+
+        problem = unwritable_reason(plots)
+        if problem:
+            raise MetricError(f"--plots {plots}: cannot write the plots here: {problem}")
+        paths = plot_pair(plots, est_poses.stem, gt, est, result)
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+    else:
+        console.print(metrics_table(result, title=f"{est_poses.name} vs {gt_poses.name}"))
+    if plots is not None:
+        for path in paths.values():
+            err_console.print(f"wrote {path}", highlight=False)
+
+
+def read_pair(gt_path: Path, est_path: Path, max_diff: float = 0.01):
+    """The ground truth and the estimate, pose for pose: ``(gt (N, 4, 4), est (N, 4, 4))``.
+
+    Two TUM files are associated by nearest timestamps within ``max_diff`` seconds
+    (evo's ``associate_trajectories``); any other pair must have one pose per frame.
+
+    Raises:
+        MetricError: different lengths, too few poses, or no pairs in time.
+    """
+    from vsvio.errors import MetricError
+    from vsvio.trajectory_io import read_trajectory
+
+    gt, gt_t, _ = read_trajectory(gt_path)
+    est, est_t, _ = read_trajectory(est_path)
+    if gt_t is not None and est_t is not None:
+        gt, est = _associate(gt, gt_t, est, est_t, max_diff, est_path)
+    elif len(gt) != len(est):
         raise MetricError(
-            f"{est_poses}: {len(est)} poses, but {gt_poses} has {len(gt)}; "
+            f"{est_path}: {len(est)} poses, but {gt_path} has {len(gt)}; "
             "the estimate needs one pose per ground-truth frame"
         )
     if len(gt) < 2:
-        raise MetricError(f"{gt_poses}: needs at least two poses")
-    result = trajectory_metrics(gt, est)
-    if as_json:
-        typer.echo(json.dumps(result, indent=2))
-        return
-    console.print(metrics_table(result, title=f"{est_poses.name} vs {gt_poses.name}"))
+        raise MetricError(f"{gt_path}: needs at least two poses")
+    return gt, est
+
+
+def _associate(gt, gt_t, est, est_t, max_diff: float, est_path: Path):
+    from evo.core import sync
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from vsvio.errors import MetricError
+
+    try:
+        a, b = sync.associate_trajectories(
+            PoseTrajectory3D(poses_se3=list(gt), timestamps=gt_t),
+            PoseTrajectory3D(poses_se3=list(est), timestamps=est_t),
+            max_diff=max_diff,
+        )
+    except sync.SyncException as exc:
+        raise MetricError(
+            f"{est_path}: no pose pairs in time with the ground truth ({exc})"
+        ) from None
+    return np.asarray(a.poses_se3), np.asarray(b.poses_se3)
 
 
 def _fmt(value: float | None, digits: int = 4) -> str:
