@@ -420,6 +420,29 @@ def test_matched_baselines_at_full_usage_are_skipped_and_the_report_says_why(
     assert not (tmp_path / "out" / "runs" / "always@random").exists()
 
 
+def test_cli_evaluate_prints_the_robustness_table(kitti_root, checkpoint, tmp_path, capsys):
+    """--degrade: the console shows the robustness table of report.md, not just its name."""
+    argv = ["evaluate", "--data", str(kitti_root), "--sequences", "01", "--seeds", "1",
+            "--method", f"imu={checkpoint}:imu-only", "--method", f"full={checkpoint}:full",
+            "--out", str(tmp_path / "eval"), "--no-plots",
+            "--degrade", "blackout@5-20"]  # fmt: skip
+    code, stdout, _ = _run_cli(argv, capsys)
+    assert code == 0
+    assert "robustness under 1 fault(s)" in stdout
+    lines = [line.split() for line in stdout.splitlines()]
+    assert ["blackout:1@5-20"] in lines, stdout
+    start = lines.index(["blackout:1@5-20"])  # the fault's title row, then its methods
+    printed = {w[0]: w for w in lines[start + 1 : start + 3]}
+    assert set(printed) == {"imu", "full"}
+    from vsvio.report_robustness import robustness_rows
+
+    results = json.loads((tmp_path / "eval" / "results.json").read_text())
+    _, expected = robustness_rows(results["robustness"])
+    for row in expected:
+        if row[0] == "blackout:1@5-20":  # t_rel and usage as report.md has them
+            assert printed[row[1]][1:4] == [c.replace(" ± ", "±") for c in row[2:5]]
+
+
 def test_euroc_evaluation_with_generated_ground_truth(kitti_root, checkpoint, tmp_path):
     from helpers.euroc import write_euroc
 

@@ -23,9 +23,10 @@ from vsvio.tables import csv_value, fmt, markdown_table
 COLUMNS: tuple[str, ...] = ("t_rel", "r_rel", "usage")
 
 
-def robustness_markdown(robustness: Mapping) -> str:
-    """One row per fault and method: t_rel, r_rel and usage (mean ± std over seeds), and
-    the change of t_rel and usage from the clean run."""
+def robustness_rows(robustness: Mapping) -> tuple[list[str], list[list[str]]]:
+    """``(header, rows)``: one row per fault and method with t_rel, r_rel and usage (mean ±
+    std over seeds), and the change of t_rel and usage from the clean run. The report's
+    table and the console's are drawn from these."""
     header = ["fault", "method", "t_rel (%)", "r_rel (deg/100m)", "usage (%)",
               "Δ t_rel", "Δ usage"]  # fmt: skip
     rows = []
@@ -37,9 +38,16 @@ def robustness_markdown(robustness: Mapping) -> str:
             clean = method["faults"].get("none")
             cells = [fmt(entry["mean"].get(k), entry["std"].get(k), k) for k in COLUMNS]
             rows.append(
-                [f"`{fault}`" if fault != "none" else "none (clean)", name, *cells,
+                [fault if fault != "none" else "none (clean)", name, *cells,
                  _delta(entry, clean, "t_rel"), _delta(entry, clean, "usage")]
             )  # fmt: skip
+    return header, rows
+
+
+def robustness_markdown(robustness: Mapping) -> str:
+    """:func:`robustness_rows` as a Markdown table (faults as code)."""
+    header, rows = robustness_rows(robustness)
+    rows = [[f"`{r[0]}`" if r[0] != "none (clean)" else r[0], *r[1:]] for r in rows]
     return markdown_table(header, rows, text_columns=2)
 
 

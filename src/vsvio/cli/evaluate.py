@@ -266,8 +266,31 @@ def evaluate(
         if m.get("anatomy"):
             console.print(anatomy_line(name, m["anatomy"]), highlight=False)
     if faults:
-        err_console.print(
-            f"robustness under {len(faults)} fault(s): report.md and robustness.csv",
-            highlight=False,
-        )
+        console.print(_robustness_table(results["robustness"], len(faults)))
     err_console.print(f"wrote {Path(out) / 'report.md'}", highlight=False)
+
+
+def _robustness_table(robustness: dict, count: int):
+    """The robustness table of report.md, for the terminal: a title row for each fault,
+    then its methods (one column fewer, so that it fits 80 columns)."""
+    from rich import box
+    from rich.markup import escape
+    from rich.table import Table
+
+    from vsvio.report_robustness import robustness_rows
+
+    _, rows = robustness_rows(robustness)
+    table = Table(title=f"robustness under {count} fault(s)", box=box.SIMPLE)
+    table.add_column("fault\n  method", no_wrap=True)
+    for title in ("t_rel\n%", "r_rel\n°/100m", "usage\n%", "Δ t_rel\npoints", "Δ usage\npoints"):
+        table.add_column(title, justify="right", no_wrap=True)
+    previous = None
+    for fault, name, *cells in rows:
+        if fault != previous:
+            if previous is not None:
+                table.add_section()
+            table.add_row(f"[bold]{escape(fault)}[/]")
+            previous = fault
+        table.add_row(f"  {escape(name)}", *(cell.replace(" ± ", "±") for cell in cells))
+    table.caption = "mean over seeds; Δ from the clean run; report.md and robustness.csv"
+    return table
