@@ -320,6 +320,35 @@ CASES = [
         _euroc(lambda lines: [*lines[:3], lines[2], *lines[3:]]),
         "is listed twice (first on line 3)",
     ),
+    Case(
+        "euroc-data-read-as-kitti",
+        lambda work, base: (
+            _euroc(lambda lines: lines)(work, base),
+            ["data", "check", str(work / "euroc")],
+        )[1],
+        "not a KITTI-layout dataset (no sequences/ or imus/ folder); it looks like EuRoC "
+        "data (mav0/): add --dataset euroc",
+    ),
+    Case(
+        "run-data-is-a-sequence-folder",
+        lambda work, base: [
+            "run",
+            "--checkpoint",
+            "sim-tiny-adaptive",
+            "--sequence",
+            "00",
+            "--data",
+            str(_data(work, base) / "sequences" / "00"),
+            "--out",
+            str(work / "r"),
+        ],  # fmt: skip
+        "it looks like one KITTI sequence folder: give the dataset root, --data ",
+    ),
+    Case(
+        "kitti-data-read-as-euroc",
+        _check(lambda r: None, "--dataset", "euroc"),
+        "no EuRoC sequence (no mav0/ folder); it looks like a KITTI-layout dataset",
+    ),
     # --- simulate ---------------------------------------------------------------------
     Case(
         "simulate-imu-longer-than-trajectory",
@@ -441,6 +470,21 @@ CASES = [
         "no sequence '05'; the dataset has 00, 01",
     ),
     # --- evaluate and run -------------------------------------------------------------
+    Case(
+        "evaluate-seeds-not-a-number",
+        _evaluate(seeds="three"),
+        "Invalid value for '--seeds'",
+    ),
+    Case(
+        "run-unknown-option",
+        _run("--treads", "1"),
+        "No such option: --treads",
+    ),
+    Case(
+        "run-missing-option",
+        lambda work, base: ["run", "--data", str(base["data"]), "--sequence", "01"],
+        "Missing option '--checkpoint'",
+    ),
     Case("evaluate-zero-seeds", _evaluate(seeds="0"), "--seeds 0: need at least one seed"),
     Case(
         "evaluate-selection-typo",

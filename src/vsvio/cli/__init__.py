@@ -70,11 +70,27 @@ INTERRUPTED = "stopped by Ctrl-C; nothing was left half-written"
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return the exit code. A :class:`VSVIOError` becomes one line and code 2."""
+    import typer
+
     _load_commands()
+    errors = _click_errors()
     try:
-        # Standalone mode: typer handles --help, usage errors and exit codes itself and
-        # always ends in SystemExit; anything else that escapes is ours to report.
-        app(args=argv, prog_name="vsvio")
+        # Not standalone: a usage error (an unknown option, "--seeds three") comes back as
+        # an exception, to be said in one line like every other error, not in a box.
+        code = app(args=argv, prog_name="vsvio", standalone_mode=False)
+    except errors.NoArgsIsHelpError as exc:
+        err_console.print(exc.format_message(), highlight=False, markup=False)
+        return exc.exit_code
+    except errors.UsageError as exc:
+        hint = f" (see {exc.ctx.command_path} --help)" if exc.ctx is not None else ""
+        _say("error", exc.format_message() + hint)
+        return exc.exit_code
+    except errors.ClickException as exc:
+        _say("error", exc.format_message())
+        return exc.exit_code
+    except typer.Abort:
+        _say("interrupted", INTERRUPTED)
+        return 130
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
@@ -91,7 +107,16 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         _say("error", f"{where}{exc.strerror or exc}")
         return 2
-    return 0
+    return code if isinstance(code, int) else 0  # --help and typer.Exit give their code
+
+
+def _click_errors():
+    """Click's exception classes: typer ≥ 0.20 vendors click as ``typer._click``."""
+    try:
+        from typer._click import exceptions
+    except ImportError:  # an older typer on the click package
+        from click import exceptions
+    return exceptions
 
 
 def _say(kind: str, message: str) -> None:

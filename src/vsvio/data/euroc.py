@@ -302,5 +302,10 @@ class EuRoC(SequenceSet):
             return {root.name: root}
         found = {p.name: p for p in sorted(root.iterdir()) if (p / "mav0").is_dir()}
         if not found:
-            raise DataError(f"{root}: no {cls.label} sequence (no mav0/ folder)")
+            from vsvio.data.detect import layout_hint
+
+            raise DataError(
+                f"{root}: no {cls.label} sequence (no mav0/ folder)"
+                + layout_hint(root, "tumvi" if cls.label == "TUM-VI" else "euroc")
+            )
         return found

@@ -221,7 +221,12 @@ def discover_sequences(root: Path) -> list[str]:
     elif (root / "imus").is_dir():
         names = sorted(p.stem for p in (root / "imus").glob("*.mat") if p.name[0] != ".")
     else:
-        raise DataError(f"{root}: not a KITTI-layout dataset (no sequences/ or imus/ folder)")
+        from vsvio.data.detect import layout_hint
+
+        raise DataError(
+            f"{root}: not a KITTI-layout dataset (no sequences/ or imus/ folder)"
+            + layout_hint(root, "kitti")
+        )
     if not names:
         raise DataError(f"{root}: no sequences found")
     return names
