@@ -18,8 +18,9 @@ _DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
 _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
 
-def check_inputs(checkpoint: Path, selection: str) -> None:
-    """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option."""
+def check_inputs(checkpoint: Path, selection: str) -> Path:
+    """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option; the
+    checkpoint's file (a shipped name resolved)."""
     from vsvio.errors import CheckpointError, EvaluationError, ModelError
     from vsvio.model.selection import parse_selection, privileged_refusal
     from vsvio.model.zoo import resolve_checkpoint
@@ -31,27 +32,39 @@ def check_inputs(checkpoint: Path, selection: str) -> None:
     if privileged:  # an oracle reads the ground truth: a deployed run has none
         raise EvaluationError(f"--selection: {privileged_refusal(selection)}")
     try:
-        resolve_checkpoint(checkpoint)
+        return resolve_checkpoint(checkpoint)
     except CheckpointError as exc:
         raise EvaluationError(f"--checkpoint {exc}") from None  # exc starts with the path
 
 
 #: ``--threads`` of ``run`` and ``evaluate``.
 _THREADS_HELP = (
-    "torch CPU threads (default 0: torch's, one per core). On a busy machine 1 is far "
-    "faster for small models: idle threads wait on a shared core."
+    "torch CPU threads (default 0: chosen from the model's size and the machine, and said: "
+    "1 for small models, whose operations do not split across cores)."
 )
 
 
-def set_threads(threads: int) -> None:
-    """``--threads``: 0 keeps torch's default; a negative count is refused."""
+def set_threads(threads: int, checkpoints=()) -> None:
+    """``--threads``: a count, or 0 to choose from the checkpoints' size and the machine
+    (:func:`vsvio.threads.auto_threads`) and say so; a negative count is refused."""
     from vsvio.errors import EvaluationError
 
     if threads < 0:
-        raise EvaluationError(f"--threads {threads}: give 1 or more (0: torch's default)")
-    if threads:
-        import torch
+        raise EvaluationError(f"--threads {threads}: give 1 or more (0: chosen here)")
+    import torch
 
+    if threads == 0 and checkpoints:
+        import os
+
+        from vsvio.threads import auto_threads, estimated_parameters, machine_cpus
+
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+        threads, reason = auto_threads(estimated_parameters(checkpoints), machine_cpus(), load)
+        err_console.print(
+            f"threads: {threads} ({reason}; --threads N to choose)", highlight=False,
+            soft_wrap=True,
+        )  # fmt: skip
+    if threads:
         torch.set_num_threads(threads)
 
 
@@ -131,8 +144,8 @@ def run(
     from vsvio.model.checkpoint import load_checkpoint
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
-    set_threads(threads)
-    check_inputs(checkpoint, selection)
+    resolved = check_inputs(checkpoint, selection)
+    set_threads(threads, [resolved])
     check_out_dir(out, force, marker="run.json", what="run")
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
@@ -209,11 +222,11 @@ def evaluate(
 
     if seeds < 1:
         raise EvaluationError(f"--seeds {seeds}: need at least one seed")
-    set_threads(threads)
     names = parse_list(sequences) or []
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
+    set_threads(threads, [checkpoint for checkpoint, _, _ in spec.values()])
     faults = parse_faults(degrade)
     check_out_dir(out, force)
     data_set = load_dataset(dataset, data, names, imu_frame=imu_frame)
