@@ -133,6 +133,12 @@ def run(
     plots: bool = typer.Option(
         True, "--plots/--no-plots", help="Draw the top view, errors, decisions and usage."
     ),
+    rerun: Path | None = typer.Option(
+        None,
+        "--rerun",
+        help="Also write a Rerun recording (FILE.rrd): frames, decisions, p and both paths; "
+        'needs pip install -e ".[rerun]".',
+    ),
 ) -> None:
     """Stream one sequence through the model; write NN_pred.txt/.tum, NN_decisions.csv,
     run.json, the plots and, with ground truth, NN_metrics.json."""
@@ -145,6 +151,10 @@ def run(
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
     resolved = check_inputs(checkpoint, selection)
+    if rerun is not None:
+        from vsvio.evaluate.rerun_log import require_rerun
+
+        require_rerun()
     set_threads(threads, [resolved])
     check_out_dir(out, force, marker="run.json", what="run")
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
@@ -165,6 +175,10 @@ def run(
             written.update(plot_run(result, seq, tmp, dataset))
         atomic_write_text(tmp / "run.json", json.dumps(settings, indent=2) + "\n")
     paths = {kind: out / path.name for kind, path in written.items()}
+    if rerun is not None:
+        from vsvio.evaluate.rerun_log import write_recording
+
+        paths["rerun"] = write_recording(rerun, result, seq)
     gflops = run_gflops(result, model)
     if result.metrics is not None:
         console.print(metrics_table(result.metrics, title=f"sequence {sequence} · {selection}"))
