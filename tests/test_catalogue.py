@@ -572,6 +572,24 @@ CASES = [
         "run01: not a vsvio run folder (no run.json)",
     ),
     Case(
+        "run-imu-with-gravity-on-x",
+        lambda work, base: (
+            _imu_edit(lambda imu: imu[:, [2, 1, 0, 5, 4, 3]])(_data(work, base)),
+            [
+                "run",
+                "--checkpoint",
+                "sim-tiny-full",
+                "--data",
+                str(work / "data"),
+                "--sequence",
+                "00",
+                "--out",
+                str(work / "r"),
+            ],
+        )[1],  # fmt: skip
+        "gravity is along +x of its IMU, but the model was trained with gravity along +z",
+    ),
+    Case(
         "run-selection-typo",
         _run("--selection", "fulll"),
         "--selection 'fulll': unknown selection 'fulll'; did you mean 'full'?",

@@ -147,6 +147,7 @@ def run(
     from vsvio.engine import stream_engine
     from vsvio.errors import EvaluationError
     from vsvio.evaluate import load_dataset, run_gflops, run_sequence, write_run_files
+    from vsvio.evaluate.sensor_check import checkpoint_setup, fit_sequence
     from vsvio.model.checkpoint import load_checkpoint
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
@@ -155,13 +156,18 @@ def run(
         from vsvio.evaluate.rerun_log import require_rerun
 
         require_rerun()
-    set_threads(threads, [resolved])
+    if threads < 0:
+        set_threads(threads)  # refused before any work
     check_out_dir(out, force, marker="run.json", what="run")
     data_set = load_dataset(dataset, data, [sequence], imu_frame=imu_frame)
     seq = data_set.sequences[sequence]
     if not seq.has_images:
         raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
-    model, _ = load_checkpoint(checkpoint, device=device)
+    model, ckpt = load_checkpoint(checkpoint, device=device)
+    seq, note = fit_sequence(seq, checkpoint_setup(ckpt.get("meta")), imu_frame)
+    if note:
+        err_console.print(note, highlight=False, soft_wrap=True)
+    set_threads(threads, [resolved])  # said once the inputs are known to be good
     result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True,
                           engine=engine, dtype=dtype)  # fmt: skip
     settings = {"checkpoint": str(checkpoint), "data": str(data), "dataset": dataset,
@@ -240,10 +246,13 @@ def evaluate(
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
-    set_threads(threads, [checkpoint for checkpoint, _, _ in spec.values()])
+    if threads < 0:
+        set_threads(threads)  # refused before any work
     faults = parse_faults(degrade)
     check_out_dir(out, force)
     data_set = load_dataset(dataset, data, names, imu_frame=imu_frame)
+    _fit_sequences(data_set, [checkpoint for checkpoint, _, _ in spec.values()], imu_frame)
+    set_threads(threads, [checkpoint for checkpoint, _, _ in spec.values()])
     try:
         # Built beside --out and renamed onto it at the end: an interrupted evaluation
         # leaves nothing that looks complete, and never a mix of old and new runs.
@@ -321,3 +330,22 @@ def _robustness_table(robustness: dict, count: int):
         table.add_row(f"  {escape(name)}", *(cell.replace(" ± ", "±") for cell in cells))
     table.caption = "mean over seeds; Δ from the clean run; report.md and robustness.csv"
     return table
+
+
+def _fit_sequences(data_set, checkpoints, imu_frame: str) -> None:
+    """Every sequence checked against (or resampled to) the checkpoints' sensor setup."""
+    from vsvio.errors import EvaluationError
+    from vsvio.evaluate.sensor_check import checkpoint_setup, fit_sequence
+    from vsvio.model.checkpoint import read_checkpoint
+
+    setups = {path: checkpoint_setup(read_checkpoint(path).get("meta")) for path in checkpoints}
+    if len(set(setups.values())) > 1:
+        raise EvaluationError(
+            "the methods' checkpoints were trained with different sensor setups: "
+            + "; ".join(f"{p}: {s.frame_rate:g} Hz, gravity {s.gravity}" for p, s in setups.items())
+        )
+    setup = next(iter(setups.values()))
+    for name, sequence in list(data_set.sequences.items()):
+        data_set.sequences[name], note = fit_sequence(sequence, setup, imu_frame)
+        if note:
+            err_console.print(note, highlight=False, soft_wrap=True)
