@@ -134,3 +134,14 @@ def test_python_examples_run(index, monkeypatch, tmp_path):
     monkeypatch.chdir(REPO)
     code = _blocks("python")[index]
     exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "__readme__"})
+
+
+def test_install_lines_work_from_a_clone():
+    """vsvio is not on PyPI: an extra is installed from the clone, ``pip install -e ".[X]"``."""
+    import tomllib
+
+    text = README.read_text()
+    assert "vsvio[" not in text, "a `pip install vsvio[...]` line cannot work from a clone"
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    for extra in re.findall(r'pip install -e "\.\[(\w+)\]"', text):
+        assert extra in extras["optional-dependencies"], extra

@@ -49,7 +49,7 @@ logger = logging.getLogger(__name__)
 ENCODER_FILE, STEP_FILE, POLICY_FILE = "visual_encoder.onnx", "step.onnx", "policy.onnx"
 MANIFEST_FILE = "vsvio_onnx.json"
 OPSET = 18
-_INSTALL_HINT = 'pip install "vsvio[export]" (onnx, onnxruntime, onnxscript)'
+_INSTALL_HINT = 'pip install -e ".[export]" from a clone (onnx, onnxruntime, onnxscript)'
 
 
 class ExportError(VSVIOError):

@@ -173,4 +173,8 @@ def test_without_rosbags_the_command_says_what_to_install(
     tmp_path: Path, capsys, monkeypatch
 ) -> None:
     monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags → ImportError
-    refused(capsys, import_argv(tmp_path / "x.bag", tmp_path / "out"), "pip install 'vsvio[ros]'")
+    refused(
+        capsys,
+        import_argv(tmp_path / "x.bag", tmp_path / "out"),
+        'pip install -e ".[ros]" from a clone',
+    )

@@ -58,7 +58,7 @@ RAW_ENCODINGS: dict[str, tuple[int, int, bool]] = {
 }
 COMPRESSED_FORMATS = ("jpeg", "jpg", "png")
 CLOCK_JUMP_S = 0.5  # header and receive clocks that move apart by more than this jumped
-INSTALL_HINT = "reading ROS bags needs the rosbags package: pip install 'vsvio[ros]'"
+INSTALL_HINT = 'reading ROS bags needs the rosbags package: pip install -e ".[ros]" from a clone'
 
 
 class Stamps(str, Enum):
