@@ -145,3 +145,13 @@ def test_install_lines_work_from_a_clone():
     extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     for extra in re.findall(r'pip install -e "\.\[(\w+)\]"', text):
         assert extra in extras["optional-dependencies"], extra
+
+
+def test_no_example_needs_data_a_clone_lacks():
+    """A clone has no ../shared/data: the examples use data that vsvio makes itself, and the
+    README names where each real dataset and set of weights is published."""
+    text = README.read_text()
+    assert "../shared" not in text
+    for source in ("cvlibs.net/datasets/kitti", "projects.asl.ethz.ch", "cvg.cit.tum.de",
+                   "ClementPinard/FlowNetPytorch", "mingyuyng/Visual-Selective-VIO"):  # fmt: skip
+        assert source in text, source
