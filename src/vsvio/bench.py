@@ -105,11 +105,31 @@ def check_args(frames: int, usage: float, threads: int, device: str, dtype: str,
 
 
 def bf16_supported(device: str) -> bool:
-    """Whether bf16 runs natively here (CUDA with bf16, or a CPU with AVX512-BF16/AMX)."""
-    if device == "cuda":
-        return torch.cuda.is_bf16_supported()
-    check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
-    return bool(check()) if check is not None else False
+    """Whether bf16 runs natively here (:func:`vsvio.engine.cpu.native_bf16`)."""
+    from vsvio.engine.cpu import native_bf16
+
+    return native_bf16(device)[0]
+
+
+def resolve_dtype(dtype: str, device: str, backend: str, reference: bool) -> tuple[str, str]:
+    """``(dtype, why)``: ``auto`` made concrete, and a phrase for the console.
+
+    Raises:
+        BenchError: ``bf16`` asked for where it would be emulated (slower than fp32, and a
+            bf16 yardstick would take minutes).
+    """
+    from vsvio.engine.cpu import native_bf16
+
+    native, reason = native_bf16(device)
+    if dtype == "auto":
+        if backend != "torch" or reference:
+            return "fp32", f"auto: the {'reference' if reference else backend} step is fp32"
+        return ("bf16" if native else "fp32"), f"auto: {reason}"
+    if dtype == "bf16" and not native and backend == "torch" and not reference:
+        raise BenchError(
+            f"--dtype bf16: {reason}; it would be slower than fp32 here: use --dtype fp32 or auto"
+        )
+    return dtype, "as asked"
 
 
 def load_model(source: str, device: str):
@@ -131,19 +151,36 @@ def load_model(source: str, device: str):
     return model.eval()
 
 
-def matmul_gflops(dtype: torch.dtype, device: str, repeats: int = 3) -> float:
-    """Median GFLOP/s of ``repeats`` ``MATMUL_N``² matmuls (one warm-up call first)."""
+def matmul_gflops(
+    dtype: torch.dtype, device: str, repeats: int = 3, budget_s: float = 0.5
+) -> float:
+    """Median GFLOP/s of ``repeats`` square matmuls (one warm-up call first).
+
+    The side starts at 256 and doubles up to :data:`MATMUL_N` while a call stays well
+    within ``budget_s``, so that the yardstick never takes more than about a second, even
+    where a dtype is emulated (a 2048² bf16 matmul took 63 s on an AVX2-only CPU).
+    """
     gen = torch.Generator(device).manual_seed(0)
-    a = torch.randn(MATMUL_N, MATMUL_N, generator=gen, device=device).to(dtype)
-    b = torch.randn(MATMUL_N, MATMUL_N, generator=gen, device=device).to(dtype)
-    times = []
-    for _ in range(repeats + 1):
-        _sync(device)
-        tick = time.perf_counter()
-        torch.mm(a, b)
-        _sync(device)
-        times.append(time.perf_counter() - tick)
-    return 2.0 * MATMUL_N**3 / statistics.median(times[1:]) / 1e9
+
+    def timed(n: int, count: int) -> float:
+        a = torch.randn(n, n, generator=gen, device=device).to(dtype)
+        b = torch.randn(n, n, generator=gen, device=device).to(dtype)
+        times = []
+        for _ in range(count):
+            _sync(device)
+            tick = time.perf_counter()
+            torch.mm(a, b)
+            _sync(device)
+            times.append(time.perf_counter() - tick)
+        return statistics.median(times)
+
+    n = 256
+    seconds = timed(n, 2)
+    while n < MATMUL_N and seconds * 8 * (repeats + 1) < budget_s:  # 8: twice the side
+        n *= 2
+        seconds = timed(n, 1)
+    seconds = timed(n, repeats)
+    return 2.0 * n**3 / seconds / 1e9
 
 
 def _sync(device: str) -> None:
@@ -240,9 +277,8 @@ def run_bench(
 
     threads = torch.get_num_threads() if threads is None else threads
     check_args(frames, usage, threads, device, dtype, backend)
-    if dtype == "auto":
-        native = backend == "torch" and not reference and bf16_supported(device)
-        dtype = "bf16" if native else "fp32"
+    dtype, why = resolve_dtype(dtype, device, backend, reference)
+    logger.info("dtype %s (%s)", dtype, why)
     if reference and (backend != "torch" or dtype != "fp32"):
         raise BenchError("--reference times VIO.step itself: torch backend, fp32 only")
     torch.set_num_threads(threads)

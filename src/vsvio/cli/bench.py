@@ -18,7 +18,9 @@ def bench(
     frames: int = typer.Option(300, "--frames", help="Timed frames per decision pattern."),
     usage: float = typer.Option(0.2, "--usage", help="Share of frames using vision, 0 … 1."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
-    dtype: str = typer.Option("auto", "--dtype", help="fp32, bf16 or auto (bf16 if native)."),
+    dtype: str = typer.Option(
+        "auto", "--dtype", help="fp32, bf16 (native only: AMX or AVX512-BF16) or auto."
+    ),
     backend: str = typer.Option("torch", "--backend", help="torch or onnx (onnxruntime)."),
     threads: int = typer.Option(None, "--threads", help="Intra-op threads (default: all)."),
     reference: bool = typer.Option(
@@ -30,12 +32,18 @@ def bench(
 
     Also the speed-up against its bound (u·enc + rest) and the encoder's GFLOP/s against
     a matmul timed in the same run."""
-    from vsvio.bench import run_bench
+    import torch
 
+    from vsvio.bench import check_args, resolve_dtype, run_bench
+
+    check_args(frames, usage, torch.get_num_threads() if threads is None else threads, device,
+               dtype, backend)  # fmt: skip
+    dtype, why = resolve_dtype(dtype, device, backend, reference)  # said with the results
     result = run_bench(
         preset=preset, frames=frames, usage=usage, device=device, dtype=dtype,
         backend=backend, threads=threads, reference=reference,
     )  # fmt: skip
+    err_console.print(f"dtype: {dtype} ({why})", highlight=False, soft_wrap=True)
     if as_json:
         typer.echo(json.dumps(result, indent=2))
         return

@@ -151,6 +151,13 @@ def run(
     from vsvio.model.checkpoint import load_checkpoint
 
     engine = stream_engine(backend, dtype)  # checks the names before any loading
+    if dtype == "bf16":
+        from vsvio.engine.cpu import native_bf16
+
+        native, reason = native_bf16(device)
+        if not native:
+            err_console.print(f"warning: --dtype bf16: {reason}; expect it slower than fp32",
+                              highlight=False, soft_wrap=True)  # fmt: skip
     resolved = check_inputs(checkpoint, selection)
     if rerun is not None:
         from vsvio.evaluate.rerun_log import require_rerun

@@ -1,0 +1,50 @@
+"""Native bf16: read from the CPU's flags, said in one phrase, refused where emulated."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import torch
+
+from vsvio.bench import BenchError, matmul_gflops, resolve_dtype
+from vsvio.engine.cpu import cpu_flags, native_bf16
+
+EPYC_AVX2 = {"fpu", "sse4_2", "avx", "avx2", "fma", "bmi2", "sha_ni"}
+
+
+def test_bf16_is_native_with_amx_or_avx512_bf16_only():
+    emulated = "this CPU has neither AMX-BF16 nor AVX512-BF16 (bf16 would be emulated)"
+    assert native_bf16("cpu", EPYC_AVX2) == (False, emulated)
+    assert native_bf16("cpu", EPYC_AVX2 | {"avx512f", "avx512bw"})[0] is False  # not enough
+    assert native_bf16("cpu", EPYC_AVX2 | {"avx512_bf16"}) == (True, "this CPU has AVX512-BF16")
+    both = native_bf16("cpu", {"amx_bf16", "avx512_bf16"})
+    assert both == (True, "this CPU has AMX-BF16 and AVX512-BF16")
+
+
+def test_cpu_flags_reads_the_first_processor(tmp_path):
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor : 0\nflags : fpu avx2 amx_bf16\n\nprocessor : 1\nflags : fpu\n")
+    assert cpu_flags(info) == {"fpu", "avx2", "amx_bf16"}
+    assert cpu_flags(tmp_path / "absent") is None
+
+
+def test_auto_says_why_and_bf16_is_refused_where_emulated(monkeypatch):
+    import vsvio.engine.cpu as cpu
+
+    monkeypatch.setattr(cpu, "cpu_flags", lambda: set(EPYC_AVX2))
+    emulated = "this CPU has neither AMX-BF16 nor AVX512-BF16 (bf16 would be emulated)"
+    assert resolve_dtype("auto", "cpu", "torch", False) == ("fp32", f"auto: {emulated}")
+    assert resolve_dtype("auto", "cpu", "onnx", False)[0] == "fp32"
+    with pytest.raises(BenchError, match="--dtype bf16: this CPU has neither .* use --dtype fp32"):
+        resolve_dtype("bf16", "cpu", "torch", False)
+    monkeypatch.setattr(cpu, "cpu_flags", lambda: {"amx_bf16"})
+    assert resolve_dtype("auto", "cpu", "torch", False) == ("bf16", "auto: this CPU has AMX-BF16")
+
+
+def test_the_matmul_yardstick_takes_about_a_second_at_most_even_in_bf16():
+    """63 s for one 2048² bf16 matmul on an AVX2-only CPU: the side shrinks to fit."""
+    for dtype in (torch.float32, torch.bfloat16):
+        tick = time.perf_counter()
+        rate = matmul_gflops(dtype, "cpu", repeats=1)
+        assert rate > 0 and time.perf_counter() - tick < 5.0  # budget 0.5 s; a busy machine
