@@ -23,7 +23,7 @@ from vsvio.data.imu_io import read_imu_mat, write_imu_mat
 from vsvio.trajectory_io import read_kitti, write_kitti
 
 FRAMES = 24
-LOG_PREFIXES = ("INFO ", "WARNING ", "DEBUG ", "training on ", "validating on ")
+LOG_PREFIXES = ("INFO ", "WARNING ", "DEBUG ", "training on ", "validating on ", "threads: ")
 
 
 @pytest.fixture(autouse=True)
