@@ -277,8 +277,7 @@ def run_bench(
 
     threads = torch.get_num_threads() if threads is None else threads
     check_args(frames, usage, threads, device, dtype, backend)
-    dtype, why = resolve_dtype(dtype, device, backend, reference)
-    logger.info("dtype %s (%s)", dtype, why)
+    dtype, _ = resolve_dtype(dtype, device, backend, reference)  # the CLI says why
     if reference and (backend != "torch" or dtype != "fp32"):
         raise BenchError("--reference times VIO.step itself: torch backend, fp32 only")
     torch.set_num_threads(threads)
