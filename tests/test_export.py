@@ -166,3 +166,26 @@ def test_onnx_engine_refuses_bf16_and_bad_folders(tmp_path):
         build_engine(build_model("tiny"), "onnx", dtype="bf16")
     with pytest.raises(ExportError, match="vsvio_onnx.json"):
         read_export(tmp_path)
+
+
+@pytest.mark.slow
+def test_a_standardized_policy_exports_with_its_statistics(tmp_path):
+    from vsvio.engine.onnx import OnnxEngine
+    from vsvio.export import export_onnx, read_export
+    from vsvio.model.config import ModelConfig
+
+    torch.manual_seed(0)
+    model = build_model("tiny", policy_standardize=True)
+    with torch.no_grad():  # statistics far from the identity, an undecided policy
+        model.policy.input_norm.running_mean.uniform_(-1, 1)
+        model.policy.input_norm.running_var.uniform_(0.01, 4)
+        model.policy.net[-1].weight.mul_(0.3)
+    model.eval()
+    export_onnx(model, tmp_path / "graphs")
+    info, graphs = read_export(tmp_path / "graphs")
+    engine = OnnxEngine(graphs, ModelConfig.from_dict(info["model_config"]), threads=1)
+    frames, imu = _stream(model)
+    ref = StreamingVIO(model, "learned", seed=3).run(frames, imu)
+    got = StreamingVIO(model, "learned", seed=3, engine=engine).run(frames, imu)
+    assert np.array_equal(got["decisions"], ref["decisions"])
+    assert np.allclose(got["probs"], ref["probs"], atol=1e-5, equal_nan=True)
