@@ -189,3 +189,20 @@ def test_a_standardized_policy_exports_with_its_statistics(tmp_path):
     got = StreamingVIO(model, "learned", seed=3, engine=engine).run(frames, imu)
     assert np.array_equal(got["decisions"], ref["decisions"])
     assert np.allclose(got["probs"], ref["probs"], atol=1e-5, equal_nan=True)
+
+
+@pytest.mark.slow
+def test_export_prints_no_torchvision_warnings(tmp_path):
+    # without torchvision the exporter logged four "Skipping torchvision::…" lines a graph
+    import subprocess
+
+    checkpoint = tmp_path / "tiny.pt"
+    save_checkpoint(checkpoint, _model())
+    done = subprocess.run(
+        [sys.executable, "-m", "vsvio", "export", "--checkpoint", str(checkpoint),
+         "--out", str(tmp_path / "g")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "torchvision" not in done.stdout + done.stderr
+    assert (done.stdout + done.stderr).count("wrote") == 4

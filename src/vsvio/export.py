@@ -146,16 +146,24 @@ def export_graphs(model: VIO) -> dict[str, bytes]:
     model = copy.deepcopy(model).to("cpu", torch.float32).eval()
     examples = _example_inputs(model)
     out = {}
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the exporter's own deprecation chatter
-        for key, (graph_cls, _, inputs, outputs) in GRAPHS.items():
-            program = torch.onnx.export(
-                graph_cls(model), examples[key], input_names=inputs, output_names=outputs,
-                opset_version=OPSET, dynamo=True, verbose=False,
-            )  # fmt: skip
-            buffer = io.BytesIO()
-            program.save(buffer)
-            out[key] = buffer.getvalue()
+    # The exporter logs one warning per torchvision op it cannot register when torchvision
+    # is absent (vsvio never needs it): four lines a graph, none of them about our model.
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
+    registration.setLevel(logging.ERROR)
+    try:
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the exporter's own deprecation chatter
+            for key, (graph_cls, _, inputs, outputs) in GRAPHS.items():
+                program = torch.onnx.export(
+                    graph_cls(model), examples[key], input_names=inputs, output_names=outputs,
+                    opset_version=OPSET, dynamo=True, verbose=False,
+                )  # fmt: skip
+                buffer = io.BytesIO()
+                program.save(buffer)
+                out[key] = buffer.getvalue()
+    finally:
+        registration.setLevel(level)
     return out
 
 
