@@ -16,6 +16,12 @@ def shared_data_dir() -> Path:
     return Path(os.environ.get("VSVIO_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _export_cache(tmp_path_factory):
+    """The suite caches its ONNX exports in a folder of its own, not the user's ~/.cache."""
+    os.environ["VSVIO_CACHE"] = str(tmp_path_factory.mktemp("vsvio-cache"))
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The reference data folder; tests that need it skip cleanly on a user's fresh clone."""

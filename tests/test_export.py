@@ -206,3 +206,25 @@ def test_export_prints_no_torchvision_warnings(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "torchvision" not in done.stdout + done.stderr
     assert (done.stdout + done.stderr).count("wrote") == 4
+
+
+@pytest.mark.slow
+def test_an_export_is_cached_by_the_models_content(monkeypatch, tmp_path):
+    import vsvio.export as export
+
+    monkeypatch.setenv("VSVIO_CACHE", str(tmp_path))
+    model = _model()
+    first = export.cached_graphs(model)
+    assert len(list((tmp_path / "onnx").iterdir())) == 1
+
+    def no_export(_model):
+        raise AssertionError("exported again")
+
+    monkeypatch.setattr(export, "export_graphs", no_export)
+    assert export.cached_graphs(model) == first  # from the cache, byte for byte
+    changed = _model()
+    with torch.no_grad():
+        changed.pose_net.regressor[-1].bias.add_(1.0)
+    assert export.model_digest(changed) != export.model_digest(model)
+    with pytest.raises(AssertionError, match="exported again"):
+        export.cached_graphs(changed)  # other weights: not served from the cache

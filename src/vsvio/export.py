@@ -167,6 +167,47 @@ def export_graphs(model: VIO) -> dict[str, bytes]:
     return out
 
 
+def cache_root() -> Path:
+    """Where exports are cached: ``$VSVIO_CACHE`` or ``~/.cache/vsvio``."""
+    return Path(os.environ.get("VSVIO_CACHE", Path.home() / ".cache" / "vsvio"))
+
+
+def model_digest(model: VIO) -> str:
+    """A hash of everything an export depends on: the weights and buffers, the config, the
+    opset and the torch and vsvio versions."""
+    import hashlib
+
+    from vsvio import __version__
+
+    digest = hashlib.sha256()
+    digest.update(json.dumps(model.config.to_dict(), sort_keys=True).encode())
+    digest.update(f"opset {OPSET} torch {torch.__version__} vsvio {__version__}".encode())
+    for name, tensor in sorted(model.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return digest.hexdigest()[:20]
+
+
+def cached_graphs(model: VIO) -> dict[str, bytes]:
+    """:func:`export_graphs`, kept under :func:`cache_root` by :func:`model_digest`: a model
+    exported once opens in a second the next time (an export takes seconds to tens of
+    seconds). A cache that cannot be written only costs the export."""
+    from vsvio.atomic import atomic_directory
+
+    folder = cache_root() / "onnx" / model_digest(model)
+    files = {key: folder / name for key, (_, name, _, _) in GRAPHS.items()}
+    if all(path.is_file() for path in files.values()):
+        return {key: path.read_bytes() for key, path in files.items()}
+    graphs = export_graphs(model)
+    try:
+        with atomic_directory(folder, overwrite=True) as tmp:
+            for key, data in graphs.items():
+                (tmp / files[key].name).write_bytes(data)
+    except OSError as exc:
+        logger.info("could not cache the ONNX export in %s: %s", folder, exc)
+    return graphs
+
+
 def manifest(model: VIO) -> dict:
     """What a runtime needs besides the graphs (sizes, the I/O names)."""
     from vsvio import __version__

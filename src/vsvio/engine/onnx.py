@@ -72,10 +72,10 @@ class OnnxEngine(DecideFirstEngine):
 
     @classmethod
     def from_model(cls, model, device="cpu", threads: int | None = None) -> OnnxEngine:
-        """Export ``model`` in memory and open the graphs (no files written)."""
-        from vsvio.export import export_graphs
+        """Export ``model`` (or take its export from the cache) and open the graphs."""
+        from vsvio.export import cached_graphs
 
-        return cls(export_graphs(model), model.config, device=device, threads=threads)
+        return cls(cached_graphs(model), model.config, device=device, threads=threads)
 
     def reset(self) -> None:
         self._h[:] = 0.0
