@@ -16,6 +16,16 @@ from vsvio.geometry import make_pose, rotation_error
 ROTATION_TOLERANCE = 1e-3  # KITTI files store 6 significant digits; real drift is far larger
 
 
+def _pose_text(path: Path) -> str:
+    """A pose file's text, or one error line naming it."""
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise TrajectoryFormatError(f"{path}: no such pose file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TrajectoryFormatError(f"{path}: cannot read pose file ({exc})") from None
+
+
 def read_kitti(path: str | os.PathLike, check_rotation: bool = True) -> np.ndarray:
     """Read a KITTI pose file.
 
@@ -31,12 +41,7 @@ def read_kitti(path: str | os.PathLike, check_rotation: bool = True) -> np.ndarr
             naming the file when it is empty or missing.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise TrajectoryFormatError(f"{path}: no such pose file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrajectoryFormatError(f"{path}: cannot read pose file ({exc})") from None
+    text = _pose_text(path)
     rows: list[list[float]] = []
     columns: int | None = None
     for line_no, line in enumerate(text.splitlines(), start=1):
@@ -167,12 +172,7 @@ def read_trajectory(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | N
             :func:`read_tum` refuse.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise TrajectoryFormatError(f"{path}: no such pose file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrajectoryFormatError(f"{path}: cannot read pose file ({exc})") from None
+    text = _pose_text(path)
     for line in text.splitlines():
         fields = line.split("#", 1)[0].split()
         if fields:
