@@ -50,3 +50,16 @@ def test_gravity_on_another_axis_is_refused_with_the_flag():
     with pytest.raises(EvaluationError, match="gravity is along \\+x of its IMU, but the model "
                        "was trained with gravity along \\+z.*add --imu-frame vehicle"):  # fmt: skip
         fit_sequence(_sequence(30, 10.0, (9.8, 0.0, 0.0)), KITTI_SETUP)
+
+
+def test_the_measured_setup_takes_the_median_rate_and_the_majority_gravity_axis():
+    from vsvio.evaluate.sensor_check import checkpoint_setup, measured_setup
+
+    drives = [_sequence(20, 20.0, (9.81, 0, 0)), _sequence(20, 20.0, (9.81, 0, 0)),
+              _sequence(20, 10.0, (0, 0, 9.81))]  # fmt: skip
+    setup = measured_setup(drives)
+    assert (setup.frame_rate, setup.gravity) == (20.0, "+x")
+    # what training records is what run and evaluate read back
+    assert checkpoint_setup({"sensor": setup.to_dict()}) == setup
+    # a drive whose accelerometer shows no clear gravity leaves KITTI's axis
+    assert measured_setup([_sequence(20, 10.0, (0, 0, 0))]).gravity == "+z"

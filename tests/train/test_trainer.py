@@ -72,6 +72,14 @@ def test_tiny_preset_end_to_end(tiny_run):
     assert len(events.Scalars("train/pose")) == 8
 
 
+def test_training_checkpoints_record_the_sensor_setup(tiny_run):
+    from vsvio.model.checkpoint import read_checkpoint
+
+    for name in ("last.pt", "warmup.pt"):
+        sensor = read_checkpoint(tiny_run / name)["meta"]["sensor"]
+        assert sensor["frame_rate"] == 10.0 and sensor["gravity"] == "+z"  # simulated KITTI
+
+
 def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_dir, tmp_path):
     usage = {}
     for lam in (0.0, 1.0):

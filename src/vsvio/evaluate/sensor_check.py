@@ -53,6 +53,17 @@ def checkpoint_setup(meta: dict | None) -> SensorSetup:
     return SensorSetup(float(sensor.get("frame_rate", 10.0)), str(sensor.get("gravity", "+z")))
 
 
+def measured_setup(sequences) -> SensorSetup:
+    """The setup a set of training sequences shows: their median frame rate and the gravity
+    axis most of them agree on (KITTI's ``+z`` when none shows one clearly)."""
+    from collections import Counter
+
+    rates = [frame_rate(seq) for seq in sequences]
+    axes = Counter(a for a in (gravity_axis(seq.imu) for seq in sequences) if a is not None)
+    gravity = axes.most_common(1)[0][0] if axes else KITTI_SETUP.gravity
+    return SensorSetup(round(float(np.median(rates)), 3) if rates else 10.0, gravity)
+
+
 def frame_rate(sequence) -> float:
     """The sequence's median frame rate (Hz)."""
     return 1.0 / float(np.median(np.diff(np.asarray(sequence.timestamps, dtype=np.float64))))

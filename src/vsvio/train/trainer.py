@@ -131,6 +131,7 @@ class VIOTask(TrainContext):
 
 def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tuple) -> VIOTask:
     """The model, optimiser and loaders of a run, with its stage plan, on this process."""
+    from vsvio.evaluate.sensor_check import measured_setup
     from vsvio.model import build_model, load_flownet
 
     loop.seed_run(cfg)
@@ -153,6 +154,8 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
         optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
         loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
         log=None, started=started, progress=progress and info.is_main,
+        # what run and evaluate check their data against (vsvio.evaluate.sensor_check)
+        checkpoint_meta={"sensor": measured_setup(train_set.sequences).to_dict()},
     )  # fmt: skip
 
 
