@@ -22,6 +22,18 @@ def _export_cache(tmp_path_factory):
     os.environ["VSVIO_CACHE"] = str(tmp_path_factory.mktemp("vsvio-cache"))
 
 
+@pytest.fixture
+def restore_vsvio_logging():
+    """CLI commands install their log handler for the process; later tests must not see it."""
+    import logging
+
+    package = logging.getLogger("vsvio")
+    handlers, level = list(package.handlers), package.level
+    yield
+    package.handlers[:] = handlers
+    package.setLevel(level)
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The reference data folder; tests that need it skip cleanly on a user's fresh clone."""

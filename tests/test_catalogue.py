@@ -27,15 +27,8 @@ LOG_PREFIXES = ("INFO ", "WARNING ", "DEBUG ", "training on ", "validating on ",
 
 
 @pytest.fixture(autouse=True)
-def restore_logging():
-    """``vsvio train`` installs its log handler for the process; later tests must not see it."""
-    import logging
-
-    package = logging.getLogger("vsvio")
-    handlers, level = list(package.handlers), package.level
-    yield
-    package.handlers[:] = handlers
-    package.setLevel(level)
+def _restore_logging(restore_vsvio_logging):
+    """Every test here runs the CLI, which installs a log handler (tests/conftest.py)."""
 
 
 @pytest.fixture(scope="module")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import logging
-
 import pytest
 import torch
 import yaml
@@ -20,13 +18,8 @@ SHORT = ["train.batch_size=2", "train.max_steps_per_epoch=1", "train.stages.warm
 
 
 @pytest.fixture(autouse=True)
-def restore_logging():
-    """``vsvio train`` installs its log handler for the process; later tests must not see it."""
-    package = logging.getLogger("vsvio")
-    handlers, level = list(package.handlers), package.level
-    yield
-    package.handlers[:] = handlers
-    package.setLevel(level)
+def _restore_logging(restore_vsvio_logging):
+    """Every test here runs the CLI, which installs a log handler (tests/conftest.py)."""
 
 
 def _train(sim_root, cache_dir, run, *extra: str) -> int:
