@@ -60,7 +60,7 @@ def main(
         work = Path(tmp)
         root = data
         if root is None:
-            from vsvio.data.sim import simulate
+            from vsvio.sim import simulate
 
             root = work / "sim"
             simulate(root, names=["00", "01"], frames=121, flow=True)  # the tiny preset's size

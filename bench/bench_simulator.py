@@ -6,7 +6,7 @@ are built (nominal style, as ``simulate``'s default; ``--diversity``: drawn styl
 * ``render``: frames/s of :meth:`Renderer.render` alone over all the worlds (one process;
   wall clock and CPU time of this process, so a busy machine shows in the gap between the
   two);
-* ``simulate``: frames/s of the whole :func:`vsvio.data.sim.simulate` of the first world
+* ``simulate``: frames/s of the whole :func:`vsvio.sim.simulate` of the first world
   into a temporary folder (drive, world, IMU, rendering, PNG writing), with 1 and with
   ``--workers`` rendering processes.
 
@@ -27,15 +27,15 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from vsvio.data.sim import simulate
-from vsvio.data.sim.diversity import draw_style
-from vsvio.data.sim.drives import FRAME_RATE, random_drive
-from vsvio.data.sim.extrinsics import intrinsics
-from vsvio.data.sim.pipeline import STYLE_STREAM, _route
-from vsvio.data.sim.render import Renderer
-from vsvio.data.sim.style import Style
-from vsvio.data.sim.world import build_world
 from vsvio.model.config import preset_config
+from vsvio.sim import simulate
+from vsvio.sim.diversity import draw_style
+from vsvio.sim.drives import FRAME_RATE, random_drive
+from vsvio.sim.extrinsics import intrinsics
+from vsvio.sim.pipeline import STYLE_STREAM, _route
+from vsvio.sim.render import Renderer
+from vsvio.sim.style import Style
+from vsvio.sim.world import build_world
 
 RESOLUTIONS = {  # the paper's and the tiny preset's input sizes
     f"{h}x{w}": (h, w) for h, w in (preset_config(name).image_size for name in ("paper", "tiny"))

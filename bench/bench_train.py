@@ -43,7 +43,7 @@ from vsvio.train import train, vio_loss
 def bench_tiny(root: Path | None, epochs: int, work: Path) -> list[tuple[str, float, int]]:
     """``[(stage, windows/s, windows)]`` of a tiny-preset run (first epoch excluded)."""
     if root is None:
-        from vsvio.data.sim import simulate
+        from vsvio.sim import simulate
 
         root = work / "sim"
         simulate(root, names=["00", "01"], frames=120, seed=0)  # at the tiny preset's size

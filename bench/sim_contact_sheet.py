@@ -20,13 +20,13 @@ import typer
 from PIL import Image
 
 from vsvio.cli.simulate import parse_resolution
-from vsvio.data.sim.diversity import draw_style
-from vsvio.data.sim.drives import FRAME_RATE, random_drive
-from vsvio.data.sim.extrinsics import intrinsics
-from vsvio.data.sim.pipeline import STYLE_STREAM, _route
-from vsvio.data.sim.render import Renderer
-from vsvio.data.sim.style import Style
-from vsvio.data.sim.world import build_world
+from vsvio.sim.diversity import draw_style
+from vsvio.sim.drives import FRAME_RATE, random_drive
+from vsvio.sim.extrinsics import intrinsics
+from vsvio.sim.pipeline import STYLE_STREAM, _route
+from vsvio.sim.render import Renderer
+from vsvio.sim.style import Style
+from vsvio.sim.world import build_world
 
 
 def world_frames(

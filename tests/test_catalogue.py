@@ -34,8 +34,8 @@ def _restore_logging(restore_vsvio_logging):
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> dict[str, Path]:
     """A two-sequence simulated dataset and checkpoints, made once (copied by each case)."""
-    from vsvio.data.sim import simulate
     from vsvio.model import build_model, save_checkpoint
+    from vsvio.sim import simulate
 
     root = tmp_path_factory.mktemp("catalogue")
     simulate(root / "data", names=["00", "01"], frames=FRAMES, resolution=(32, 64), seed=4)

@@ -63,7 +63,7 @@ def _images(n: int, rng: np.random.Generator) -> list[np.ndarray]:
 
 @pytest.fixture(scope="module")
 def kitti_root(tmp_path_factory) -> Path:
-    from vsvio.data.sim.writer import write_sequence
+    from vsvio.sim.writer import write_sequence
 
     root = tmp_path_factory.mktemp("kitti")
     rng = np.random.default_rng(0)
@@ -351,7 +351,7 @@ def test_cli_run_force_replaces_only_its_own_earlier_run(kitti_root, checkpoint,
 
 def test_the_first_pose_is_an_exact_identity_in_gt_and_prediction(checkpoint, tmp_path, capsys):
     """KITTI's convention: frame 0 at the identity, exactly (it held 1e-18 off the axes)."""
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
     from vsvio.trajectory_io import read_kitti
 
     simulate(tmp_path / "sim", names=["00"], frames=6, resolution=(32, 64), seed=3)
@@ -434,7 +434,7 @@ def test_cli_evaluate_prints_the_robustness_table(kitti_root, checkpoint, tmp_pa
     start = lines.index(["blackout:1@5-20"])  # the fault's title row, then its methods
     printed = {w[0]: w for w in lines[start + 1 : start + 3]}
     assert set(printed) == {"imu", "full"}
-    from vsvio.report_robustness import robustness_rows
+    from vsvio.report.robustness import robustness_rows
 
     results = json.loads((tmp_path / "eval" / "results.json").read_text())
     _, expected = robustness_rows(results["robustness"])
@@ -483,7 +483,7 @@ def test_cli_run_on_euroc_without_ground_truth(kitti_root, checkpoint, tmp_path,
 
 @pytest.mark.slow  # 12 streamed runs (3 methods × 3 faults × seeds): ~30 s of CPU
 def test_degrade_runs_every_method_under_each_fault(kitti_root, checkpoint, tmp_path):
-    from vsvio.degrade import DegradedSequence, parse_fault
+    from vsvio.evaluate.degrade import DegradedSequence, parse_fault
 
     dataset = load_dataset("kitti", kitti_root, ["01"])
     methods = {"full": (checkpoint, "full"), "imu": (checkpoint, "imu-only"),

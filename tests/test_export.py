@@ -116,7 +116,7 @@ def test_onnxruntime_matches_pytorch_and_skips_the_encoder_graph(exported, selec
 
 @pytest.mark.slow
 def test_cli_run_with_the_onnx_backend_matches_torch(exported, tmp_path, capsys):
-    from vsvio.data.sim.writer import write_sequence
+    from vsvio.sim.writer import write_sequence
 
     model, checkpoint, _ = exported
     frames, imu = _stream(model, n=12, seed=2)

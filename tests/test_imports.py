@@ -97,7 +97,7 @@ def test_no_import_cycles():
 
 
 def test_no_module_imports_through_its_own_subpackage():
-    """``from vsvio.data.sim import texture`` inside ``vsvio.data.sim`` runs the package's
+    """``from vsvio.sim import texture`` inside ``vsvio.sim`` runs the package's
     ``__init__`` (which imports the pipeline, which imports this module) mid-import."""
     modules = _modules()
     offenders = []

@@ -37,7 +37,7 @@ def _column(path, entity: str, column: str) -> tuple[list[int], list]:
 def test_the_recording_holds_each_frame_the_decisions_p_and_both_paths(tmp_path, capsys):
     pytest.importorskip("rerun.chunk", reason="rerun-sdk is an optional extra ([rerun])")
     from vsvio.data.kitti import KITTIOdometry
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     simulate(tmp_path / "sim", names=["00"], frames=12, resolution=(64, 208), seed=2)
     rrd = tmp_path / "run00.rrd"

@@ -34,7 +34,7 @@ def test_parameters_are_estimated_from_the_file_size(tmp_path):
 
 def test_run_says_what_it_picked(tmp_path, capsys):
     from vsvio.cli import main
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     simulate(tmp_path / "sim", names=["00"], frames=6, resolution=(64, 208), seed=1)
     before = torch.get_num_threads()

@@ -3,7 +3,7 @@
 A camera is rendered along the real KITTI ground-truth routes of 00 01 02 04 06 08 09 at
 64×208, keeping each drive's real 100 Hz IMU (``vsvio simulate --trajectory … --imu …``).
 The tiny preset trains on 00 01 02 04 08 from the shipped flow-pretrained encoder
-(``sim-tiny-flownet``) with :func:`vsvio.variants.train_variants` (the code of the shipped
+(``sim-tiny-flownet``) with :func:`vsvio.recipes.variants.train_variants` (the code of the shipped
 models' recipe, bench/sim_models/make_models.py): adaptive at seven λ sharing one warm-up,
 full modality, and random and regular skipping at the usage of the λ nearest 20 %. Everything
 is evaluated on 06 and 09 with 10 seeds through ``vsvio evaluate``'s pipeline, and again on
@@ -32,8 +32,8 @@ from pathlib import Path
 
 import typer
 
-from vsvio.demo import PRETRAINED_ENCODER, method_list
-from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
+from vsvio.recipes.demo import PRETRAINED_ENCODER, method_list
+from vsvio.recipes.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -102,13 +102,13 @@ RENDERS = (
     *(Render("data_new_world", "new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
 )
 
-logger = logging.getLogger("vsvio.bench.kitti_sim")  # under "vsvio": its handler prints it
+logger = logging.getLogger("vsvio.speed.kitti_sim")  # under "vsvio": its handler prints it
 
 
 def render_stage(work: Path, kitti: Path, stage: str) -> None:
     """Every :data:`RENDERS` job of ``stage`` not yet complete (rendered only when needed)."""
     from vsvio.data.kitti import sequence_paths
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     for job in (j for j in RENDERS if j.stage == stage):
         paths = sequence_paths(work / job.root, job.name)
@@ -302,7 +302,7 @@ def main(
     """Render along the real KITTI routes, train the variants, evaluate, commit the results."""
     import torch
 
-    from vsvio.cli._app import setup_logging
+    from vsvio.logs import setup_logging
 
     # One thread for evaluation too (training sets its own): the machine's two cores are
     # shared, and the small per-frame ops only wait on a second busy core.

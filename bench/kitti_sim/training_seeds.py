@@ -29,10 +29,10 @@ from pathlib import Path
 import typer
 from make_kitti_sim import HERE, KITTI, SCALE, evaluate_variants, kept_method, render_stage
 
-from vsvio.demo import PRETRAINED_ENCODER
-from vsvio.variants import train_variants
+from vsvio.recipes.demo import PRETRAINED_ENCODER
+from vsvio.recipes.variants import train_variants
 
-logger = logging.getLogger("vsvio.bench.kitti_sim")
+logger = logging.getLogger("vsvio.speed.kitti_sim")
 
 #: The methods compared across training seeds (``results.json`` names): the kept λ's run
 #: is named ``adaptive-<λ>`` there and ``adaptive`` here.
@@ -118,7 +118,7 @@ def main(
         raise typer.BadParameter("seed 0 is the recipe's own run: give seeds from 1 on")
     import torch
 
-    from vsvio.cli._app import setup_logging
+    from vsvio.logs import setup_logging
 
     torch.set_num_threads(1)  # as the recipe: one thread for evaluation too
     setup_logging()

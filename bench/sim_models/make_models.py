@@ -22,8 +22,8 @@ from pathlib import Path
 
 import typer
 
-from vsvio.demo import method_list
-from vsvio.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
+from vsvio.recipes.demo import method_list
+from vsvio.recipes.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
@@ -56,7 +56,7 @@ logger = logging.getLogger("sim_models")
 
 
 def _simulate(work: Path) -> dict[str, Path]:
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     roots = {"train": work / "train_data", "flow_val": work / "flow_val", "test": work / "test"}
     jobs = (
@@ -237,7 +237,7 @@ def main(
     an experiment on the same worlds and encoder (docs/generalization.md), best run with
     ``--no-ship`` and its own ``--work``.
     """
-    from vsvio.cli._app import setup_logging
+    from vsvio.logs import setup_logging
 
     # Only the training runs see an experiment's changes; the worlds, the encoder's
     # pretraining and the evaluation keep the recipe's SCALE.
@@ -262,7 +262,7 @@ def main(
                               timings=timings)  # fmt: skip
     # The same full-modality run without flow pretraining: the pretraining's effect.
     scratch = replace(scale, lambdas=())
-    from vsvio.variants import run_config, train_or_resume
+    from vsvio.recipes.variants import run_config, train_or_resume
 
     t2 = time.perf_counter()
     cfg = run_config(

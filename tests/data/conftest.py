@@ -18,7 +18,7 @@ def kitti_root(tmp_path: Path) -> Path:
 @pytest.fixture(scope="session")
 def sim_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Simulator output (KITTI layout, noisy IMU, 64×208): one sequence of 40 frames."""
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     root = tmp_path_factory.mktemp("sim") / "kitti"
     simulate(root, names=["00"], frames=40, resolution=(64, 208), seed=0)
@@ -28,7 +28,7 @@ def sim_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def sim04_exact(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Noise-free simulator drive as odometry sequence 04 (271 frames, tiny images)."""
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     root = tmp_path_factory.mktemp("sim04") / "kitti"
     simulate(root, names=["04"], frames=271, resolution=(16, 32), seed=1, noise=False)

@@ -19,10 +19,10 @@ from helpers.rosbag import STORAGES, TOPICS, bag_path, write_bag
 from vsvio.cli import main
 from vsvio.data.kitti import KITTIOdometry
 from vsvio.data.registry import build_dataset
-from vsvio.data.sim.drives import Trajectory, random_drive
-from vsvio.data.sim.extrinsics import T_CAM_IMU
-from vsvio.data.sim.imu import synthesize_imu
 from vsvio.geometry import make_pose
+from vsvio.sim.drives import Trajectory, random_drive
+from vsvio.sim.extrinsics import T_CAM_IMU
+from vsvio.sim.imu import synthesize_imu
 
 NS0 = 1_700_000_000_123_456_789
 R_VEHICLE_SENSOR = Rotation.from_euler("xyz", [0.4, -0.3, 2.0]).as_matrix()

@@ -15,9 +15,9 @@ from vsvio.data.extrinsics import (
     vehicle_rotation,
 )
 from vsvio.data.registry import build_dataset
-from vsvio.data.sim.extrinsics import T_CAM_IMU
 from vsvio.errors import DataError
 from vsvio.geometry import make_pose
+from vsvio.sim.extrinsics import T_CAM_IMU
 
 
 def test_the_simulators_imu_is_already_in_vehicle_axes() -> None:

@@ -7,8 +7,8 @@ import time
 import pytest
 import torch
 
-from vsvio.bench import BenchError, matmul_gflops, resolve_dtype
 from vsvio.engine.cpu import cpu_flags, native_bf16
+from vsvio.speed import BenchError, matmul_gflops, resolve_dtype
 
 EPYC_AVX2 = {"fpu", "sse4_2", "avx", "avx2", "fma", "bmi2", "sha_ni"}
 

@@ -13,7 +13,7 @@ FRAMES = 61
 @pytest.fixture(scope="session")
 def sim_root(tmp_path_factory) -> Path:
     """One simulated 61-frame drive (sequence ``00``) at the tiny models' 64x208."""
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     root = tmp_path_factory.mktemp("sim")
     simulate(root, names=["00"], frames=FRAMES, resolution=(64, 208), seed=21)

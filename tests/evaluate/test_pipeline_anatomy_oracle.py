@@ -76,7 +76,7 @@ def test_the_oracle_is_labelled_privileged_everywhere(evaluated):
     assert "| oracle † | `oracle:0.2` |" in report  # Table 1
     assert "| adaptive | oracle † |" in report  # Table 3
     assert "privileged" in console
-    from vsvio.report import summary
+    from vsvio.report.summary import summary
 
     printed = summary(results)["methods"]  # what --json prints
     assert printed["oracle"]["privileged"] is True and printed["rand"]["privileged"] is False

@@ -15,7 +15,7 @@ import pytest
 from scipy.ndimage import gaussian_filter
 
 from vsvio.data.flow_io import write_flow
-from vsvio.data.sim.writer import write_sequence
+from vsvio.sim.writer import write_sequence
 
 SIZE = (64, 208)  # the tiny preset's input, so pairs reach the network unresized
 #: (low, high) of the integer window motion (dy, dx) per frame, px. The window mostly moves

@@ -35,7 +35,7 @@ def test_tiny_rotations_have_no_nan_gradient():
 
 
 def test_mounting_matches_the_simulator_extrinsics():
-    from vsvio.data.sim.extrinsics import T_CAM_IMU
+    from vsvio.sim.extrinsics import T_CAM_IMU
 
     np.testing.assert_array_equal(np.asarray(CAMERA_FROM_VEHICLE), np.asarray(T_CAM_IMU)[:3, :3])
 
@@ -50,8 +50,8 @@ def test_a_constant_yaw_rate_turns_the_camera_about_its_y_axis():
 
 def test_noise_free_drive_integrates_to_the_true_relative_rotations(tmp_path):
     from vsvio.data.kitti import KITTIOdometry
-    from vsvio.data.sim import simulate
     from vsvio.geometry import relative_poses
+    from vsvio.sim import simulate
 
     simulate(tmp_path, names=["00"], frames=60, noise=False, seed=3)
     seq = KITTIOdometry(tmp_path, ["00"]).sequences["00"]

@@ -15,7 +15,7 @@ FRAMES = 80
 @pytest.fixture(scope="session")
 def sim_root(tmp_path_factory) -> Path:
     """Two training sequences (00, 01) and a validation sequence (02) at the tiny size."""
-    from vsvio.data.sim import simulate
+    from vsvio.sim import simulate
 
     root = tmp_path_factory.mktemp("sim")
     simulate(root, names=["00", "01", "02"], frames=FRAMES, resolution=(64, 208), seed=0)

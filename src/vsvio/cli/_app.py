@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import logging
-import os
-
 import typer
 from rich.console import Console
 
 from vsvio import __version__
+
+# The commands take the stderr console and the logging set-up from here, with the app.
+from vsvio.logs import err_console as err_console
+from vsvio.logs import setup_logging as setup_logging
 
 app = typer.Typer(
     name="vsvio",
@@ -19,7 +20,6 @@ app = typer.Typer(
     rich_markup_mode="rich",
 )
 console = Console()
-err_console = Console(stderr=True)
 
 
 def _print_version(value: bool) -> None:
@@ -42,21 +42,3 @@ def parse_list(text: str | None) -> list[str] | None:
     if text is None:
         return None
     return [item.strip() for item in text.split(",") if item.strip()]
-
-
-def setup_logging(verbose: bool = False) -> None:
-    """Send vsvio's log records to stderr through rich, once per process.
-
-    Results go to stdout (``--json`` must stay parseable), so logs never do. Under torchrun
-    every rank would print the same lines; only rank 0 talks.
-    """
-    from rich.logging import RichHandler
-
-    rank = int(os.environ.get("RANK", "0"))
-    level = logging.DEBUG if verbose else (logging.INFO if rank == 0 else logging.WARNING)
-    package_logger = logging.getLogger("vsvio")
-    package_logger.setLevel(level)
-    if not any(isinstance(h, RichHandler) for h in package_logger.handlers):
-        handler = RichHandler(console=err_console, show_path=False, show_time=False, markup=False)
-        handler.setLevel(level)
-        package_logger.addHandler(handler)

@@ -34,7 +34,7 @@ def bench(
     a matmul timed in the same run."""
     import torch
 
-    from vsvio.bench import check_args, resolve_dtype, run_bench
+    from vsvio.speed import check_args, resolve_dtype, run_bench
 
     check_args(frames, usage, torch.get_num_threads() if threads is None else threads, device,
                dtype, backend)  # fmt: skip

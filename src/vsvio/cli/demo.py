@@ -26,7 +26,7 @@ def demo(
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
     from vsvio.cli.evaluate import set_threads
-    from vsvio.demo import run_demo
+    from vsvio.recipes.demo import run_demo
 
     set_threads(threads)
     setup_logging()

@@ -97,7 +97,7 @@ def check_out_dir(out: Path, force: bool, marker: str = "results.json",
 
 def anatomy_line(name: str, anatomy: dict) -> str:
     """One console line of a learned method's policy anatomy (means over its runs)."""
-    from vsvio.tables import fmt
+    from vsvio.report.tables import fmt
 
     mean = anatomy["mean"]
     return (
@@ -242,10 +242,10 @@ def evaluate(
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
     from vsvio.atomic import atomic_directory
-    from vsvio.degrade import parse_faults
     from vsvio.errors import EvaluationError, Interrupted
     from vsvio.evaluate import evaluate_methods, load_dataset, normalize_methods
-    from vsvio.report import fmt, summary
+    from vsvio.evaluate.degrade import parse_faults
+    from vsvio.report.summary import fmt, summary
 
     if seeds < 1:
         raise EvaluationError(f"--seeds {seeds}: need at least one seed")
@@ -320,7 +320,7 @@ def _robustness_table(robustness: dict, count: int):
     from rich.markup import escape
     from rich.table import Table
 
-    from vsvio.report_robustness import robustness_rows
+    from vsvio.report.robustness import robustness_rows
 
     _, rows = robustness_rows(robustness)
     table = Table(title=f"robustness under {count} fault(s)", box=box.SIMPLE)

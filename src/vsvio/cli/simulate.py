@@ -106,8 +106,8 @@ def simulate(
     ),
 ) -> None:
     """Simulate car drives with a physically consistent IMU and a rendered camera."""
-    from vsvio.data.sim import simulate as run_simulation
     from vsvio.errors import SimulationError
+    from vsvio.sim import simulate as run_simulation
 
     if workers is not None and workers < 1:
         raise SimulationError(f"--threads {workers}: give 1 or more rendering processes")

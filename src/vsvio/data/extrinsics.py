@@ -37,7 +37,7 @@ ORTHONORMAL_TOL = 1e-3
 def _r_vehicle_cam() -> np.ndarray:
     # The simulated car's IMU frame *is* the KITTI vehicle convention, so its camera-in-IMU
     # rotation is the one definition of "camera axes in vehicle coordinates".
-    from vsvio.data.sim.extrinsics import R_IMU_CAM
+    from vsvio.sim.extrinsics import R_IMU_CAM
 
     return np.array(R_IMU_CAM)
 

@@ -295,7 +295,7 @@ def _write_sequence(
 
     from vsvio.atomic import atomic_directory
     from vsvio.data.imu_io import write_imu_mat
-    from vsvio.data.sim.writer import format_calib
+    from vsvio.sim.writer import format_calib
     from vsvio.trajectory_io import write_kitti
 
     paths = sequence_paths(root, name)

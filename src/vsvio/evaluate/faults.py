@@ -2,10 +2,10 @@
 
 After the clean runs, each fault of ``--degrade`` (one condition each) replays every method
 (matched baselines included, with the selection they were resolved to) over the same
-sequences and seeds, through :class:`vsvio.degrade.DegradedSequence`. The degraded data
+sequences and seeds, through :class:`vsvio.evaluate.degrade.DegradedSequence`. The degraded data
 depend on the seed and the fault only, so all methods meet the same faulty frames and IMU.
 Runs are written under ``faults/FAULT/METHOD/seedK/``; the aggregates become
-``results["robustness"]`` (see :mod:`vsvio.report_robustness`).
+``results["robustness"]`` (see :mod:`vsvio.report.robustness`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from vsvio.degrade import DegradedSequence, Fault
+from vsvio.evaluate.degrade import DegradedSequence, Fault
 from vsvio.evaluate.methods import method_slug
 from vsvio.evaluate.oracle import run_selection
 from vsvio.evaluate.run_files import write_run_files
@@ -51,7 +51,7 @@ def evaluate_faults(
 ) -> dict:
     """Stream every method of ``results["methods"]`` under each fault; return the robustness
     part of the results (``{"faults": [...], "methods": {NAME: {...}}}``)."""
-    from vsvio.report import aggregate_runs
+    from vsvio.report.summary import aggregate_runs
 
     robustness: dict = {"faults": [CLEAN] + [f.spec for f in faults], "methods": {}}
     for name, entry in results["methods"].items():

@@ -2,7 +2,7 @@
 
 :func:`make_plots` turns the runs of :func:`vsvio.evaluate.evaluate_methods` into the paper's
 figures and returns their paths for ``report.md``. How a figure is drawn is
-:mod:`vsvio.draw`'s business (the only module that imports matplotlib); this module only
+:mod:`vsvio.report.draw`'s business (the only module that imports matplotlib); this module only
 picks the data: the quantities along a drive (speed, angular velocity per frame gap), the
 segments worth a close-up, and the methods whose decisions vary.
 """
@@ -69,7 +69,7 @@ def make_plots(
     over sequences.
     Per method that runs the policy: its anatomy (p by frames since the last visual frame).
     """
-    import vsvio.draw as draw
+    import vsvio.report.draw as draw
     from vsvio.model.selection import Learned, Oracle, Random, parse_selection
 
     plot_dir = out_dir / "plots"
@@ -147,7 +147,7 @@ def make_plots(
     profiles = {n: m["anatomy"]["since_last_visual"] for n, m in results["methods"].items()
                 if m.get("anatomy")}  # fmt: skip
     if profiles:
-        from vsvio.draw_anatomy import plot_since_visual
+        from vsvio.report.draw_anatomy import plot_since_visual
 
         out["anatomy"] = rel(
             plot_since_visual(

@@ -12,8 +12,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from vsvio.degrade import Fault, parse_fault
 from vsvio.errors import EvaluationError, VSVIOError
+from vsvio.evaluate.degrade import Fault, parse_fault
 from vsvio.evaluate.faults import check_faults, evaluate_faults
 from vsvio.evaluate.methods import (
     is_adaptive,
@@ -79,14 +79,14 @@ def evaluate_methods(
         plots: draw the figures.
         title: the report's heading (default "vsvio evaluation report").
         notes: Markdown lines placed under the heading (how the methods were made).
-        degrade: sensor faults (``MODE[:LEVEL][@FRAMES]`` or :class:`vsvio.degrade.Fault`);
+        degrade: sensor faults (``MODE[:LEVEL][@FRAMES]`` or :class:`vsvio.evaluate.degrade.Fault`);
             after the clean runs every method runs again under each one (see
             :mod:`vsvio.evaluate.faults`), and the report gets the robustness table.
 
     Returns:
-        The results dict described in :mod:`vsvio.report`.
+        The results dict described in :mod:`vsvio.report.summary`.
     """
-    from vsvio.report import write_report
+    from vsvio.report.summary import write_report
 
     spec = normalize_methods(methods)
     seeds = seed_list(seeds)
@@ -219,7 +219,7 @@ def _anatomy(runs: list[SequenceRun], dataset, names: list[str]) -> dict:
     """The policy's anatomy (:mod:`vsvio.evaluate.anatomy`) of every run, per drive and on
     average, aggregated as the method's metrics are; the correlations need GT poses."""
     from vsvio.evaluate.anatomy import KEYS, policy_anatomy, pool_since
-    from vsvio.report import aggregate_runs
+    from vsvio.report.summary import aggregate_runs
 
     rows = [
         {"sequence": run.sequence, "seed": run.seed,
@@ -243,7 +243,7 @@ def _method_entry(
     names,
 ) -> dict:
     """A method's entry of the results: what it ran, every run's row and the aggregates."""
-    from vsvio.report import aggregate_runs
+    from vsvio.report.summary import aggregate_runs
 
     entry = {
         "checkpoint": str(method.checkpoint),

@@ -35,7 +35,7 @@ def plot_pair(
     Returns:
         kind (``trajectory``, ``errors``; ``decision_plot``, ``usage_plot`` for a run) → path.
     """
-    import vsvio.draw as draw
+    import vsvio.report.draw as draw
 
     plane = _plane(dataset)
     if gt is not None:  # drawn from the ground truth's first pose (a run starts there)
@@ -55,7 +55,7 @@ def plot_pair(
 def plot_run(run, sequence, out_dir: Path, dataset: str = "kitti") -> dict[str, Path]:
     """:func:`plot_pair` of a :class:`~vsvio.evaluate.stream.SequenceRun`, plus its decision
     plot and usage heatmap (``NN_decisions.png``, ``NN_usage.png``)."""
-    import vsvio.draw as draw
+    import vsvio.report.draw as draw
     from vsvio.evaluate.figures import choose_segments, gap_angular_velocity
 
     name = run.sequence

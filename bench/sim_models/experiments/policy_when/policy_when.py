@@ -27,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))  # bench/sim_models, for the recipe's SCALE
 from make_models import SCALE  # noqa: E402
 
-from vsvio.variants import _fixed_after_warmup, run_config, train_or_resume  # noqa: E402
+from vsvio.recipes.variants import fixed_after_warmup, run_config, train_or_resume  # noqa: E402
 
 app = typer.Typer(add_completion=False)
 logger = logging.getLogger("policy_when")
@@ -76,7 +76,7 @@ def train(
     extra: list[str] = typer.Option([], "--set", help="More overrides."),
 ) -> None:
     """Train one candidate (resumes if its run folder has a last.pt)."""
-    from vsvio.cli._app import setup_logging
+    from vsvio.logs import setup_logging
 
     setup_logging()
     group, overrides = CANDIDATES[candidate]
@@ -90,7 +90,7 @@ def train(
         if not selection:
             raise typer.BadParameter("random/regular need --selection")
         cfg = run_config(SCALE, data, work / "cache", "cpu",
-                         (*overrides, *_fixed_after_warmup(cfg, selection)))  # fmt: skip
+                         (*overrides, *fixed_after_warmup(cfg, selection)))  # fmt: skip
         name = f"{candidate}-{selection.replace(':', '')}-s{seed}"
     else:
         name = _run_name(candidate, seed, lam)

@@ -1,0 +1,1 @@
+"""Evaluation reports: summaries, tables and figures from the plain results dict."""
