@@ -358,6 +358,14 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.optimizer.policy_lr_scale", "must be > 0")
     if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
         raise bad("train.loss", "weights must be ≥ 0")
+    if train.loss.policy_target not in (None, "gain"):
+        raise bad(
+            "train.loss.policy_target", f"expected null or gain, got {train.loss.policy_target!r}"
+        )
+    if train.loss.policy_target is not None and not 0 < train.loss.target_usage < 1:
+        raise bad("train.loss.target_usage", f"must be in (0, 1), got {train.loss.target_usage}")
+    if train.loss.policy_weight < 0:
+        raise bad("train.loss.policy_weight", "must be ≥ 0")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:
         raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
     if data.window < 2:

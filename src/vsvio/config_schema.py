@@ -69,6 +69,11 @@ class LossConfig:
 
     angle_weight: float = 100.0
     usage_weight: float = 3e-5  # the paper's λ
+    # "gain": in learned stages the policy learns each gap's measured gain of vision (both
+    # branches run; vsvio.train.policy_teacher) instead of λ's straight-through estimate
+    policy_target: str | None = None
+    target_usage: float = 0.2  # the share of gaps the teacher gives vision
+    policy_weight: float = 1.0  # weight of the policy's cross-entropy against the teacher
 
 
 @dataclass

@@ -24,6 +24,7 @@ from vsvio.errors import TrainingError
 from vsvio.train.logs import RunLog
 from vsvio.train.loop import Epoch
 from vsvio.train.losses import vio_loss
+from vsvio.train.policy_teacher import policy_loss, taught_forward
 from vsvio.train.runtime import set_lr, set_policy_trainable
 from vsvio.train.stages import StagePlan
 
@@ -121,8 +122,24 @@ def train_step(
                 state = ctx.forward(images[:, : burn + 1], imu[:, : IMU_PER_FRAME * burn + 1],
                                     selection=selection, temperature=temperature).state  # fmt: skip
             images, imu, target = images[:, burn:], imu[:, IMU_PER_FRAME * burn :], target[:, burn:]
-        out = ctx.forward(images, imu, selection=selection, temperature=temperature, state=state)
-    parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, lc.usage_weight)
+        taught = None
+        if lc.policy_target == "gain" and selection == "learned":
+            if ctx.info.distributed:  # the teacher runs the bare model, outside DDP's sync
+                raise TrainingError("train.loss.policy_target=gain trains in one process only")
+            taught = taught_forward(ctx.model, images, imu, target, state, lc.angle_weight,
+                                    lc.target_usage)  # fmt: skip
+            out = taught.out
+        else:
+            out = ctx.forward(images, imu, selection=selection, temperature=temperature,
+                              state=state)  # fmt: skip
+    # under the teacher the policy learns its labels, not λ's straight-through penalty
+    usage_weight = 0.0 if taught is not None else lc.usage_weight
+    parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, usage_weight)
+    extra = {}
+    if taught is not None:
+        teacher = policy_loss(taught)
+        parts.total = parts.total + lc.policy_weight * teacher
+        extra = {"teacher_bce": float(teacher.detach())}
     ctx.optimizer.zero_grad(set_to_none=True)
     ctx.scaler.scale(parts.total).backward()
     if ctx.cfg.train.grad_clip is not None:
@@ -134,4 +151,4 @@ def train_step(
     loss = values.pop("total")
     if not math.isfinite(loss):
         raise TrainingError(f"the training loss became {loss}; lower the stage's lr")
-    return {"loss": loss, **values, "usage": 100.0 * values["penalty"]}
+    return {"loss": loss, **values, **extra, "usage": 100.0 * values["penalty"]}

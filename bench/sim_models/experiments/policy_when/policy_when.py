@@ -54,6 +54,11 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     "std-burn": ("base", (*STD, *BURN_IN)),
     "bn-burn": ("bn", (*BN, *BURN_IN)),
     "shipped-burn": ("base", (*SHIPPED, *BURN_IN)),
+    # the policy learns each gap's measured gain of vision (both branches, greedy teacher
+    # at the target usage) instead of λ's straight-through estimate (docs/policy.md P4)
+    "teach": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain")),
+    "teach-lr10": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain",
+                            "train.optimizer.policy_lr_scale=10")),  # fmt: skip
     # trained-alike baselines: warm-up shared with the std group, fixed schedule afterwards
     "random": ("base", STD),
     "regular": ("base", STD),

@@ -1,0 +1,131 @@
+"""The policy taught by each gap's measured gain of vision (``train.loss.policy_target=gain``).
+
+The paper trains the policy through the straight-through Gumbel estimate of one sampled
+branch per gap. Here, with the paper's trained policy flat along a drive (docs/policy.md P1-P3),
+training measures what vision is worth instead: at every gap it runs the step both ways from
+the state the policy's own decisions reached, and labels the gap "vision" where vision lowers
+that gap's pose error more than on all but ``target_usage`` of the batch's gaps. The policy
+learns that label with a binary cross-entropy, as a student of the greedy oracle that
+``vsvio evaluate``'s privileged ``oracle:U`` runs (the states come from the student, the
+labels from the teacher, as in DAgger). The pose network trains on the branch that was taken,
+as in the paper.
+
+This costs the LSTM, the regressor and the visual encoder on every gap, as the paper's own
+training does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from vsvio.model.selection import Learned
+from vsvio.model.vio import VIOOutput, VIOState
+
+
+@dataclass
+class TaughtOutput:
+    """One window under the teacher.
+
+    Attributes:
+        out: the window as the policy's decisions ran it (poses, decisions, probabilities,
+            state), for the pose loss.
+        labels: ``(B, T)`` float {0, 1}, the teacher's decision of each gap.
+        gains: ``(B, T)`` how much vision lowered each gap's error (could be < 0).
+        taught: ``(B, T)`` bool, the gaps the policy decided (not a sequence's forced first).
+    """
+
+    out: VIOOutput
+    labels: torch.Tensor
+    gains: torch.Tensor
+    taught: torch.Tensor
+
+
+def gap_error(pred: torch.Tensor, target: torch.Tensor, angle_weight: float) -> torch.Tensor:
+    """``(..., 6)`` → ``(...)``: the loss's pose error of each gap on its own."""
+    diff = (pred.float() - target.float()) ** 2
+    return diff[..., 3:].mean(-1) + angle_weight * diff[..., :3].mean(-1)
+
+
+def teacher_labels(gains: torch.Tensor, taught: torch.Tensor, usage: float) -> torch.Tensor:
+    """Vision on the ``usage`` share of taught gaps where it gains most; 0 elsewhere.
+
+    Args:
+        gains: ``(B, T)``; taught: ``(B, T)`` bool; usage: share in (0, 1).
+    """
+    values = gains[taught]
+    if values.numel() == 0:
+        return torch.zeros_like(gains)
+    threshold = torch.quantile(values.float(), 1.0 - usage)
+    return ((gains > threshold) & taught).to(gains.dtype)
+
+
+def taught_forward(
+    model,
+    images: torch.Tensor,
+    imu: torch.Tensor,
+    target: torch.Tensor,
+    state: VIOState | None,
+    angle_weight: float,
+    usage: float,
+    generator: torch.Generator | None = None,
+) -> TaughtOutput:
+    """Run a training window with both branches of every gap (see the module's docstring).
+
+    Args:
+        model: a :class:`~vsvio.model.vio.VIO` in training mode (not a DDP wrapper).
+        images: ``(B, T+1, 3, h, w)`` normalised frames; imu: ``(B, 10T+1, 6)``.
+        target: ``(B, T, 6)`` ground-truth relative poses.
+        state: the state the window starts from (``None``: a fresh sequence, whose first gap
+            is forced to use vision and is not taught).
+        angle_weight: the loss's angle weight, so that the gain is measured as the loss is.
+        usage: the share of taught gaps the teacher gives vision.
+        generator: random source of the policy's Bernoulli decisions.
+    """
+    batch, steps = model._check_inputs(images, imu)
+    start = 0 if state is None else state.step
+    hc = None if state is None else (state.h, state.c)
+    windows = model.imu_windows(imu)
+    fi = model.inertial_encoder(windows)
+    pairs = torch.cat([images[:, :-1], images[:, 1:]], dim=2).flatten(0, 1)
+    fv_all = model.visual_encoder(pairs).view(batch, steps, -1)
+    blind = torch.zeros_like(fv_all[:, :1])
+    selection = Learned()
+    poses, decisions, probs, gains, taught = [], [], [], [], []
+    for t in range(steps):
+        # the policy's probability (with its gradient); the decision is its own sample, so
+        # that the states the teacher labels are those the policy reaches when streaming
+        _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator)
+        forced = start + t == 0
+        d = torch.ones_like(p) if forced else torch.bernoulli(p.detach(), generator=generator)
+        branches = []
+        for fv in (fv_all[:, t : t + 1], blind):
+            o, branch_hc = model.pose_net.run(model.fusion(fv, fi[:, t : t + 1]), hc)
+            pose = model._with_prior(model.pose_net.regress(o)[:, 0], windows[:, t])
+            branches.append((pose, branch_hc))
+        (pose_v, hc_v), (pose_b, hc_b) = branches
+        with torch.no_grad():
+            gains.append(gap_error(pose_b, target[:, t], angle_weight)
+                         - gap_error(pose_v, target[:, t], angle_weight))  # fmt: skip
+        use = d[:, None]
+        poses.append(use * pose_v + (1 - use) * pose_b)
+        hc = tuple(use[None] * v + (1 - use[None]) * b for v, b in zip(hc_v, hc_b, strict=True))
+        decisions.append(d)
+        probs.append(p)
+        taught.append(torch.full_like(d, not forced, dtype=torch.bool))
+    gain = torch.stack(gains, 1)
+    taught_mask = torch.stack(taught, 1)
+    out = VIOOutput(torch.stack(poses, 1), torch.stack(decisions, 1), torch.stack(probs, 1),
+                    VIOState(hc[0], hc[1], start + steps))  # fmt: skip
+    return TaughtOutput(out, teacher_labels(gain, taught_mask, usage), gain, taught_mask)
+
+
+def policy_loss(taught: TaughtOutput) -> torch.Tensor:
+    """Binary cross-entropy of the policy's probability against the teacher's label."""
+    mask = taught.taught
+    if not bool(mask.any()):
+        return taught.out.probs.sum() * 0.0
+    p = taught.out.probs[mask].float().clamp(1e-6, 1 - 1e-6)
+    return F.binary_cross_entropy(p, taught.labels[mask].float())
