@@ -119,6 +119,20 @@ def test_burn_in_removes_the_free_visual_frame_from_the_trained_gaps(
     assert joint[-1]["usage"] < 5.0, joint[-1]
 
 
+def test_the_gain_teacher_takes_usage_to_its_target(tiny_run, sim_root, cache_dir, tmp_path):
+    # The untrained policy starts near p = 0.5; taught that a tenth of the gaps gain most
+    # from vision, its streaming-like Bernoulli decisions fall toward a tenth, with no λ.
+    cfg = load_config("tiny", [
+        f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+        "train.stages.finetune.epochs=0", "train.stages.joint.epochs=2", "data.window=16",
+        "train.burn_in=5", "train.loss.policy_target=gain", "train.loss.target_usage=0.1",
+        "train.loss.usage_weight=0",
+    ])  # fmt: skip
+    result = train(cfg, tmp_path / "teach", init_from=tiny_run / "warmup.pt")
+    joint = [h for h in result.state.history if h["stage"] == "joint"]
+    assert joint[-1]["usage"] < 25.0, joint
+
+
 def test_init_from_a_warmup_may_switch_on_policy_standardisation(
     tiny_run, sim_root, cache_dir, tmp_path
 ):

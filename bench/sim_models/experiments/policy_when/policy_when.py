@@ -57,11 +57,18 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     # the policy learns each gap's measured gain of vision (both branches, greedy teacher
     # at the target usage) instead of λ's straight-through estimate (docs/policy.md P4)
     "teach": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain")),
-    "teach-lr10": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain",
-                            "train.optimizer.policy_lr_scale=10")),  # fmt: skip
+    "teach-lr10": (
+        "base",
+        (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.optimizer.policy_lr_scale=10"),
+    ),  # fmt: skip
     # trained-alike baselines: warm-up shared with the std group, fixed schedule afterwards
     "random": ("base", STD),
     "regular": ("base", STD),
+    # the same, on the burn-in windows of std-burn and teach
+    "random-burn": ("base", (*STD, *BURN_IN)),
+    "regular-burn": ("base", (*STD, *BURN_IN)),
+    # the group's warm-up stage alone, for a new training seed
+    "warmup": ("base", (*STD, "train.stages.joint.epochs=0", "train.stages.finetune.epochs=0")),
 }
 
 
@@ -91,12 +98,14 @@ def train(
         *overrides, *extra,
     )  # fmt: skip
     cfg = run_config(SCALE, data, work / "cache", "cpu", overrides)
-    if candidate in ("random", "regular"):
+    if candidate.startswith(("random", "regular")):
         if not selection:
             raise typer.BadParameter("random/regular need --selection")
         cfg = run_config(SCALE, data, work / "cache", "cpu",
                          (*overrides, *fixed_after_warmup(cfg, selection)))  # fmt: skip
         name = f"{candidate}-{selection.replace(':', '')}-s{seed}"
+    elif candidate == "warmup":
+        name = f"warmup-s{seed}"
     else:
         name = _run_name(candidate, seed, lam)
     # the first run of a group and seed trains the warm-up; the others start from it
