@@ -366,6 +366,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.loss.target_usage", f"must be in (0, 1), got {train.loss.target_usage}")
     if train.loss.policy_weight < 0:
         raise bad("train.loss.policy_weight", "must be ≥ 0")
+    if train.loss.teacher_horizon < 1:
+        raise bad("train.loss.teacher_horizon", f"must be ≥ 1, got {train.loss.teacher_horizon}")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:
         raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
     if data.window < 2:

@@ -74,6 +74,7 @@ class LossConfig:
     policy_target: str | None = None
     target_usage: float = 0.2  # the share of gaps the teacher gives vision
     policy_weight: float = 1.0  # weight of the policy's cross-entropy against the teacher
+    teacher_horizon: int = 1  # gaps over which the teacher measures a gap's gain
 
 
 @dataclass

@@ -117,3 +117,25 @@ def test_config_refuses_a_bad_teacher(override, message):
     sets = ["train.loss.policy_target=gain", override]
     with pytest.raises(ConfigError, match=message):
         load_config("tiny", sets)
+
+
+def test_a_longer_horizon_adds_the_blind_gaps_after_each_branch(model):
+    images, imu, target = _window(model, 4)
+    _, _, _, state = model.step(images[:, 0], images[:, 1], imu[:, :11], Full())
+    images, imu, target = images[:, 1:], imu[:, 10:], target[:, 1:]
+    with torch.no_grad():
+        taught = taught_forward(model, images, imu, target, state, 100.0, 0.5, horizon=2)
+
+    def gap(t, sel, s):
+        args = (images[:, t], images[:, t + 1], imu[:, 10 * t : 10 * t + 11])
+        pose, *_, after = model.step(*args, sel, state=s)
+        return gap_error(pose, target[:, t], 100.0), after
+
+    with torch.no_grad():
+        # gap 0: its own gain and the next gap's, both continued without vision
+        e_v, s_v = gap(0, Full(), state)
+        e_b, s_b = gap(0, ImuOnly(), state)
+        e_v1, _ = gap(1, ImuOnly(), s_v)
+        e_b1, _ = gap(1, ImuOnly(), s_b)
+    torch.testing.assert_close(taught.gains[:, 0], ((e_b - e_v) + (e_b1 - e_v1)) / 2,
+                               rtol=1e-4, atol=1e-7)  # fmt: skip

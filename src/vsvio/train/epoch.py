@@ -127,7 +127,7 @@ def train_step(
             if ctx.info.distributed:  # the teacher runs the bare model, outside DDP's sync
                 raise TrainingError("train.loss.policy_target=gain trains in one process only")
             taught = taught_forward(ctx.model, images, imu, target, state, lc.angle_weight,
-                                    lc.target_usage)  # fmt: skip
+                                    lc.target_usage, lc.teacher_horizon)  # fmt: skip
             out = taught.out
         else:
             out = ctx.forward(images, imu, selection=selection, temperature=temperature,

@@ -70,6 +70,7 @@ def taught_forward(
     state: VIOState | None,
     angle_weight: float,
     usage: float,
+    horizon: int = 1,
     generator: torch.Generator | None = None,
 ) -> TaughtOutput:
     """Run a training window with both branches of every gap (see the module's docstring).
@@ -82,6 +83,10 @@ def taught_forward(
             is forced to use vision and is not taught).
         angle_weight: the loss's angle weight, so that the gain is measured as the loss is.
         usage: the share of taught gaps the teacher gives vision.
+        horizon: gaps over which a gap's gain is measured: the gap itself and, with both
+            branches continued without vision, the ``horizon - 1`` after it (fewer at the
+            window's end; the gain is the mean over those measured). Vision also corrects
+            the state that the following blind gaps start from, which one gap misses.
         generator: random source of the policy's Bernoulli decisions.
     """
     batch, steps = model._check_inputs(images, imu)
@@ -107,8 +112,8 @@ def taught_forward(
             branches.append((pose, branch_hc))
         (pose_v, hc_v), (pose_b, hc_b) = branches
         with torch.no_grad():
-            gains.append(gap_error(pose_b, target[:, t], angle_weight)
-                         - gap_error(pose_v, target[:, t], angle_weight))  # fmt: skip
+            gains.append(_gain(model, fi, windows, target, t, horizon, angle_weight,
+                               (pose_v, hc_v), (pose_b, hc_b)))  # fmt: skip
         use = d[:, None]
         poses.append(use * pose_v + (1 - use) * pose_b)
         hc = tuple(use[None] * v + (1 - use[None]) * b for v, b in zip(hc_v, hc_b, strict=True))
@@ -120,6 +125,26 @@ def taught_forward(
     out = VIOOutput(torch.stack(poses, 1), torch.stack(decisions, 1), torch.stack(probs, 1),
                     VIOState(hc[0], hc[1], start + steps))  # fmt: skip
     return TaughtOutput(out, teacher_labels(gain, taught_mask, usage), gain, taught_mask)
+
+
+def _gain(model, fi, windows, target, t, horizon, angle_weight, vision, blind) -> torch.Tensor:
+    """``(B,)`` the mean error of the blind branch minus that of the vision branch, over gap
+    ``t`` and the blind gaps after it up to the horizon."""
+    (pose_v, hc_v), (pose_b, hc_b) = vision, blind
+    gain = gap_error(pose_b, target[:, t], angle_weight) - gap_error(
+        pose_v, target[:, t], angle_weight
+    )
+    later = range(t + 1, min(t + horizon, target.shape[1]))
+    zeros = fi.new_zeros(fi.shape[0], 1, model.config.v_dim)
+    for j in later:
+        errors = []
+        for hc in (hc_b, hc_v):
+            o, hc_next = model.pose_net.run(model.fusion(zeros, fi[:, j : j + 1]), hc)
+            pose = model._with_prior(model.pose_net.regress(o)[:, 0], windows[:, j])
+            errors.append((gap_error(pose, target[:, j], angle_weight), hc_next))
+        (e_b, hc_b), (e_v, hc_v) = errors
+        gain = gain + e_b - e_v
+    return gain / (1 + len(later))
 
 
 def policy_loss(taught: TaughtOutput) -> torch.Tensor:

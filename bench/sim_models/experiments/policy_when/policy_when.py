@@ -57,6 +57,11 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     # the policy learns each gap's measured gain of vision (both branches, greedy teacher
     # at the target usage) instead of λ's straight-through estimate (docs/policy.md P4)
     "teach": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain")),
+    # the same, each gap's gain measured over it and the 4 blind gaps after it
+    "teach-h5": (
+        "base",
+        (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_horizon=5"),
+    ),  # fmt: skip
     "teach-lr10": (
         "base",
         (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.optimizer.policy_lr_scale=10"),
