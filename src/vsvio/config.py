@@ -366,6 +366,9 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.loss.target_usage", f"must be in (0, 1), got {train.loss.target_usage}")
     if train.loss.policy_weight < 0:
         raise bad("train.loss.policy_weight", "must be ≥ 0")
+    if train.loss.teacher_decisions not in ("sample", "fire"):
+        raise bad("train.loss.teacher_decisions",
+                  f"expected sample or fire, got {train.loss.teacher_decisions!r}")  # fmt: skip
     if train.loss.teacher_horizon < 1:
         raise bad("train.loss.teacher_horizon", f"must be ≥ 1, got {train.loss.teacher_horizon}")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:

@@ -75,6 +75,9 @@ class LossConfig:
     target_usage: float = 0.2  # the share of gaps the teacher gives vision
     policy_weight: float = 1.0  # weight of the policy's cross-entropy against the teacher
     teacher_horizon: int = 1  # gaps over which the teacher measures a gap's gain
+    # how training decides under the teacher: "sample" (Bernoulli of p, the paper's
+    # inference) or "fire" (integrate-and-fire on p, vsvio.train.policy_teacher.fire)
+    teacher_decisions: str = "sample"
 
 
 @dataclass

@@ -111,6 +111,12 @@ def train_step(
         else contextlib.nullcontext()
     )
     burn = int(ctx.cfg.train.burn_in)
+    teach = lc.policy_target == "gain" and selection == "learned"
+    if teach and ctx.info.distributed:  # the teacher runs the bare model, outside DDP's sync
+        raise TrainingError("train.loss.policy_target=gain trains in one process only")
+    # under the teacher's fire rule each window starts at a random phase of the charge
+    charge = (torch.rand(target.shape[0], device=device)
+              if teach and lc.teacher_decisions == "fire" else None)  # fmt: skip
     with autocast:
         state = None
         if burn:
@@ -118,16 +124,26 @@ def train_step(
             # an LSTM state that has seen the drive, as every streaming step does, instead of
             # a fresh one just handed a free visual frame, which taught the policy that
             # vision pays most right after vision (docs/policy.md, P2).
+            head = images[:, : burn + 1], imu[:, : IMU_PER_FRAME * burn + 1]
             with torch.no_grad():
-                state = ctx.forward(images[:, : burn + 1], imu[:, : IMU_PER_FRAME * burn + 1],
-                                    selection=selection, temperature=temperature).state  # fmt: skip
+                if charge is not None:  # the fire rule of the trained gaps, charge and all
+                    warm = taught_forward(
+                        ctx.model,
+                        *head,
+                        target[:, :burn],
+                        None,
+                        lc.angle_weight,
+                        lc.target_usage,
+                        charge=charge,
+                    )
+                    state, charge = warm.out.state, warm.charge
+                else:
+                    state = ctx.forward(*head, selection=selection, temperature=temperature).state
             images, imu, target = images[:, burn:], imu[:, IMU_PER_FRAME * burn :], target[:, burn:]
         taught = None
-        if lc.policy_target == "gain" and selection == "learned":
-            if ctx.info.distributed:  # the teacher runs the bare model, outside DDP's sync
-                raise TrainingError("train.loss.policy_target=gain trains in one process only")
+        if teach:
             taught = taught_forward(ctx.model, images, imu, target, state, lc.angle_weight,
-                                    lc.target_usage, lc.teacher_horizon)  # fmt: skip
+                                    lc.target_usage, lc.teacher_horizon, charge=charge)  # fmt: skip
             out = taught.out
         else:
             out = ctx.forward(images, imu, selection=selection, temperature=temperature,

@@ -41,6 +41,19 @@ class TaughtOutput:
     labels: torch.Tensor
     gains: torch.Tensor
     taught: torch.Tensor
+    charge: torch.Tensor | None = None
+
+
+def fire(charge: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Integrate-and-fire on the policy's probability: ``(decisions, new charge)``, ``(B,)``.
+
+    The charge grows by p at every gap; vision fires when it reaches 1, which takes 1 off.
+    Over a drive the usage is the mean of p, as with Bernoulli sampling, but the spacing is
+    regular where p is steady (``regular:5`` at a flat p of 0.2) and tightens where p rises.
+    """
+    charge = charge + p
+    d = (charge >= 1.0).to(p.dtype)
+    return d, charge - d
 
 
 def gap_error(pred: torch.Tensor, target: torch.Tensor, angle_weight: float) -> torch.Tensor:
@@ -72,6 +85,7 @@ def taught_forward(
     usage: float,
     horizon: int = 1,
     generator: torch.Generator | None = None,
+    charge: torch.Tensor | None = None,
 ) -> TaughtOutput:
     """Run a training window with both branches of every gap (see the module's docstring).
 
@@ -88,6 +102,8 @@ def taught_forward(
             window's end; the gain is the mean over those measured). Vision also corrects
             the state that the following blind gaps start from, which one gap misses.
         generator: random source of the policy's Bernoulli decisions.
+        charge: ``(B,)`` decide by :func:`fire` from this charge instead of sampling
+            (``None``: Bernoulli samples of p, the paper's inference).
     """
     batch, steps = model._check_inputs(images, imu)
     start = 0 if state is None else state.step
@@ -104,7 +120,12 @@ def taught_forward(
         # that the states the teacher labels are those the policy reaches when streaming
         _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator)
         forced = start + t == 0
-        d = torch.ones_like(p) if forced else torch.bernoulli(p.detach(), generator=generator)
+        if forced:
+            d = torch.ones_like(p)
+        elif charge is not None:
+            d, charge = fire(charge, p.detach())
+        else:
+            d = torch.bernoulli(p.detach(), generator=generator)
         branches = []
         for fv in (fv_all[:, t : t + 1], blind):
             o, branch_hc = model.pose_net.run(model.fusion(fv, fi[:, t : t + 1]), hc)
@@ -124,7 +145,7 @@ def taught_forward(
     taught_mask = torch.stack(taught, 1)
     out = VIOOutput(torch.stack(poses, 1), torch.stack(decisions, 1), torch.stack(probs, 1),
                     VIOState(hc[0], hc[1], start + steps))  # fmt: skip
-    return TaughtOutput(out, teacher_labels(gain, taught_mask, usage), gain, taught_mask)
+    return TaughtOutput(out, teacher_labels(gain, taught_mask, usage), gain, taught_mask, charge)
 
 
 def _gain(model, fi, windows, target, t, horizon, angle_weight, vision, blind) -> torch.Tensor:

@@ -58,6 +58,11 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     # at the target usage) instead of λ's straight-through estimate (docs/policy.md P4)
     "teach": ("base", (*STD, *BURN_IN, "train.loss.policy_target=gain")),
     # the same, each gap's gain measured over it and the 4 blind gaps after it
+    # the same, deciding by integrate-and-fire on p in training and when scored
+    "teach-fire": (
+        "base",
+        (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_decisions=fire"),
+    ),  # fmt: skip
     "teach-h5": (
         "base",
         (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_horizon=5"),
@@ -125,15 +130,43 @@ def train(
         marker.write_text(str(run_dir / f"{cfg.train.stages[0].name}.pt"))
     (run_dir / "experiment.json").write_text(json.dumps(
         {"candidate": candidate, "group": group, "seed": seed, "lambda": lam,
-         "selection": selection or "learned", "overrides": list(overrides),
+         "selection": selection or ("learned:fire" if "fire" in candidate else "learned"),
+         "overrides": list(overrides),
          "warmup_from": str(warmup) if warmup else None}, indent=2))  # fmt: skip
+
+
+def _fire_selection(seed: int):
+    """The policy's p through integrate-and-fire (:func:`vsvio.train.policy_teacher.fire`),
+    from a charge at a random phase: the decision rule that ``teach-fire`` trains with."""
+    import torch
+
+    from vsvio.model.policy import vision_probability
+    from vsvio.model.selection import Selection
+    from vsvio.train.policy_teacher import fire
+
+    class Fire(Selection):
+        uses_policy = True
+        spec = "learned:fire"
+
+        def __init__(self) -> None:
+            self.charge = torch.rand(1, generator=torch.Generator().manual_seed(seed))
+
+        def _decide(self, step, batch, logits, training, temperature, generator, device):
+            p = vision_probability(logits)
+            d, self.charge = fire(self.charge, p)
+            return d, p
+
+    return Fire()
 
 
 def _stream(model, frames, start_pose, selection: str, seed: int):
     """Decisions, probabilities and poses of one streaming run over decoded frames."""
     from vsvio.inference import StreamingVIO
 
-    vio = StreamingVIO(model, selection=selection, seed=seed, engine="fast", dtype="fp32")
+    if selection == "learned:fire":  # stateful, so the reference engine runs it
+        vio = StreamingVIO(model, selection=_fire_selection(seed), seed=seed)
+    else:
+        vio = StreamingVIO(model, selection=selection, seed=seed, engine="fast", dtype="fp32")
     vio.reset(initial_pose=start_pose)
     results = [vio.push(image, imu) for image, imu in frames]
     poses = np.stack([start_pose, *[r.pose for r in results[1:]]])
@@ -187,7 +220,7 @@ def score(
                     decisions, probs, poses = _stream(model, frames, seq.poses[0], sel, s)
                     t_rel[name].append(trajectory_metrics(seq.poses, poses)["t_rel"])
                     usage.append(100.0 * decisions.mean())
-                    if sel == "learned":
+                    if sel.startswith("learned"):
                         per.append(policy_anatomy(decisions, probs, seq.poses))
             rows[sel] = {
                 "t_rel": float(np.mean([v for vs in t_rel.values() for v in vs])),
