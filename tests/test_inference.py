@@ -45,7 +45,9 @@ def stream(vio, frames, imu):
     return results
 
 
-@pytest.mark.parametrize("spec", ["full", "regular:3", "random:0.3", "learned:0.5", "learned"])
+@pytest.mark.parametrize(
+    "spec", ["full", "regular:3", "random:0.3", "learned:0.5", "learned", "learned:fire"]
+)
 def test_push_equals_forward(model, spec):
     frames, imu = sequence(14, seed=1)
     vio = StreamingVIO(model, selection=spec, seed=5)
@@ -64,7 +66,7 @@ def test_push_equals_forward(model, spec):
     assert vio.usage == pytest.approx(np.mean(used))
 
 
-@pytest.mark.parametrize("spec", ["learned", "random:0.2", "regular:5", "imu-only"])
+@pytest.mark.parametrize("spec", ["learned", "learned:fire", "random:0.2", "regular:5", "imu-only"])
 def test_skipped_frames_never_touch_the_encoder(model, spec):
     calls = []
     handle = model.visual_encoder.register_forward_hook(lambda m, i, o: calls.append(len(i[0])))

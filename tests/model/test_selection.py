@@ -8,7 +8,7 @@ import torch
 from vsvio.errors import ModelError
 from vsvio.model import parse_selection
 from vsvio.model.policy import VISION, gumbel_softmax_st
-from vsvio.model.selection import Learned, Random, Regular
+from vsvio.model.selection import Learned, LearnedFire, Random, Regular, fire
 
 
 @pytest.mark.parametrize(
@@ -71,6 +71,34 @@ def test_learned_threshold_and_bernoulli():
     with pytest.raises(ModelError, match="logits"):
         Learned().decide(1, 3)
     assert Learned().decide(0, 3)[0].tolist() == [1.0, 1.0, 1.0]  # forced first step
+
+
+def test_fire_spaces_a_steady_p_regularly_and_follows_a_rising_one():
+    charge = torch.zeros(2)
+    fired = []
+    for t in range(12):
+        d, charge = fire(charge, torch.tensor([0.25, 0.25 if t < 6 else 0.5]))
+        fired.append(d.tolist())
+    first, second = zip(*fired, strict=True)
+    assert first == (0, 0, 0, 1) * 3  # regular:4 at a steady 0.25
+    assert second == (0, 0, 0, 1, 0, 0, 1, 0, 1, 0, 1, 0)  # every other gap once p is 0.5
+    assert charge.tolist() == [0.0, 0.5]
+
+
+def test_learned_fire_uses_vision_at_the_mean_p_and_resets_per_sequence():
+    sel = parse_selection("learned:fire")
+    assert isinstance(sel, LearnedFire) and sel.spec == "learned:fire" and sel.uses_policy
+    logits = torch.log(torch.tensor([[0.2, 0.8], [0.5, 0.5]]))  # p = 0.2 and 0.5
+    runs = []
+    for seed in (0, 0, 1):
+        g = torch.Generator().manual_seed(seed)
+        d = [sel.decide(t, 2, logits=logits if t else None, generator=g)[0] for t in range(201)]
+        runs.append(torch.stack(d[1:]))
+    # step 0 starts each sequence afresh: the same seed repeats, another shifts the phase
+    assert torch.equal(runs[0], runs[1])
+    assert runs[0].sum(0).tolist() == pytest.approx([40, 100], abs=1)
+    gaps = torch.diff(runs[0][:, 0].nonzero()[:, 0])
+    assert set(gaps.tolist()) == {5}  # regular:5 at a steady p of 0.2
 
 
 def test_gumbel_straight_through_is_hard_forward_soft_backward():

@@ -10,7 +10,6 @@ from vsvio.errors import ConfigError
 from vsvio.model import build_model
 from vsvio.model.selection import Full, ImuOnly
 from vsvio.train.policy_teacher import (
-    fire,
     gap_error,
     policy_loss,
     taught_forward,
@@ -145,16 +144,3 @@ def test_a_longer_horizon_adds_the_blind_gaps_after_each_branch(model):
         e_b1, _ = gap(1, ImuOnly(), s_b)
     torch.testing.assert_close(taught.gains[:, 0], ((e_b - e_v) + (e_b1 - e_v1)) / 2,
                                rtol=1e-4, atol=1e-7)  # fmt: skip
-
-
-def test_fire_spaces_a_steady_p_regularly_and_follows_a_rising_one():
-    charge = torch.zeros(2)
-    fired = []
-    for t in range(12):
-        p = torch.tensor([0.25, 0.25 if t < 6 else 0.5])
-        d, charge = fire(charge, p)
-        fired.append(d.tolist())
-    first, second = zip(*fired, strict=True)
-    assert first == (0, 0, 0, 1) * 3  # regular:4 at a steady 0.25
-    assert second == (0, 0, 0, 1, 0, 0, 1, 0, 1, 0, 1, 0)  # every other gap once p is 0.5
-    assert charge.tolist() == [0.0, 0.5]

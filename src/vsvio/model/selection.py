@@ -6,6 +6,8 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 ``learned``        the policy: Gumbel-Softmax straight-through in training mode, a
                    Bernoulli sample of its probability ``p`` otherwise
 ``learned:THRESH`` the policy, deterministic: vision iff ``p >= THRESH``
+``learned:fire``   the policy through integrate-and-fire: a charge (random start) grows by
+                   ``p`` each gap, and vision fires when it reaches 1, which takes 1 off
 ``full``           always vision
 ``imu-only``       vision only at the first step
 ``random:P``       vision with probability ``P``
@@ -26,7 +28,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import torch
@@ -197,6 +199,55 @@ class Learned(Selection):
         return torch.bernoulli(probs, generator=generator), probs
 
 
+def fire(charge: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Integrate-and-fire on the policy's probability: ``(decisions, new charge)``, ``(B,)``.
+
+    The charge grows by p at every gap; vision fires when it reaches 1, which takes 1 off.
+    Over a drive the usage is the mean of p, as with Bernoulli sampling, but the spacing is
+    regular where p is steady (``regular:5`` at a flat p of 0.2) and tightens where p rises.
+    A pose network trained on such gaps can count on them, as one trained on ``regular:N``
+    does, which independent samples do not allow (docs/policy.md P4, P5).
+    """
+    charge = charge + p
+    d = (charge >= 1.0).to(p.dtype)
+    return d, charge - d
+
+
+@dataclass(frozen=True, eq=False)
+class LearnedFire(Selection):
+    """The policy's p through :func:`fire`; the charge starts at a random phase.
+
+    It carries each sequence's charge from one gap to the next, so one object serves one
+    run at a time (as a parsed selection does); step 0 of a new sequence resets it.
+    """
+
+    uses_policy: ClassVar[bool] = True
+    _charge: list = field(default_factory=lambda: [None], repr=False)
+
+    @property
+    def spec(self) -> str:
+        return "learned:fire"
+
+    @property
+    def deterministic(self) -> bool:
+        return False
+
+    def decide(self, step, batch, **kwargs):
+        if step == 0:
+            self._charge[0] = None
+        return super().decide(step, batch, **kwargs)
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        if logits is None:
+            raise ModelError(f"selection {self.spec!r} needs the policy's logits after step 0")
+        probs = vision_probability(logits)
+        charge = self._charge[0]
+        if charge is None or charge.shape != probs.shape:
+            charge = torch.rand(probs.shape, generator=generator).to(probs.device)
+        decisions, self._charge[0] = fire(charge, probs.detach().float())
+        return decisions.to(probs.dtype), probs
+
+
 @dataclass(frozen=True)
 class Oracle(Selection):
     """Greedy and privileged: at each gap, vision where it lowers that gap's error against
@@ -233,6 +284,8 @@ def _number(text: str, kind: type, spec: str) -> float | int:
 def _learned(arg: str | None, spec: str) -> Selection:
     if arg is None:
         return Learned()
+    if arg == "fire":
+        return LearnedFire()
     threshold = _number(arg, float, spec)
     if not 0.0 <= threshold <= 1.0:
         raise ModelError(f"selection {spec!r}: THRESH must be in [0, 1]")
@@ -277,7 +330,7 @@ def _no_arg(factory: Callable[[], Selection]) -> Callable[[str | None, str], Sel
 
 #: Registry: the name before ``:`` → (parser, usage shown in errors and ``--help``).
 SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
-    "learned": (_learned, "learned | learned:THRESH"),
+    "learned": (_learned, "learned | learned:fire | learned:THRESH"),
     "full": (_no_arg(Full), "full"),
     "imu-only": (_no_arg(ImuOnly), "imu-only"),
     "random": (_random, "random:P"),

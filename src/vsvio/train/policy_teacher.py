@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from vsvio.model.selection import Learned
+from vsvio.model.selection import Learned, fire
 from vsvio.model.vio import VIOOutput, VIOState
 
 
@@ -42,18 +42,6 @@ class TaughtOutput:
     gains: torch.Tensor
     taught: torch.Tensor
     charge: torch.Tensor | None = None
-
-
-def fire(charge: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Integrate-and-fire on the policy's probability: ``(decisions, new charge)``, ``(B,)``.
-
-    The charge grows by p at every gap; vision fires when it reaches 1, which takes 1 off.
-    Over a drive the usage is the mean of p, as with Bernoulli sampling, but the spacing is
-    regular where p is steady (``regular:5`` at a flat p of 0.2) and tightens where p rises.
-    """
-    charge = charge + p
-    d = (charge >= 1.0).to(p.dtype)
-    return d, charge - d
 
 
 def gap_error(pred: torch.Tensor, target: torch.Tensor, angle_weight: float) -> torch.Tensor:

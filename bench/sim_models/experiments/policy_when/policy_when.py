@@ -135,38 +135,11 @@ def train(
          "warmup_from": str(warmup) if warmup else None}, indent=2))  # fmt: skip
 
 
-def _fire_selection(seed: int):
-    """The policy's p through integrate-and-fire (:func:`vsvio.train.policy_teacher.fire`),
-    from a charge at a random phase: the decision rule that ``teach-fire`` trains with."""
-    import torch
-
-    from vsvio.model.policy import vision_probability
-    from vsvio.model.selection import Selection
-    from vsvio.train.policy_teacher import fire
-
-    class Fire(Selection):
-        uses_policy = True
-        spec = "learned:fire"
-
-        def __init__(self) -> None:
-            self.charge = torch.rand(1, generator=torch.Generator().manual_seed(seed))
-
-        def _decide(self, step, batch, logits, training, temperature, generator, device):
-            p = vision_probability(logits)
-            d, self.charge = fire(self.charge, p)
-            return d, p
-
-    return Fire()
-
-
 def _stream(model, frames, start_pose, selection: str, seed: int):
     """Decisions, probabilities and poses of one streaming run over decoded frames."""
     from vsvio.inference import StreamingVIO
 
-    if selection == "learned:fire":  # stateful, so the reference engine runs it
-        vio = StreamingVIO(model, selection=_fire_selection(seed), seed=seed)
-    else:
-        vio = StreamingVIO(model, selection=selection, seed=seed, engine="fast", dtype="fp32")
+    vio = StreamingVIO(model, selection=selection, seed=seed, engine="fast", dtype="fp32")
     vio.reset(initial_pose=start_pose)
     results = [vio.push(image, imu) for image, imu in frames]
     poses = np.stack([start_pose, *[r.pose for r in results[1:]]])
