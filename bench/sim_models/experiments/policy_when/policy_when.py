@@ -77,6 +77,7 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     # the same, on the burn-in windows of std-burn and teach
     "random-burn": ("base", (*STD, *BURN_IN)),
     "regular-burn": ("base", (*STD, *BURN_IN)),
+    "full-burn": ("base", (*STD, *BURN_IN)),
     # the group's warm-up stage alone, for a new training seed
     "warmup": ("base", (*STD, "train.stages.joint.epochs=0", "train.stages.finetune.epochs=0")),
 }
@@ -108,9 +109,9 @@ def train(
         *overrides, *extra,
     )  # fmt: skip
     cfg = run_config(SCALE, data, work / "cache", "cpu", overrides)
-    if candidate.startswith(("random", "regular")):
+    if candidate.startswith(("random", "regular", "full")):
         if not selection:
-            raise typer.BadParameter("random/regular need --selection")
+            raise typer.BadParameter("random/regular/full need --selection")
         cfg = run_config(SCALE, data, work / "cache", "cpu",
                          (*overrides, *fixed_after_warmup(cfg, selection)))  # fmt: skip
         name = f"{candidate}-{selection.replace(':', '')}-s{seed}"
