@@ -48,10 +48,10 @@ def is_privileged(selection: str) -> bool:
 
 
 def is_adaptive(selection: str) -> bool:
-    """Whether the policy decides (``learned``, ``learned:THRESH``)."""
-    from vsvio.model.selection import Learned, parse_selection
+    """Whether the policy decides (``learned``, ``learned:THRESH``, ``learned:fire``)."""
+    from vsvio.model.selection import parse_selection
 
-    return isinstance(parse_selection(selection), Learned)
+    return parse_selection(selection).uses_policy
 
 
 def parse_method(text: str) -> tuple[str, Path, str]:
