@@ -63,6 +63,16 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
         "base",
         (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_decisions=fire"),
     ),  # fmt: skip
+    "teach-fire-h5": (
+        "base",
+        (
+            *STD,
+            *BURN_IN,
+            "train.loss.policy_target=gain",
+            "train.loss.teacher_decisions=fire",
+            "train.loss.teacher_horizon=5",
+        ),
+    ),  # fmt: skip
     "teach-h5": (
         "base",
         (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_horizon=5"),
