@@ -115,7 +115,7 @@ def test_onnxruntime_matches_pytorch_and_skips_the_encoder_graph(exported, selec
 
 
 @pytest.mark.slow
-def test_cli_run_with_the_onnx_backend_matches_torch(exported, tmp_path, capsys):
+def test_cli_run_with_the_onnx_engine_matches_the_reference(exported, tmp_path, capsys):
     from vsvio.sim.writer import write_sequence
 
     model, checkpoint, _ = exported
@@ -127,14 +127,14 @@ def test_cli_run_with_the_onnx_backend_matches_torch(exported, tmp_path, capsys)
     write_sequence(tmp_path / "data", "00", images, poses, imu.astype(np.float64),
                    np.arange(12) * 0.1, calib)  # fmt: skip
     out = {}
-    for backend in ("torch", "onnx"):
+    for engine in ("reference", "onnx"):
         argv = ["run", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "data"),
-                "--sequence", "00", "--selection", "regular:2", "--backend", backend,
-                "--out", str(tmp_path / backend)]  # fmt: skip
+                "--sequence", "00", "--selection", "regular:2", "--engine", engine,
+                "--out", str(tmp_path / engine)]  # fmt: skip
         assert main(argv) == 0
-        out[backend] = np.loadtxt(tmp_path / backend / "00_pred.txt")
-    assert out["torch"].shape == (12, 12)
-    assert np.abs(out["onnx"] - out["torch"]).max() <= POSE_ATOL
+        out[engine] = np.loadtxt(tmp_path / engine / "00_pred.txt")
+    assert out["reference"].shape == (12, 12)
+    assert np.abs(out["onnx"] - out["reference"]).max() <= POSE_ATOL
 
 
 def test_export_without_the_packages_says_what_to_install(tmp_path, monkeypatch, capsys):
@@ -156,13 +156,11 @@ def test_export_refuses_an_existing_folder(tmp_path, capsys):
 
 
 def test_onnx_engine_refuses_bf16_and_bad_folders(tmp_path):
-    from vsvio.engine import build_engine, stream_engine
+    from vsvio.engine import build_engine
     from vsvio.errors import VSVIOError
     from vsvio.export import ExportError, read_export
 
-    with pytest.raises(VSVIOError, match="fp32 only"):
-        stream_engine("onnx", "bf16")
-    with pytest.raises(VSVIOError, match="fp32 only"):
+    with pytest.raises(VSVIOError, match="the onnx engine runs fp32 or int8"):
         build_engine(build_model("tiny"), "onnx", dtype="bf16")
     with pytest.raises(ExportError, match="vsvio_onnx.json"):
         read_export(tmp_path)

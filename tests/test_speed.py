@@ -15,7 +15,7 @@ from vsvio.model.selection import Selection
 from vsvio.speed import BenchError, Pattern, run_bench, spread_pattern
 
 JSON_KEYS = {
-    "preset", "device", "dtype", "backend", "threads", "frames", "usage", "full_ms",
+    "preset", "device", "dtype", "engine", "threads", "frames", "usage", "full_ms",
     "adaptive_ms", "imu_only_ms", "encoder_ms", "rest_ms", "speedup", "bound", "efficiency",
     "encoder_gflops_per_s", "matmul_gflops_per_s",
 }  # fmt: skip
@@ -64,7 +64,7 @@ def test_run_bench_reports_every_quantity_consistently():
 
 def test_cli_bench_json_prints_every_key(capsys):
     argv = ["bench", "--preset", "tiny", "--frames", "5", "--usage", "0.4", "--threads", "1",
-            "--json", "--reference"]  # fmt: skip
+            "--json", "--engine", "reference"]  # fmt: skip
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     assert JSON_KEYS <= set(result) and result["engine"] == "reference"
@@ -79,10 +79,11 @@ def test_cli_bench_json_prints_every_key(capsys):
         (["--frames", "0"], "--frames 0"),
         (["--threads", "0"], "--threads 0"),
         (["--dtype", "fp16"], "--dtype"),
-        (["--backend", "tvm"], "--backend"),
+        (["--engine", "tvm"], "--engine"),
         (["--device", "tpu"], "--device"),
         (["--preset", "/no/such.pt"], "neither a preset"),
-        (["--reference", "--dtype", "bf16"], "fp32 only"),
+        (["--engine", "reference", "--dtype", "bf16"], "the reference engine runs fp32"),
+        (["--engine", "fast", "--dtype", "int8"], "int8 needs --engine onnx"),
     ],
 )
 def test_cli_bench_refuses_bad_values_in_one_line(args, message, capsys):

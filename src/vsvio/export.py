@@ -15,6 +15,9 @@ file                     graph (batch 1, fp32 unless stated)
                          encoder, for learned selections (fixed schedules need only the
                          two graphs above)
 ``vsvio_onnx.json``      the model config, the preset, the opset and the graphs' I/O names
+``visual_encoder_int8``  with ``--int8``: the encoder statically quantised
+``.onnx``                (:mod:`vsvio.export_int8`); the manifest's ``int8`` says what was
+                         quantised and on which calibration frames
 =======================  ================================================================
 
 The policy needs only the IMU and the previous state, but the step graph needs the visual
@@ -225,11 +228,21 @@ def manifest(model: VIO) -> dict:
     }
 
 
-def export_onnx(model: VIO, out_dir: str | os.PathLike, overwrite: bool = False) -> dict[str, Path]:
+def export_onnx(
+    model: VIO,
+    out_dir: str | os.PathLike,
+    overwrite: bool = False,
+    int8: tuple[bytes, dict] | None = None,
+) -> dict[str, Path]:
     """Write the graphs and the manifest into the folder ``out_dir`` (all or nothing).
 
+    Args:
+        int8: an int8 encoder and its record (:func:`vsvio.export_int8.int8_encoder`),
+            written beside the fp32 graphs.
+
     Returns:
-        ``{"encoder": path, "step": path, "policy": path, "manifest": path}``.
+        ``{"encoder": path, "step": path, "policy": path, "manifest": path}`` (and
+        ``"encoder_int8"``).
 
     Raises:
         ExportError: ``out_dir`` exists (without ``overwrite``), or ONNX is not installed.
@@ -239,13 +252,20 @@ def export_onnx(model: VIO, out_dir: str | os.PathLike, overwrite: bool = False)
     out_dir = Path(out_dir)
     if out_dir.exists() and not overwrite:
         raise ExportError(f"{out_dir} exists; choose a new folder or pass --force")
-    graphs = export_graphs(model)
+    graphs = cached_graphs(model)
+    info = manifest(model)
+    paths = {key: out_dir / GRAPHS[key][1] for key in GRAPHS}
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
         tmp = Path(tmp)
         for key, data in graphs.items():
             (tmp / GRAPHS[key][1]).write_bytes(data)
-        (tmp / MANIFEST_FILE).write_text(json.dumps(manifest(model), indent=2) + "\n")
-    paths = {key: out_dir / GRAPHS[key][1] for key in GRAPHS}
+        if int8 is not None:
+            from vsvio.export_int8 import INT8_ENCODER_FILE
+
+            (tmp / INT8_ENCODER_FILE).write_bytes(int8[0])
+            info["int8"] = {"file": INT8_ENCODER_FILE, **int8[1]}
+            paths["encoder_int8"] = out_dir / INT8_ENCODER_FILE
+        (tmp / MANIFEST_FILE).write_text(json.dumps(info, indent=2) + "\n")
     paths["manifest"] = out_dir / MANIFEST_FILE
     return paths
 

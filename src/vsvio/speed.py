@@ -16,7 +16,10 @@ Definitions (``enc`` and ``rest`` are both measured, neither is derived):
 * ``speedup = full_ms / adaptive_ms``; ``bound = (enc + rest) / (u·enc + rest)``, the
   speed-up if skipping saved exactly the encoder; ``efficiency = speedup / bound``.
 * ``encoder_gflops_per_s``: the encoder's counted FLOPs (:mod:`vsvio.model.flops`) per
-  second; ``matmul_gflops_per_s``: a ``MATMUL_N``² matmul of the run's dtype.
+  second; ``matmul_gflops_per_s``: a square torch matmul (:mod:`vsvio.yardstick`) of the
+  run's float dtype (fp32 for an int8 run); ``int8_matmul_gops_per_s`` (onnx engine
+  only): onnxruntime's ``MatMulInteger``, the uint8 × int8 kernel under its quantised
+  convolutions.
 
 Frames are pushed at the model's size through :meth:`StreamingVIO.push` (an HxWx3 → 3xHxW
 copy, no resampling); a camera-sized image adds its resize on top.
@@ -38,16 +41,13 @@ import torch
 from vsvio.conventions import IMU_WINDOW
 from vsvio.errors import VSVIOError
 from vsvio.model.selection import Selection
+from vsvio.yardstick import int8_matmul_gops, matmul_gflops
 
 logger = logging.getLogger(__name__)
 
 #: Timed frames per round of one pattern.
 ROUND = 50
-#: Side of the square matmul that measures the machine's rate.
-MATMUL_N = 2048
-BACKENDS = ("torch", "onnx")
 DEVICES = ("cpu", "cuda")
-DTYPES = ("auto", "fp32", "bf16")
 
 
 class BenchError(VSVIOError):
@@ -85,9 +85,9 @@ def spread_pattern(usage: float, length: int = ROUND) -> tuple[int, ...]:
     return tuple(int((k + 1) * ones // length - k * ones // length) for k in range(length))
 
 
-def check_args(frames: int, usage: float, threads: int, device: str, dtype: str,
-               backend: str) -> None:  # fmt: skip
-    """Raise :class:`BenchError` naming the first bad argument."""
+def check_args(frames: int, usage: float, threads: int, device: str) -> None:
+    """Raise :class:`BenchError` naming the first bad argument (``--engine`` and ``--dtype``
+    are :func:`vsvio.engine.choice.choose_engine`'s)."""
     if frames < 1:
         raise BenchError(f"--frames {frames}: need at least 1 frame to time")
     if not 0.0 <= usage <= 1.0:
@@ -96,40 +96,8 @@ def check_args(frames: int, usage: float, threads: int, device: str, dtype: str,
         raise BenchError(f"--threads {threads}: need at least 1 thread")
     if device not in DEVICES:
         raise BenchError(f"--device {device!r}: choose one of {', '.join(DEVICES)}")
-    if dtype not in DTYPES:
-        raise BenchError(f"--dtype {dtype!r}: choose one of {', '.join(DTYPES)}")
-    if backend not in BACKENDS:
-        raise BenchError(f"--backend {backend!r}: choose one of {', '.join(BACKENDS)}")
     if device == "cuda" and not torch.cuda.is_available():
         raise BenchError("--device cuda: this torch build sees no CUDA device")
-
-
-def bf16_supported(device: str) -> bool:
-    """Whether bf16 runs natively here (:func:`vsvio.engine.cpu.native_bf16`)."""
-    from vsvio.engine.cpu import native_bf16
-
-    return native_bf16(device)[0]
-
-
-def resolve_dtype(dtype: str, device: str, backend: str, reference: bool) -> tuple[str, str]:
-    """``(dtype, why)``: ``auto`` made concrete, and a phrase for the console.
-
-    Raises:
-        BenchError: ``bf16`` asked for where it would be emulated (slower than fp32, and a
-            bf16 yardstick would take minutes).
-    """
-    from vsvio.engine.cpu import native_bf16
-
-    native, reason = native_bf16(device)
-    if dtype == "auto":
-        if backend != "torch" or reference:
-            return "fp32", f"auto: the {'reference' if reference else backend} step is fp32"
-        return ("bf16" if native else "fp32"), f"auto: {reason}"
-    if dtype == "bf16" and not native and backend == "torch" and not reference:
-        raise BenchError(
-            f"--dtype bf16: {reason}; it would be slower than fp32 here: use --dtype fp32 or auto"
-        )
-    return dtype, "as asked"
 
 
 def load_model(source: str, device: str):
@@ -149,43 +117,6 @@ def load_model(source: str, device: str):
                          f"nor a checkpoint: {exc}") from None  # fmt: skip
     model, _ = load_checkpoint(path, device=device)
     return model.eval()
-
-
-def matmul_gflops(
-    dtype: torch.dtype, device: str, repeats: int = 3, budget_s: float = 0.5
-) -> float:
-    """Median GFLOP/s of ``repeats`` square matmuls (one warm-up call first).
-
-    The side starts at 256 and doubles up to :data:`MATMUL_N` while a call stays well
-    within ``budget_s``, so that the yardstick never takes more than about a second, even
-    where a dtype is emulated (a 2048² bf16 matmul took 63 s on an AVX2-only CPU).
-    """
-    gen = torch.Generator(device).manual_seed(0)
-
-    def timed(n: int, count: int) -> float:
-        a = torch.randn(n, n, generator=gen, device=device).to(dtype)
-        b = torch.randn(n, n, generator=gen, device=device).to(dtype)
-        times = []
-        for _ in range(count):
-            _sync(device)
-            tick = time.perf_counter()
-            torch.mm(a, b)
-            _sync(device)
-            times.append(time.perf_counter() - tick)
-        return statistics.median(times)
-
-    n = 256
-    seconds = timed(n, 2)
-    while n < MATMUL_N and seconds * 8 * (repeats + 1) < budget_s:  # 8: twice the side
-        n *= 2
-        seconds = timed(n, 1)
-    seconds = timed(n, repeats)
-    return 2.0 * n**3 / seconds / 1e9
-
-
-def _sync(device: str) -> None:
-    if device == "cuda":
-        torch.cuda.synchronize()
 
 
 def _loadavg() -> str | None:
@@ -250,9 +181,9 @@ def run_bench(
     usage: float = 0.2,
     device: str = "cpu",
     dtype: str = "auto",
-    backend: str = "torch",
+    engine: str = "fast",
     threads: int | None = None,
-    reference: bool = False,
+    calibration: str | None = None,
     seed: int = 0,
 ) -> dict:
     """Measure one configuration; the keys of ``vsvio bench --json``.
@@ -262,29 +193,26 @@ def run_bench(
         frames: timed frames per pattern (rounds of :data:`ROUND`).
         usage: share of frames with vision in the adaptive pattern, in [0, 1].
         device: ``cpu`` or ``cuda``.
-        dtype: ``fp32``, ``bf16`` or ``auto`` (bf16 where native, else fp32).
-        backend: ``torch`` (the fast engine) or ``onnx`` (onnxruntime, fp32).
+        dtype, engine, calibration: as ``--dtype``, ``--engine`` and ``--calibration``
+            (:func:`vsvio.engine.choice.choose_engine`).
         threads: torch / onnxruntime intra-op threads (``None``: as set).
-        reference: time the reference engine (``VIO.step``) instead of the fast one.
         seed: seed of the synthetic frames.
 
     Raises:
-        BenchError: a bad argument.
+        BenchError: a bad argument; ModelError: an engine and dtype that do not go together.
     """
-    from vsvio.engine import build_engine
+    from vsvio.engine.choice import choose_engine
     from vsvio.inference import StreamingVIO
     from vsvio.model.flops import part_flops
 
     threads = torch.get_num_threads() if threads is None else threads
-    check_args(frames, usage, threads, device, dtype, backend)
-    dtype, _ = resolve_dtype(dtype, device, backend, reference)  # the CLI says why
-    if reference and (backend != "torch" or dtype != "fp32"):
-        raise BenchError("--reference times VIO.step itself: torch backend, fp32 only")
+    check_args(frames, usage, threads, device)
+    choice = choose_engine(engine, dtype, device, calibration)  # the CLI says why
+    dtype = choice.dtype
     torch.set_num_threads(threads)
     load_before = _loadavg()
     model = load_model(preset, device)
-    engine_name = "reference" if reference else ("fast" if backend == "torch" else "onnx")
-    engine = build_engine(model, engine_name, dtype=dtype, device=device, threads=threads)
+    engine = choice.build(model, device=device, threads=threads)
     vio = StreamingVIO(model, selection="full", device=device, engine=engine)
     per_round = min(ROUND, frames)
     patterns = {
@@ -294,7 +222,7 @@ def run_bench(
     }
     t = _Timings(vio, engine, patterns, tuple(model.config.image_size), seed)
     mm_dtype = torch.bfloat16 if dtype == "bf16" else torch.float32
-    matmul = []
+    matmul, int8_matmul = [], []
     with torch.inference_mode():
         for name in patterns:  # warm-up: oneDNN primitives, caches, the allocator
             t.stream(name, min(10, per_round), timed=False)
@@ -305,6 +233,8 @@ def run_bench(
                 t.stream(name, count)
             t.encoder(max(1, count // 5))
             matmul.append(matmul_gflops(mm_dtype, device, repeats=1))
+            if choice.engine == "onnx":  # onnxruntime is there: its int8 rate beside
+                int8_matmul.append(int8_matmul_gops(threads, repeats=1))
 
     ms = {name: float(np.median(values)) for name, values in t.round_ms.items()}
     enc = 1e3 * statistics.median(t.encoder_times)
@@ -317,8 +247,8 @@ def run_bench(
         "preset": model.preset if preset in ("paper", "tiny") else str(preset),
         "device": device,
         "dtype": dtype,
-        "backend": backend,
-        "engine": engine_name,
+        "dtype_why": choice.why,
+        "engine": choice.engine,
         "threads": threads,
         "frames": frames,
         "usage": u,
@@ -332,7 +262,13 @@ def run_bench(
         "efficiency": speedup / bound,
         "encoder_gflops_per_s": encoder_flops / enc / 1e6,
         "matmul_gflops_per_s": float(np.median(matmul)),
+        "int8_matmul_gops_per_s": float(np.median(int8_matmul)) if int8_matmul else None,
     }
+    if engine.name == "onnx" and engine.int8 is not None:
+        result["int8"] = {k: engine.int8[k] for k in ("format", "quantised_ops", "fp32_ops")}
+        result["int8"]["calibration"] = {
+            k: v for k, v in engine.int8["calibration"].items() if k != "gaps"
+        }
     for name in patterns:
         stats = _stats(t.frame_times[name])
         result[f"{name}_fps"] = 1e3 / ms[name]

@@ -1,14 +1,14 @@
-"""Native bf16: read from the CPU's flags, said in one phrase, refused where emulated."""
+"""Native bf16: read from the CPU's flags, said in one phrase, warned about where emulated."""
 
 from __future__ import annotations
 
 import time
 
-import pytest
 import torch
 
+from vsvio.engine.choice import choose_engine
 from vsvio.engine.cpu import cpu_flags, native_bf16
-from vsvio.speed import BenchError, matmul_gflops, resolve_dtype
+from vsvio.yardstick import matmul_gflops
 
 EPYC_AVX2 = {"fpu", "sse4_2", "avx", "avx2", "fma", "bmi2", "sha_ni"}
 
@@ -29,17 +29,20 @@ def test_cpu_flags_reads_the_first_processor(tmp_path):
     assert cpu_flags(tmp_path / "absent") is None
 
 
-def test_auto_says_why_and_bf16_is_refused_where_emulated(monkeypatch):
+def test_auto_says_why_and_bf16_is_warned_about_where_emulated(monkeypatch):
     import vsvio.engine.cpu as cpu
 
     monkeypatch.setattr(cpu, "cpu_flags", lambda: set(EPYC_AVX2))
     emulated = "this CPU has neither AMX-BF16 nor AVX512-BF16 (bf16 would be emulated)"
-    assert resolve_dtype("auto", "cpu", "torch", False) == ("fp32", f"auto: {emulated}")
-    assert resolve_dtype("auto", "cpu", "onnx", False)[0] == "fp32"
-    with pytest.raises(BenchError, match="--dtype bf16: this CPU has neither .* use --dtype fp32"):
-        resolve_dtype("bf16", "cpu", "torch", False)
+    auto = choose_engine("fast", "auto")
+    assert (auto.dtype, auto.why) == ("fp32", f"dtype auto → fp32: {emulated}")
+    assert choose_engine("onnx", "auto").dtype == "fp32"  # never int8 unasked
+    bf16 = choose_engine("fast", "bf16")
+    assert bf16.dtype == "bf16" and bf16.why.startswith("warning: --dtype bf16: this CPU has")
     monkeypatch.setattr(cpu, "cpu_flags", lambda: {"amx_bf16"})
-    assert resolve_dtype("auto", "cpu", "torch", False) == ("bf16", "auto: this CPU has AMX-BF16")
+    auto = choose_engine("fast", "auto")
+    assert (auto.dtype, auto.why) == ("bf16", "dtype auto → bf16: this CPU has AMX-BF16")
+    assert choose_engine("reference", "auto") == choose_engine("reference", "fp32")
 
 
 def test_the_matmul_yardstick_takes_about_a_second_at_most_even_in_bf16():

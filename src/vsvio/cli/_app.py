@@ -42,3 +42,13 @@ def parse_list(text: str | None) -> list[str] | None:
     if text is None:
         return None
     return [item.strip() for item in text.split(",") if item.strip()]
+
+
+# The engine options of run, evaluate and bench (checked by vsvio.engine.choice; the help
+# is here so that --help does not import torch).
+ENGINE_HELP = "reference (VIO.step, fp32), fast (torch: fp32, bf16) or onnx (fp32, int8)."
+DTYPE_HELP = "fp32, bf16 (fast), int8 (onnx) or auto: bf16 for fast where native, else fp32."
+CALIBRATION_HELP = (
+    "int8: frames that set the encoder's int8 ranges, ROOT[:SEQ,SEQ] (KITTI layout; not your "
+    "test drives). Default: the int8 export that vsvio export --int8 left for this model."
+)

@@ -7,7 +7,15 @@ from pathlib import Path
 
 import typer
 
-from vsvio.cli._app import app, console, err_console, parse_list
+from vsvio.cli._app import (
+    CALIBRATION_HELP,
+    DTYPE_HELP,
+    ENGINE_HELP,
+    app,
+    console,
+    err_console,
+    parse_list,
+)
 
 _SELECTION_HELP = "learned | learned:THRESH | full | imu-only | random:P | regular:N"
 _METHOD_HELP = (
@@ -95,6 +103,17 @@ def check_out_dir(out: Path, force: bool, marker: str = "results.json",
         )
 
 
+def engine_choice(engine: str, dtype: str, device: str, calibration: str | None):
+    """``--engine``, ``--dtype`` and ``--calibration`` checked
+    (:func:`vsvio.engine.choice.choose_engine`), with its one line said on stderr."""
+    from vsvio.engine.choice import choose_engine
+
+    choice = choose_engine(engine, dtype, device, calibration)
+    if choice.why:
+        err_console.print(choice.why, highlight=False, soft_wrap=True)
+    return choice
+
+
 def anatomy_line(name: str, anatomy: dict) -> str:
     """One console line of a learned method's policy anatomy (means over its runs)."""
     from vsvio.report.tables import fmt
@@ -123,12 +142,9 @@ def run(
         False, "--force", help="Replace an earlier run in --out (run.json there)."
     ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
-    backend: str = typer.Option(
-        "torch", "--backend", help="torch, or onnx: the exported graphs through onnxruntime."
-    ),
-    dtype: str = typer.Option(
-        "fp32", "--dtype", help="fp32 (VIO.step, as evaluate) or bf16 (the fast step)."
-    ),
+    engine: str = typer.Option("reference", "--engine", help=ENGINE_HELP),
+    dtype: str = typer.Option("auto", "--dtype", help=DTYPE_HELP),
+    calibration: str = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
     plots: bool = typer.Option(
         True, "--plots/--no-plots", help="Draw the top view, errors, decisions and usage."
@@ -144,20 +160,12 @@ def run(
     run.json, the plots and, with ground truth, NN_metrics.json."""
     from vsvio.atomic import atomic_directory, atomic_write_text
     from vsvio.cli.metrics import metrics_table
-    from vsvio.engine import stream_engine
     from vsvio.errors import EvaluationError
     from vsvio.evaluate import load_dataset, run_gflops, run_sequence, write_run_files
     from vsvio.evaluate.sensor_check import checkpoint_setup, fit_sequence
     from vsvio.model.checkpoint import load_checkpoint
 
-    engine = stream_engine(backend, dtype)  # checks the names before any loading
-    if dtype == "bf16":
-        from vsvio.engine.cpu import native_bf16
-
-        native, reason = native_bf16(device)
-        if not native:
-            err_console.print(f"warning: --dtype bf16: {reason}; expect it slower than fp32",
-                              highlight=False, soft_wrap=True)  # fmt: skip
+    choice = engine_choice(engine, dtype, device, calibration)  # before any loading
     resolved = check_inputs(checkpoint, selection)
     if rerun is not None:
         from vsvio.evaluate.rerun_log import require_rerun
@@ -176,10 +184,11 @@ def run(
         err_console.print(note, highlight=False, soft_wrap=True)
     set_threads(threads, [resolved])  # said once the inputs are known to be good
     result = run_sequence(model, seq, selection, seed=seed, device=device, progress=True,
-                          engine=engine, dtype=dtype)  # fmt: skip
+                          engine=choice)  # fmt: skip
     settings = {"checkpoint": str(checkpoint), "data": str(data), "dataset": dataset,
                 "imu_frame": imu_frame, "sequence": sequence, "selection": selection,
-                "seed": seed, "backend": backend, "dtype": dtype}  # fmt: skip
+                "seed": seed, "engine": choice.engine, "dtype": choice.dtype,
+                "calibration": calibration}  # fmt: skip
     with atomic_directory(out, overwrite=True) as tmp:  # a folder check_out_dir allowed
         written = write_run_files(result, tmp)
         if plots:
@@ -238,6 +247,9 @@ def evaluate(
         "imu-shift (e.g. blur:9@200-260).",
     ),
     device: str = typer.Option("cpu", "--device", help="torch device, e.g. cpu or cuda:0."),
+    engine: str = typer.Option("reference", "--engine", help=ENGINE_HELP),
+    dtype: str = typer.Option("auto", "--dtype", help=DTYPE_HELP),
+    calibration: str = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     threads: int = typer.Option(0, "--threads", help=_THREADS_HELP),
 ) -> None:
     """Evaluate methods over sequences and seeds: results.json/.csv, report.md and plots."""
@@ -253,6 +265,7 @@ def evaluate(
     if not names:
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
+    choice = engine_choice(engine, dtype, device, calibration)
     if threads < 0:
         set_threads(threads)  # refused before any work
     faults = parse_faults(degrade)
@@ -267,6 +280,7 @@ def evaluate(
             results = evaluate_methods(
                 spec, data_set, names, seeds, tmp, device=device, progress=not as_json,
                 matched=matched, matched_oracle=matched_oracle, plots=plots, degrade=faults,
+                engine=choice,
             )  # fmt: skip
     except KeyboardInterrupt:
         raise Interrupted(

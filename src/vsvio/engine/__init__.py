@@ -7,10 +7,12 @@ engine         what runs
                validation and ``vsvio evaluate`` (the default)
 ``fast``       the optimised inference copy (:mod:`vsvio.engine.fast`): fp32 or bf16,
                CPU (oneDNN/AMX) or CUDA (CUDA graphs)
-``onnx``       the exported graphs through onnxruntime (:mod:`vsvio.engine.onnx`)
+``onnx``       the exported graphs through onnxruntime (:mod:`vsvio.engine.onnx`): fp32,
+               or int8 with a quantised encoder (:mod:`vsvio.export_int8`)
 =============  =====================================================================
 
-Every engine decides before the encoder and runs it only for chosen frames.
+Every engine decides before the encoder and runs it only for chosen frames. The command
+line's ``--engine`` / ``--dtype`` words are checked in :mod:`vsvio.engine.choice`.
 """
 
 from __future__ import annotations
@@ -18,37 +20,13 @@ from __future__ import annotations
 import torch
 
 from vsvio.engine.base import DTYPES, DecideFirstEngine, StepEngine, torch_dtype
-from vsvio.errors import ModelError
 
 #: Engine names and what they are (the same keys drive validation and ``--help``).
 ENGINES: dict[str, str] = {
     "reference": "VIO.step, fp32, as vsvio evaluate runs it",
     "fast": "the optimised inference copy (fp32 or bf16)",
-    "onnx": "the exported ONNX graphs through onnxruntime",
+    "onnx": "the exported ONNX graphs through onnxruntime (fp32, or an int8 encoder)",
 }
-
-
-#: ``--backend`` choices of ``vsvio run`` / ``vsvio bench``.
-BACKENDS: tuple[str, ...] = ("torch", "onnx")
-
-
-def stream_engine(backend: str, dtype: str) -> str:
-    """The engine ``vsvio run`` uses for a ``--backend`` and ``--dtype``.
-
-    ``torch`` fp32 is the reference step (the numbers of ``vsvio evaluate``), ``torch`` bf16
-    the fast step, ``onnx`` (fp32) onnxruntime.
-
-    Raises:
-        ModelError: an unknown backend or dtype, or onnx with bf16.
-    """
-    torch_dtype(dtype)
-    if backend == "torch":
-        return "reference" if dtype == "fp32" else "fast"
-    if backend == "onnx":
-        if dtype != "fp32":
-            raise ModelError(f"the onnx backend runs fp32 only, not {dtype}")
-        return "onnx"
-    raise ModelError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
 
 
 def build_engine(
@@ -57,20 +35,26 @@ def build_engine(
     dtype: str = "fp32",
     device: torch.device | str = "cpu",
     threads: int | None = None,
+    calibration: str | None = None,
 ) -> StepEngine:
     """The engine named ``engine`` for ``model``.
 
     Args:
         model: a :class:`~vsvio.model.vio.VIO`.
         engine: a key of :data:`ENGINES`.
-        dtype: ``fp32`` or ``bf16`` (bf16: the fast engine only).
+        dtype: ``fp32``, ``bf16`` (the fast engine), ``int8`` (onnx) or ``auto``
+            (:func:`vsvio.engine.choice.choose_engine`).
         device: where it runs.
         threads: intra-op threads of the onnx engine (``None``: torch's).
+        calibration: int8 only, ``ROOT[:SEQS]`` (:mod:`vsvio.export_int8`).
 
     Raises:
         ModelError: an unknown engine or dtype, or a combination that does not exist.
+        ExportError: int8 without a calibration or an earlier int8 export.
     """
-    torch_dtype(dtype)
+    from vsvio.engine.choice import choose_engine
+
+    dtype = choose_engine(engine, dtype, str(device), calibration).dtype  # the one check
     if engine == "reference":
         from vsvio.engine.reference import ReferenceEngine
 
@@ -79,22 +63,17 @@ def build_engine(
         from vsvio.engine.fast import FastEngine
 
         return FastEngine(model, dtype=dtype, device=device)
-    if engine == "onnx":
-        if dtype != "fp32":
-            raise ModelError(f"the onnx engine runs fp32 only, not {dtype}")
-        from vsvio.engine.onnx import OnnxEngine
+    from vsvio.engine.onnx import OnnxEngine
 
-        return OnnxEngine.from_model(model, device=device, threads=threads)
-    raise ModelError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    return OnnxEngine.from_model(model, device=device, threads=threads, int8=dtype == "int8",
+                                 calibration=calibration)  # fmt: skip
 
 
 __all__ = [
-    "BACKENDS",
     "DTYPES",
     "ENGINES",
     "DecideFirstEngine",
     "StepEngine",
     "build_engine",
-    "stream_engine",
     "torch_dtype",
 ]

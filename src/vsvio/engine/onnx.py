@@ -2,7 +2,8 @@
 
 It runs the graphs of :mod:`vsvio.export` in the same decision-first order as the torch
 engines: ``policy.onnx`` (learned selections), then ``visual_encoder.onnx`` only for a
-frame that uses vision, then ``step.onnx`` with the feature or zeros. fp32 only.
+frame that uses vision, then ``step.onnx`` with the feature or zeros. fp32, or with an int8
+encoder graph (:mod:`vsvio.export_int8`) and the other two in fp32.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ class OnnxEngine(DecideFirstEngine):
         config: the exported model's config (sizes of the state and the features).
         device: ``cpu``, or ``cuda`` where onnxruntime has its CUDA provider.
         threads: intra-op threads (``None``: torch's thread count).
+        dtype: ``fp32``, or ``int8`` where ``graphs["encoder"]`` is the quantised encoder.
+
+    Attributes:
+        int8: the int8 encoder's record (what was quantised, the calibration), or ``None``.
     """
 
     name = "onnx"
@@ -35,6 +40,7 @@ class OnnxEngine(DecideFirstEngine):
         config: ModelConfig,
         device: torch.device | str = "cpu",
         threads: int | None = None,
+        dtype: str = "fp32",
     ) -> None:
         from vsvio.export import require_onnx
 
@@ -42,6 +48,8 @@ class OnnxEngine(DecideFirstEngine):
         import onnxruntime as ort
 
         super().__init__("fp32", torch.device(device))
+        self.dtype = dtype  # of the encoder, the only graph that differs
+        self.int8: dict | None = None
         providers = ["CPUExecutionProvider"]
         if self.device.type == "cuda":
             if "CUDAExecutionProvider" not in ort.get_available_providers():
@@ -71,11 +79,25 @@ class OnnxEngine(DecideFirstEngine):
         self._h, self._c = np.zeros(state, np.float32), np.zeros(state, np.float32)
 
     @classmethod
-    def from_model(cls, model, device="cpu", threads: int | None = None) -> OnnxEngine:
-        """Export ``model`` (or take its export from the cache) and open the graphs."""
+    def from_model(
+        cls, model, device="cpu", threads: int | None = None, int8: bool = False,
+        calibration: str | None = None,
+    ) -> OnnxEngine:  # fmt: skip
+        """Export ``model`` (or take its export from the cache) and open the graphs; with
+        ``int8``, the encoder quantised on ``calibration`` (or the model's earlier
+        ``vsvio export --int8``: :func:`vsvio.export_int8.int8_encoder`)."""
         from vsvio.export import cached_graphs
 
-        return cls(cached_graphs(model), model.config, device=device, threads=threads)
+        graphs = dict(cached_graphs(model))
+        record = None
+        if int8:
+            from vsvio.export_int8 import int8_encoder
+
+            graphs["encoder"], record = int8_encoder(model, calibration)
+        engine = cls(graphs, model.config, device=device, threads=threads,
+                     dtype="int8" if int8 else "fp32")  # fmt: skip
+        engine.int8 = record
+        return engine
 
     def reset(self) -> None:
         self._h[:] = 0.0

@@ -48,9 +48,11 @@ def evaluate_faults(
     device: str,
     out_dir: Path,
     on_frame: Callable[[], None] | None = None,
+    engine=None,
 ) -> dict:
     """Stream every method of ``results["methods"]`` under each fault; return the robustness
-    part of the results (``{"faults": [...], "methods": {NAME: {...}}}``)."""
+    part of the results (``{"faults": [...], "methods": {NAME: {...}}}``); ``engine`` as in
+    :func:`vsvio.evaluate.oracle.run_selection`."""
     from vsvio.report.summary import aggregate_runs
 
     robustness: dict = {"faults": [CLEAN] + [f.spec for f in faults], "methods": {}}
@@ -67,8 +69,9 @@ def evaluate_faults(
                 for seed in entry["seeds"]:
                     degraded = DegradedSequence(dataset.sequences[seq], [fault], seed)
                     run = run_selection(
-                        model, degraded, entry["selection"], seed, device, on_frame=on_frame
-                    )
+                        model, degraded, entry["selection"], seed, device, on_frame=on_frame,
+                        engine=engine,
+                    )  # fmt: skip
                     folder = out_dir / "faults" / fault_slug(fault) / method_slug(name)
                     write_run_files(run, folder / f"seed{seed}")
                     rows.append(run_row(run, model))

@@ -307,9 +307,13 @@ def run_selection(
     seed: int = 0,
     device: str = "cpu",
     on_frame: Callable[[], None] | None = None,
+    engine=None,
 ) -> SequenceRun:
     """One evaluation run of any selection: the oracle's fitted passes for ``oracle:U``
-    (its seed does not matter), :func:`run_sequence` for every other."""
+    (its seed does not matter; always on the reference step), :func:`run_sequence` on
+    ``engine`` (an :class:`~vsvio.engine.choice.EngineChoice`, ``None``: the reference)
+    for every other."""
     if parse_selection(selection).privileged:
         return run_oracle(model, sequence, selection, seed, device, on_frame)
-    return run_sequence(model, sequence, selection, seed, device, on_frame=on_frame)
+    return run_sequence(model, sequence, selection, seed, device, on_frame=on_frame,
+                        engine=engine or "reference")  # fmt: skip

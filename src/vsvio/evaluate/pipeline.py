@@ -57,6 +57,7 @@ def evaluate_methods(
     title: str | None = None,
     notes: list[str] | None = None,
     degrade: Sequence[str | Fault] = (),
+    engine=None,
 ) -> dict:
     """Evaluate methods on sequences over seeds; write runs, tables, plots and report.
 
@@ -82,6 +83,8 @@ def evaluate_methods(
         degrade: sensor faults (``MODE[:LEVEL][@FRAMES]`` or :class:`vsvio.evaluate.degrade.Fault`);
             after the clean runs every method runs again under each one (see
             :mod:`vsvio.evaluate.faults`), and the report gets the robustness table.
+        engine: how every non-privileged run computes a step, an
+            :class:`~vsvio.engine.choice.EngineChoice` (``None``: the reference, fp32).
 
     Returns:
         The results dict described in :mod:`vsvio.report.summary`.
@@ -96,6 +99,8 @@ def evaluate_methods(
     plan = plan_methods(spec, seeds, matched, matched_oracle)
     out_dir = Path(out_dir)
     results = _header(dataset, names, seeds, device, title, notes)
+    if engine is not None:
+        results["engine"] = {"engine": engine.engine, "dtype": engine.dtype}
     kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the figures
     frames = sum(len(dataset.sequences[s]) for s in names)
     models = _ModelCache(device)
@@ -112,7 +117,7 @@ def evaluate_methods(
                 bar.advance(task, planned_frames([method], frames) * (1 + len(faults)))
                 continue
             model = models.get(method.checkpoint)
-            runs = _stream_method(method, model, selection, dataset, names, device, tick)
+            runs = _stream_method(method, model, selection, dataset, names, device, tick, engine)
             _write_runs(runs, out_dir / "runs" / method_slug(method.name))
             rows = [run_row(run, model) for run in runs]
             kept[method.name] = {r.sequence: r for r in runs if r.seed == method.seeds[0]}
@@ -123,7 +128,7 @@ def evaluate_methods(
                 results["methods"][method.name]["anatomy"] = _anatomy(runs, dataset, names)
         if faults:
             results["robustness"] = evaluate_faults(
-                faults, results, dataset, names, models.get, device, out_dir, tick
+                faults, results, dataset, names, models.get, device, out_dir, tick, engine
             )
     if plots:
         from vsvio.evaluate.figures import make_plots
@@ -195,15 +200,16 @@ class _ModelCache:
 
 
 def _stream_method(
-    method: PlannedMethod, model, selection: str, dataset, names, device, on_frame
+    method: PlannedMethod, model, selection: str, dataset, names, device, on_frame, engine=None
 ) -> list[SequenceRun]:
     """Every (sequence, seed) run of one method, sequence by sequence."""
     runs = []
     for seq in names:
         for seed in method.seeds:
             run = run_selection(
-                model, dataset.sequences[seq], selection, seed, device, on_frame=on_frame
-            )
+                model, dataset.sequences[seq], selection, seed, device, on_frame=on_frame,
+                engine=engine,
+            )  # fmt: skip
             logger.info("%s %s seed %d: usage %.1f %%", method.name, seq, seed, run.usage)
             runs.append(run)
     return runs

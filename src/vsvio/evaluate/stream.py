@@ -61,7 +61,7 @@ def run_sequence(
     device: str = "cpu",
     progress: bool = False,
     on_frame: Callable[[], None] | None = None,
-    engine: str = "reference",
+    engine="reference",
     dtype: str = "fp32",
 ) -> SequenceRun:
     """Stream one sequence through the model, frame by frame, as a deployed system would.
@@ -75,7 +75,9 @@ def run_sequence(
         progress: show a progress bar (for interactive use).
         on_frame: called after every pushed frame (the evaluation's overall bar).
         engine, dtype: how a step is computed (:data:`vsvio.engine.ENGINES`); the default
-            ``reference`` fp32 is ``VIO.step`` itself (``vsvio run --backend/--dtype``).
+            ``reference`` fp32 is ``VIO.step`` itself. ``engine`` may be a
+            :class:`vsvio.engine.choice.EngineChoice` (``--engine``/``--dtype``), which
+            then names the dtype too.
 
     Returns:
         The :class:`SequenceRun`; ``metrics`` is filled when the sequence has GT.
@@ -99,8 +101,11 @@ def _stream(
     model, sequence, selection, seed, device, advance, engine="reference", dtype="fp32"
 ) -> SequenceRun:
     """:func:`run_sequence` without the training-mode and progress-bar bookkeeping."""
+    from vsvio.engine.choice import EngineChoice
     from vsvio.inference import StreamingVIO
 
+    if isinstance(engine, EngineChoice):
+        engine = engine.build(model, device)
     vio = StreamingVIO(model, selection=selection, device=device, seed=seed, engine=engine,
                        dtype=dtype)  # fmt: skip
     start = None if sequence.poses is None else sequence.poses[0]
