@@ -51,6 +51,7 @@ logger = logging.getLogger(__name__)
 
 ENCODER_FILE, STEP_FILE, POLICY_FILE = "visual_encoder.onnx", "step.onnx", "policy.onnx"
 MANIFEST_FILE = "vsvio_onnx.json"
+INT8_ENCODER_FILE = "visual_encoder_int8.onnx"  # with --int8 (vsvio.export_int8)
 OPSET = 18
 _INSTALL_HINT = 'pip install -e ".[export]" from a clone (onnx, onnxruntime, onnxscript)'
 
@@ -260,8 +261,6 @@ def export_onnx(
         for key, data in graphs.items():
             (tmp / GRAPHS[key][1]).write_bytes(data)
         if int8 is not None:
-            from vsvio.export_int8 import INT8_ENCODER_FILE
-
             (tmp / INT8_ENCODER_FILE).write_bytes(int8[0])
             info["int8"] = {"file": INT8_ENCODER_FILE, **int8[1]}
             paths["encoder_int8"] = out_dir / INT8_ENCODER_FILE

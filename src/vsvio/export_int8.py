@@ -13,8 +13,9 @@ on.
 
 The graph is rewritten into onnxruntime's quantised operators (``QLinearConv``, the
 ``QOperator`` format) rather than Quantize/Dequantize pairs around fp32 ones (``QDQ``): on the
-AVX2 EPYC the two ran the paper encoder at the same speed within noise (446 against 457 ms
-a pair under heavy load), and QOperator is what the session runs without a fusion pass.
+AVX2 EPYC the two ran the paper encoder at the same speed (1759 against 1761 ms interleaved
+on one thread of a heavily shared machine, ``bench/int8/encoder_paper.json``), and
+QOperator is what the session runs without a fusion pass.
 
 A quantised encoder is cached beside the fp32 export (:func:`vsvio.export.cached_graphs`),
 keyed by the model's digest and a hash of the calibration pairs themselves, so the same model
@@ -35,11 +36,17 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.export import ExportError, cache_root, cached_graphs, model_digest, require_onnx
+from vsvio.export import (
+    INT8_ENCODER_FILE,
+    ExportError,
+    cache_root,
+    cached_graphs,
+    model_digest,
+    require_onnx,
+)
 
 logger = logging.getLogger(__name__)
 
-INT8_ENCODER_FILE = "visual_encoder_int8.onnx"
 #: Calibration pairs taken from the calibration drives, evenly spread.
 CALIBRATION_PAIRS = 100
 #: How the graph is quantised (see the module docstring).

@@ -145,11 +145,11 @@ def test_the_engine_is_a_snapshot_and_leaves_the_model_alone(model):
 
 
 def test_bad_engine_choices_are_refused(model):
-    with pytest.raises(ModelError, match="fp32 only"):
+    with pytest.raises(ModelError, match="the reference engine runs fp32"):
         build_engine(model, "reference", dtype="bf16")
-    with pytest.raises(ModelError, match="unknown engine"):
+    with pytest.raises(ModelError, match="--engine 'turbo': choose one of"):
         build_engine(model, "turbo")
-    with pytest.raises(ModelError, match="unknown dtype"):
+    with pytest.raises(ModelError, match="--dtype 'fp8': choose one of"):
         build_engine(model, "fast", dtype="fp8")
     if not torch.cuda.is_available():
         with pytest.raises(ModelError, match="no CUDA"):

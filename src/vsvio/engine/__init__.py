@@ -54,19 +54,7 @@ def build_engine(
     """
     from vsvio.engine.choice import choose_engine
 
-    dtype = choose_engine(engine, dtype, str(device), calibration).dtype  # the one check
-    if engine == "reference":
-        from vsvio.engine.reference import ReferenceEngine
-
-        return ReferenceEngine(model, dtype=dtype, device=device)
-    if engine == "fast":
-        from vsvio.engine.fast import FastEngine
-
-        return FastEngine(model, dtype=dtype, device=device)
-    from vsvio.engine.onnx import OnnxEngine
-
-    return OnnxEngine.from_model(model, device=device, threads=threads, int8=dtype == "int8",
-                                 calibration=calibration)  # fmt: skip
+    return choose_engine(engine, dtype, str(device), calibration).build(model, device, threads)
 
 
 __all__ = [

@@ -54,11 +54,24 @@ class EngineChoice:
     calibration: str | None = None
 
     def build(self, model, device="cpu", threads: int | None = None):
-        """The :class:`~vsvio.engine.base.StepEngine` for ``model``."""
-        from vsvio.engine import build_engine
+        """The :class:`~vsvio.engine.base.StepEngine` for ``model``.
 
-        return build_engine(model, self.engine, self.dtype, device=device, threads=threads,
-                            calibration=self.calibration)  # fmt: skip
+        Args:
+            threads: intra-op threads of the onnx engine (``None``: torch's).
+        """
+        if self.engine == "reference":
+            from vsvio.engine.reference import ReferenceEngine
+
+            return ReferenceEngine(model, dtype=self.dtype, device=device)
+        if self.engine == "fast":
+            from vsvio.engine.fast import FastEngine
+
+            return FastEngine(model, dtype=self.dtype, device=device)
+        from vsvio.engine.onnx import OnnxEngine
+
+        int8 = self.dtype == "int8"
+        return OnnxEngine.from_model(model, device=device, threads=threads, int8=int8,
+                                     calibration=self.calibration)  # fmt: skip
 
 
 def choose_engine(
