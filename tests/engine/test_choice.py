@@ -7,9 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import vsvio.engine
 from vsvio.cli import main
-from vsvio.engine.choice import choose_engine
+from vsvio.engine.choice import EngineChoice, choose_engine
 from vsvio.errors import VSVIOError
 from vsvio.model import build_model, save_checkpoint
 
@@ -18,7 +17,7 @@ WORDS = [("reference", "fp32"), ("reference", "auto"), ("fast", "fp32"), ("fast"
 
 
 class _Built(VSVIOError):
-    """Raised by the recording build_engine: the engine is known, the run can stop."""
+    """Raised by the recording build: the engine is known, the run can stop."""
 
 
 @pytest.fixture(scope="module")
@@ -41,14 +40,14 @@ def tiny_drive(tmp_path_factory):
 
 
 def _engine_of(argv: list[str], monkeypatch, capsys) -> tuple[str, str]:
-    """The (engine, dtype) a command asks build_engine for."""
+    """The (engine, dtype) a command builds (every engine is built by EngineChoice.build)."""
     seen = []
 
-    def record(model, engine="reference", dtype="fp32", **kwargs):
-        seen.append((engine, dtype))
+    def record(choice, model, device="cpu", threads=None):
+        seen.append((choice.engine, choice.dtype))
         raise _Built("built")
 
-    monkeypatch.setattr(vsvio.engine, "build_engine", record)
+    monkeypatch.setattr(EngineChoice, "build", record)
     assert main(argv) == 2
     assert "built" in capsys.readouterr().err
     assert len(seen) == 1
