@@ -27,12 +27,26 @@ def bench(
         False, "--reference", help="Time VIO.step (what vsvio evaluate runs), not the fast step."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+    train: bool = typer.Option(
+        False, "--train", help="Time training steps (warm-up and joint) instead of streaming."
+    ),
+    steps: int = typer.Option(20, "--steps", help="--train: timed steps per stage."),
+    batch: int = typer.Option(None, "--batch", help="--train: windows a step (the preset's)."),
+    workers: int = typer.Option(None, "--workers", help="--train: loader workers (preset's)."),
+    data: Path = typer.Option(None, "--data", help="--train: KITTI-layout root (00, 01)."),
 ) -> None:
     """Time the streaming step: fps at full, adaptive and imu-only vision, encoder vs rest.
 
     Also the speed-up against its bound (u·enc + rest) and the encoder's GFLOP/s against
-    a matmul timed in the same run."""
+    a matmul timed in the same run. With --train: training windows/s, the share of data,
+    forward, backward and optimizer, and GFLOP/s against the same-run matmul."""
     import torch
+
+    if train:
+        from vsvio.cli.bench_train import bench_train
+
+        return bench_train(preset, steps, batch, workers, data, device, dtype, backend,
+                           threads, reference, as_json)  # fmt: skip
 
     from vsvio.speed import check_args, resolve_dtype, run_bench
 

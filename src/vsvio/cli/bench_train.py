@@ -1,0 +1,66 @@
+"""``vsvio bench --train``: the training step's speed (:mod:`vsvio.train.speed`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from vsvio.cli._app import console, err_console
+
+
+def bench_train(preset: str, steps: int, batch: int | None, workers: int | None,
+                data: Path | None, device: str, dtype: str, backend: str,
+                threads: int | None, reference: bool, as_json: bool) -> None:  # fmt: skip
+    """Check the streaming-only options are unset, run the bench, print it."""
+    import torch
+
+    from vsvio.speed import check_args, resolve_dtype
+    from vsvio.train.speed import TrainBenchError, check_train_args, run_train_bench
+
+    if backend != "torch":
+        raise TrainBenchError(f"--train --backend {backend}: training runs in torch only")
+    if reference:
+        raise TrainBenchError("--train --reference: --reference picks a streaming step")
+    check_args(1, 0.0, torch.get_num_threads() if threads is None else threads, device,
+               dtype, backend)  # fmt: skip
+    check_train_args(preset, steps, batch, workers, data)
+    dtype, why = resolve_dtype(dtype, device, backend, reference)
+    result = run_train_bench(
+        preset=preset, steps=steps, data=data, batch=batch, workers=workers,
+        threads=threads, device=device, dtype=dtype,
+    )  # fmt: skip
+    err_console.print(f"dtype: {dtype} ({why})", highlight=False, soft_wrap=True)
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+        return
+    console.print(train_table(result))
+    before, after = result["loadavg"]
+    err_console.print(
+        f"{result['machine']} · load average before/after: {before} / {after}", highlight=False
+    )
+
+
+def train_table(result: dict):
+    """One row a stage as a rich table."""
+    from rich.table import Table
+
+    r = result
+    title = (f"training {r['preset']} {r['image_size'][0]}x{r['image_size'][1]} · batch "
+             f"{r['batch_size']} · {r['workers']} worker(s) · {r['dtype']} · {r['device']} · "
+             f"{r['threads']} thread(s)")  # fmt: skip
+    table = Table(title=title)
+    columns = ("stage", "windows/s", "data", "forward", "backward", "optimizer",
+               "GFLOP/window", "GFLOP/s", "matmul GFLOP/s", "share")  # fmt: skip
+    for col in columns:
+        table.add_column(col, justify="right")
+    for name, s in r["stages"].items():
+        p = s["parts"]
+        table.add_row(
+            name, f"{s['windows_per_s']:.1f}",
+            *(f"{100 * p[k]:.0f} %" for k in ("data", "forward", "backward", "optimizer")),
+            f"{s['gflops_per_window']:.2f}", f"{s['gflops_per_s']:.1f}",
+            f"{s['matmul_gflops_per_s']:.0f}", f"{100 * s['share_of_matmul']:.0f} %",
+        )  # fmt: skip
+    return table
