@@ -12,6 +12,7 @@ from vsvio.metrics import (
     kitti_score,
     kitti_segment_errors,
     relative_pose_rmse,
+    scale_factors,
     trajectory_metrics,
     visual_usage,
 )
@@ -103,6 +104,21 @@ def test_sim3_alignment_removes_scale_error():
     assert ate_rmse(gt, est, "sim3") == pytest.approx(0.0, abs=1e-6)
     assert ate_rmse(gt, est, "se3") > 0.5
     assert ate_rmse(gt, est, "none") > ate_rmse(gt, est, "se3")
+
+
+def test_scale_factors_of_an_estimate_five_percent_long():
+    # the same curve driven 5 % further: every position is 1.05× the true one about the
+    # start, so Sim(3) shrinks it by 1/1.05 and the path is 1.05× as long
+    gt = drive(n=300, yaw_rate=0.02)
+    est = drive(n=300, speed=1.05, yaw_rate=0.02)
+    factors = scale_factors(gt, est)
+    assert factors["scale"] == pytest.approx(1 / 1.05, rel=1e-9)
+    assert factors["path_ratio"] == pytest.approx(1.05, rel=1e-9)
+    result = trajectory_metrics(gt, est)
+    assert result["scale"] == factors["scale"] and result["path_ratio"] == factors["path_ratio"]
+    straight = drive(yaw_rate=0.0)  # collinear: no Sim(3) scale, the path ratio still exists
+    line = scale_factors(straight, drive(speed=0.9, yaw_rate=0.0))
+    assert np.isnan(line["scale"]) and line["path_ratio"] == pytest.approx(0.9)
 
 
 def test_ate_on_a_straight_line_is_null_not_another_alignment():

@@ -108,6 +108,9 @@ class TrainConfig:
     burn_in: int = 0
     amp: AmpMode = AmpMode.off
     compile: bool = False
+    # the visual encoder's weights stored channels-last, so that oneDNN's convolutions run
+    # without re-laying NCHW out on every call (bench/NOTES.md, training speed)
+    channels_last: bool = False
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

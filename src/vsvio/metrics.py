@@ -194,6 +194,35 @@ def ate_rmse(gt: np.ndarray, est: np.ndarray, alignment: str = "se3") -> float:
     return float(ape.get_statistic(evo_metrics.StatisticsType.rmse))
 
 
+def scale_factors(gt: np.ndarray, est: np.ndarray) -> dict[str, float]:
+    """How long the estimate is against the ground truth: two scale factors.
+
+    Returns:
+        ``{"scale": s, "path_ratio": r}``. ``s`` is the Sim(3) (Umeyama) alignment's scale
+        through evo, the factor that best maps the estimated positions onto the true ones:
+        below 1 the estimate is too long, above 1 too short (NaN where the alignment is
+        undetermined). ``r`` is the estimated path length over the true one (NaN for a
+        standing path): below 1 the estimate is too short. For a drive without drift
+        ``s ≈ 1 / r``.
+    """
+    from evo.core.geometry import GeometryException
+    from evo.core.trajectory import PosePath3D
+
+    gt = np.asarray(gt, dtype=np.float64)
+    est = np.asarray(est, dtype=np.float64)
+    _check_pair(gt, est)
+    true_length = float(path_length(gt)[-1])
+    ratio = float(path_length(est)[-1]) / true_length if true_length > 0 else math.nan
+    try:
+        _, _, scale = PosePath3D(poses_se3=list(est)).align(
+            PosePath3D(poses_se3=list(gt)), correct_scale=True
+        )
+    except GeometryException:
+        logger.warning("scale: the Sim(3) alignment is degenerate; reported as null")
+        scale = math.nan
+    return {"scale": float(scale), "path_ratio": float(ratio)}
+
+
 def visual_usage(decisions: np.ndarray) -> float:
     """Share of frame gaps whose visual encoder ran, in %."""
     decisions = np.asarray(decisions, dtype=np.float64).reshape(-1)
@@ -207,7 +236,8 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> dict:
 
     Keys: ``t_rel`` (%), ``r_rel`` (deg/100m), ``segments``, ``t_rmse`` (m), ``r_rmse``
     (deg), ``ate_rmse`` (m, SE(3)-aligned), ``ate_sim3_rmse`` (m, Sim(3)-aligned),
-    ``ate_origin_rmse`` (m, first poses aligned), ``per_length``. NaN (no segment fits, or
+    ``ate_origin_rmse`` (m, first poses aligned), ``scale`` and ``path_ratio``
+    (:func:`scale_factors`), ``per_length``. NaN (no segment fits, or
     an undetermined alignment) becomes ``None``.
     """
     score = kitti_score(kitti_segment_errors(gt, est))
@@ -221,6 +251,7 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> dict:
         "ate_rmse": ate_rmse(gt, est, "se3"),
         "ate_sim3_rmse": ate_rmse(gt, est, "sim3"),
         "ate_origin_rmse": ate_rmse(gt, est, "origin"),
+        **scale_factors(gt, est),
         "per_length": {str(k): v for k, v in score.per_length.items()},
     }
     return json_ready(out)

@@ -103,6 +103,11 @@ def test_markdown_has_the_three_tables_notes_and_plots(results):
     learned = results["methods"]["learned"]
     cell = fmt(learned["mean"]["t_rmse"], learned["std"]["t_rmse"], "t_rmse")
     assert cell in text
+    # the scale section: a scale and a path ratio per sequence, from the runs' own values
+    scale = text.split("## Scale per sequence")[1].split("## Table 3")[0]
+    assert "| 07 scale | 07 path ratio |" in scale and "Avg path ratio" in scale
+    stats = learned["sequences"]["05"]["scale"]
+    assert fmt(stats["mean"], stats["std"], "scale") in scale
     table3 = text.split("## Table 3")[1].split("## Plots")[0]
     assert "| learned | adaptive |" in table3 and "| learned | random | `random:0.3` |" in table3
     assert "![trajectory 05](plots/trajectory_05.png)" in text

@@ -125,6 +125,8 @@ def metrics_table(result: dict, title: str = "") -> Group:
         f"relative-pose RMSE: {_fmt(result['t_rmse'])} m, {_fmt(result['r_rmse'])} deg",
         f"ATE (SE3): {_fmt(result['ate_rmse'], 3)} m · ATE (Sim3): "
         f"{_fmt(result['ate_sim3_rmse'], 3)} m",
+        f"scale (Sim3, >1: estimate short): {_fmt(result.get('scale'), 3)} · path ratio "
+        f"(estimated / true): {_fmt(result.get('path_ratio'), 3)}",
     ]
     if result["ate_rmse"] is None and result.get("ate_origin_rmse") is not None:
         lines.append(

@@ -1,9 +1,10 @@
 """The report's numbers for one streaming run.
 
 Per run: t_rel (%), r_rel (deg/100m), t_rmse (m), r_rmse (deg), ATE (m, SE(3)-aligned),
-usage (% of frame gaps whose visual encoder ran), GFLOPs per frame (counted from the
-decisions with the model's own accounting, :mod:`vsvio.model.flops`) and ms per frame
-(timed around each ``push``).
+scale (the Sim(3) alignment's; above 1 the estimate is short), path ratio (estimated over
+true path length), usage (% of frame gaps whose visual encoder ran), GFLOPs per frame
+(counted from the decisions with the model's own accounting, :mod:`vsvio.model.flops`)
+and ms per frame (timed around each ``push``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def run_row(run: SequenceRun, model) -> dict:
             "t_rmse": m.get("t_rmse"),
             "r_rmse": m.get("r_rmse"),
             "ate": m.get("ate_rmse"),
+            "scale": m.get("scale"),
+            "path_ratio": m.get("path_ratio"),
             "usage": run.usage,
             "gflops": run_gflops(run, model),
             "ms_per_frame": run.ms_per_frame,

@@ -50,6 +50,8 @@ METRICS: tuple[str, ...] = (
     "t_rmse",
     "r_rmse",
     "ate",
+    "scale",
+    "path_ratio",
     "usage",
     "gflops",
     "ms_per_frame",
@@ -60,6 +62,8 @@ UNITS: dict[str, str] = {
     "t_rmse": "m",
     "r_rmse": "deg",
     "ate": "m",
+    "scale": "",
+    "path_ratio": "",
     "usage": "%",
     "gflops": "GFLOPs/frame",
     "ms_per_frame": "ms/frame",
@@ -200,6 +204,21 @@ def table2_markdown(results: Mapping) -> str:
     return _table(header, rows)
 
 
+def scale_markdown(results: Mapping) -> str:
+    """Scale per sequence: the Sim(3) alignment's scale and the path-length ratio."""
+    sequences = [str(s) for s in results["sequences"]]
+    header = ["Method"]
+    for seq in sequences + ["Avg"]:
+        header += [f"{seq} scale", f"{seq} path ratio"]
+    rows = []
+    for name, m in results["methods"].items():
+        row = [shown_name(name, m)]
+        for seq in sequences + [None]:
+            row += [method_cell(m, k, seq) for k in ("scale", "path_ratio")]
+        rows.append(row)
+    return _table(header, rows)
+
+
 def _plot_lines(plots: Mapping) -> list[str]:
     """Markdown image lines for every plot in ``results["plots"]`` (paths relative)."""
     titles = {
@@ -265,6 +284,14 @@ def markdown_report(results: Mapping) -> str:
     lines += [
         "t_rel / r_rel are the KITTI devkit metrics over 100–800 m segments; `n/a` means "
         "the path is shorter than 100 m.",
+        "",
+        "## Scale per sequence",
+        "",
+        scale_markdown(results),
+        "",
+        "scale: the Sim(3) (Umeyama) alignment's scale factor onto the ground truth, above "
+        "1 where the estimate is too short; path ratio: estimated over true path length, "
+        "below 1 where it is too short.",
         "",
     ]
     table3 = table3_markdown(results)

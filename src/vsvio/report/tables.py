@@ -12,6 +12,8 @@ DIGITS: dict[str, int] = {
     "t_rmse": 4,
     "r_rmse": 4,
     "ate": 3,
+    "scale": 3,
+    "path_ratio": 3,
     "usage": 1,
     "gflops": 3,
     "ms_per_frame": 2,

@@ -136,6 +136,8 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
 
     loop.seed_run(cfg)
     model = build_model(model_config(cfg), device=info.device)
+    if cfg.train.channels_last:  # the convolutions' outputs follow their weights' layout
+        model.visual_encoder.to(memory_format=torch.channels_last)
     started = []  # logged once the run folder (and train.log) exists
     if cfg.train.flownet:
         report = load_flownet(cfg.train.flownet, model)
