@@ -34,6 +34,7 @@ def main(
     data: Path | None = typer.Option(None, help="KITTI-layout root (00, 01); simulated if absent."),
     lever: list[str] = typer.Option([], help="Comma-separated key=value overrides."),
     out: Path | None = typer.Option(None, help="Write every run's JSON here."),
+    threads: int | None = typer.Option(None, help="train.threads of every run."),
 ) -> None:
     """Time the baseline and each lever in interleaved rounds; print the medians."""
     levers = {"baseline": []} | {text: text.split(",") for text in lever}
@@ -41,13 +42,15 @@ def main(
     for _ in range(rounds):
         for name, overrides in levers.items():
             runs[name].append(
-                run_train_bench(preset, steps, data=data, batch=batch, overrides=overrides)
+                run_train_bench(
+                    preset, steps, data=data, batch=batch, threads=threads, overrides=overrides
+                )
             )
     console = Console()
     first = runs["baseline"][0]
     table = Table(title=f"training {preset}, batch {first['batch_size']}, {first['machine']}, "
                         f"median of {rounds} interleaved rounds of {steps} steps")  # fmt: skip
-    for col in ("lever", "stage", "windows/s", "fwd", "bwd", "opt", "data", "GFLOP/s",
+    for col in ("lever", "stage", "windows/s", "win/CPU-s", "fwd", "bwd", "opt", "data", "GFLOP/s",
                 "matmul", "share"):  # fmt: skip
         table.add_column(col, justify="right")
     for name, results in runs.items():
@@ -61,7 +64,8 @@ def main(
                 return f"{100 * statistics.median(r['parts'][key] for r in rows):.0f}%"
 
             table.add_row(
-                name, stage, f"{med('windows_per_s'):.1f}", part("forward"), part("backward"),
+                name, stage, f"{med('windows_per_s'):.1f}", f"{med('windows_per_cpu_s'):.1f}",
+                part("forward"), part("backward"),
                 part("optimizer"), part("data"), f"{med('gflops_per_s'):.1f}",
                 f"{med('matmul_gflops_per_s'):.0f}", f"{100 * med('share_of_matmul'):.0f}%",
             )  # fmt: skip

@@ -356,7 +356,7 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     check_training_rules(cfg, source, betas="train.optimizer.betas")
     if not train.optimizer.policy_lr_scale > 0:
         raise bad("train.optimizer.policy_lr_scale", "must be > 0")
-    if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
+    if min(train.loss.angle_weight, train.loss.usage_weight, train.loss.speed_weight) < 0:
         raise bad("train.loss", "weights must be ≥ 0")
     if train.loss.policy_target not in (None, "gain"):
         raise bad(

@@ -65,7 +65,8 @@ class OptimizerConfig:
 
 @dataclass
 class LossConfig:
-    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``."""
+    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``
+    (``+ speed_weight·MSE(|t|)``)."""
 
     angle_weight: float = 100.0
     usage_weight: float = 3e-5  # the paper's λ

@@ -13,7 +13,8 @@ from vsvio.model.flops import part_flops
 from vsvio.train.speed import PARTS, TrainBenchError, check_train_args, run_train_bench
 
 STAGE_KEYS = {
-    "selection", "steps", "windows", "seconds", "windows_per_s", "parts", "visual_usage",
+    "selection", "steps", "windows", "seconds", "windows_per_s", "cpu_seconds",
+    "windows_per_cpu_s", "parts", "visual_usage",
     "gflops_per_window", "gflops_per_s", "matmul_gflops_per_s", "share_of_matmul",
 }  # fmt: skip
 

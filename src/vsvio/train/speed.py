@@ -9,6 +9,9 @@ warm-up stage's selection (``random:0.5``, policy frozen) and the joint stage's
 Definitions, per stage (the first ``SKIPPED`` steps pay kernel set-up and are not timed):
 
 * ``windows_per_s``: windows over the timed seconds (waiting for the batch included);
+  ``windows_per_cpu_s`` over the CPU seconds this process used meanwhile (loader workers
+  not included), which moves less with the machine's load than wall time (OpenMP threads
+  that spin while waiting count as busy);
 * ``parts``: the share of those seconds spent waiting for the loader (``data``), in the
   model's forward calls (``forward``, read by module hooks, burn-in included), in
   ``optimizer.step`` (``optimizer``, read by optimiser hooks) and the rest of the step
@@ -151,7 +154,7 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
         ctx.optimizer.register_step_post_hook(clock.step_done),
     ]
     matmul = [matmul_gflops(dtype, device)]
-    seconds = data = 0.0
+    seconds = cpu = data = 0.0
     windows = 0
     needed = SKIPPED + steps
     done = 0
@@ -159,7 +162,7 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
         while done < needed:
             batches = iter(ctx.loader)
             while done < needed:
-                tick = time.perf_counter()
+                tick, cpu_tick = time.perf_counter(), time.process_time()
                 batch = next(batches, None)
                 if batch is None:
                     break  # the epoch ran out: start another pass over the windows
@@ -171,6 +174,7 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
                 _sync(device)
                 if done >= SKIPPED:
                     seconds += time.perf_counter() - tick
+                    cpu += time.process_time() - cpu_tick
                     data += waited
                     windows += int(batch["poses"].shape[0])
                     if (done - SKIPPED + 1) % MATMUL_EVERY == 0:  # outside the timed part
@@ -198,6 +202,8 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
         "windows": windows,
         "seconds": seconds,
         "windows_per_s": rate,
+        "cpu_seconds": cpu,
+        "windows_per_cpu_s": windows / cpu,
         "parts": {
             "data": data / seconds,
             "forward": clock.forward / seconds,
