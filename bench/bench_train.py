@@ -46,12 +46,12 @@ def main(
                     preset, steps, data=data, batch=batch, threads=threads, overrides=overrides
                 )
             )
-    console = Console()
+    console = Console(width=200)
     first = runs["baseline"][0]
     table = Table(title=f"training {preset}, batch {first['batch_size']}, {first['machine']}, "
                         f"median of {rounds} interleaved rounds of {steps} steps")  # fmt: skip
     for col in ("lever", "stage", "windows/s", "win/CPU-s", "fwd", "bwd", "opt", "data", "GFLOP/s",
-                "matmul", "share"):  # fmt: skip
+                "matmul", "share", "GFLOP/CPU-s", "matmul/CPU-s", "CPU share"):  # fmt: skip
         table.add_column(col, justify="right")
     for name, results in runs.items():
         for stage in ("warmup", "joint"):
@@ -68,6 +68,8 @@ def main(
                 part("forward"), part("backward"),
                 part("optimizer"), part("data"), f"{med('gflops_per_s'):.1f}",
                 f"{med('matmul_gflops_per_s'):.0f}", f"{100 * med('share_of_matmul'):.0f}%",
+                f"{med('gflops_per_cpu_s'):.1f}", f"{med('matmul_gflops_per_cpu_s'):.0f}",
+                f"{100 * med('share_of_matmul_cpu'):.0f}%",
             )  # fmt: skip
     console.print(table)
     if out is not None:

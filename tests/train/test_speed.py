@@ -39,6 +39,10 @@ def test_every_stage_reports_each_key_and_parts_that_add_up(result):
         )
         rate = stage["matmul_gflops_per_s"]
         assert stage["share_of_matmul"] == pytest.approx(stage["gflops_per_s"] / rate)
+        per_cpu = stage["gflops_per_window"] * stage["windows_per_cpu_s"]
+        assert stage["gflops_per_cpu_s"] == pytest.approx(per_cpu)
+        cpu_rate = stage["matmul_gflops_per_cpu_s"]
+        assert stage["share_of_matmul_cpu"] == pytest.approx(per_cpu / cpu_rate)
 
 
 def test_flops_are_three_forwards_of_ten_gaps_at_the_drawn_usage(result):

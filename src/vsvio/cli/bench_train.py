@@ -52,7 +52,7 @@ def train_table(result: dict):
              f"{r['threads']} thread(s)")  # fmt: skip
     table = Table(title=title)
     columns = ("stage", "windows/s", "data", "forward", "backward", "optimizer",
-               "GFLOP/window", "GFLOP/s", "matmul GFLOP/s", "share")  # fmt: skip
+               "GFLOP/window", "GFLOP/s", "matmul GFLOP/s", "share", "CPU share")  # fmt: skip
     for col in columns:
         table.add_column(col, justify="right")
     for name, s in r["stages"].items():
@@ -62,5 +62,6 @@ def train_table(result: dict):
             *(f"{100 * p[k]:.0f} %" for k in ("data", "forward", "backward", "optimizer")),
             f"{s['gflops_per_window']:.2f}", f"{s['gflops_per_s']:.1f}",
             f"{s['matmul_gflops_per_s']:.0f}", f"{100 * s['share_of_matmul']:.0f} %",
+            "n/a" if (c := s["share_of_matmul_cpu"]) is None else f"{100 * c:.0f} %",
         )  # fmt: skip
     return table

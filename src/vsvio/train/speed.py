@@ -24,7 +24,10 @@ Definitions, per stage (the first ``SKIPPED`` steps pay kernel set-up and are no
 * ``gflops_per_s = gflops_per_window · windows_per_s``, against ``matmul_gflops_per_s``, a
   square matmul of the step's dtype (:func:`vsvio.speed.matmul_gflops`), the median of
   readings before, during (every :data:`MATMUL_EVERY` timed steps, outside the timing)
-  and after the stage.
+  and after the stage;
+* ``share_of_matmul_cpu``: the same ratio in CPU seconds, ``gflops_per_cpu_s`` against
+  ``matmul_gflops_per_cpu_s`` (:func:`matmul_cpu_gflops`), the figure that stays
+  comparable on a busy machine.
 
 Nothing here is a unit-tested timing: tests check the keys and the refusals.
 """
@@ -154,6 +157,7 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
         ctx.optimizer.register_step_post_hook(clock.step_done),
     ]
     matmul = [matmul_gflops(dtype, device)]
+    matmul_cpu = [matmul_cpu_gflops(dtype)] if device == "cpu" else []
     seconds = cpu = data = 0.0
     windows = 0
     needed = SKIPPED + steps
@@ -179,11 +183,13 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
                     windows += int(batch["poses"].shape[0])
                     if (done - SKIPPED + 1) % MATMUL_EVERY == 0:  # outside the timed part
                         matmul.append(matmul_gflops(dtype, device))
+                        matmul_cpu += [matmul_cpu_gflops(dtype)] if device == "cpu" else []
                 done += 1
     finally:
         for hook in hooks:
             hook.remove()
     matmul.append(matmul_gflops(dtype, device))
+    matmul_cpu += [matmul_cpu_gflops(dtype)] if device == "cpu" else []
     graph = clock.grad
     drawn = float(torch.stack([d for d, g in zip(clock.decisions, graph, strict=True) if g]).mean())
     trained_gaps = max(n for n, g in zip(clock.gaps, graph, strict=True) if g)
@@ -216,7 +222,32 @@ def _time_stage(ctx: Any, name: str, selection: str, trained_policy: bool, steps
         "matmul_gflops_per_s": matmul_rate,
         "matmul_gflops_per_s_readings": matmul,
         "share_of_matmul": gflops * rate / matmul_rate,
+        # the same ratio in CPU seconds (CPU only): what a busy machine leaves comparable
+        "gflops_per_cpu_s": gflops * windows / cpu,
+        "matmul_gflops_per_cpu_s": statistics.median(matmul_cpu) if matmul_cpu else None,
+        "share_of_matmul_cpu": gflops * windows / cpu / statistics.median(matmul_cpu)
+        if matmul_cpu
+        else None,
     }
+
+
+def matmul_cpu_gflops(dtype: torch.dtype, n: int = 1024, repeats: int = 5) -> float:
+    """GFLOP per CPU-second of an ``n``² matmul (median of ``repeats``, one warm-up call).
+
+    CPU time, not wall time: on a shared machine a process's CPU seconds move much less
+    with the load than its wall seconds, so this and ``windows_per_cpu_s`` make a yardstick
+    pair that survives a busy machine (on an idle one both pairs agree).
+    """
+    gen = torch.Generator().manual_seed(0)
+    a = torch.randn(n, n, generator=gen).to(dtype)
+    b = torch.randn(n, n, generator=gen).to(dtype)
+    torch.mm(a, b)
+    times = []
+    for _ in range(repeats):
+        tick = time.process_time()
+        torch.mm(a, b)
+        times.append(time.process_time() - tick)
+    return 2.0 * n**3 / max(statistics.median(times), 1e-9) / 1e9
 
 
 def _sync(device: str) -> None:
