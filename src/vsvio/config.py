@@ -356,7 +356,7 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     check_training_rules(cfg, source, betas="train.optimizer.betas")
     if not train.optimizer.policy_lr_scale > 0:
         raise bad("train.optimizer.policy_lr_scale", "must be > 0")
-    if min(train.loss.angle_weight, train.loss.usage_weight, train.loss.speed_weight) < 0:
+    if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
         raise bad("train.loss", "weights must be ≥ 0")
     if train.loss.policy_target not in (None, "gain"):
         raise bad(
@@ -375,6 +375,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
     if data.window < 2:
         raise bad("data.window", f"a window needs at least 2 frames, got {data.window}")
+    if not 0 <= train.inertial_dropout < 1:
+        raise bad("train.inertial_dropout", f"must be in [0, 1), got {train.inertial_dropout}")
     if not 0 <= train.burn_in <= data.window - 2:
         raise bad("train.burn_in", f"must be in [0, data.window - 2] = [0, {data.window - 2}] "
                   f"(at least one gap left to train), got {train.burn_in}")  # fmt: skip

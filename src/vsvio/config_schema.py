@@ -65,8 +65,7 @@ class OptimizerConfig:
 
 @dataclass
 class LossConfig:
-    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``
-    (``+ speed_weight·MSE(|t|)``)."""
+    """``MSE(t) + angle_weight·MSE(angles) + usage_weight·mean(decisions)``."""
 
     angle_weight: float = 100.0
     usage_weight: float = 3e-5  # the paper's λ
@@ -112,6 +111,10 @@ class TrainConfig:
     # the visual encoder's weights stored channels-last, so that oneDNN's convolutions run
     # without re-laying NCHW out on every call (bench/NOTES.md, training speed)
     channels_last: bool = False
+    # share of training windows whose inertial feature is zeroed (opt-in): the pose head
+    # must then read speed from vision, which the full model's shrunk scale shows it
+    # under-uses (docs/generalization.md, E17)
+    inertial_dropout: float = 0.0
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

@@ -138,6 +138,10 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
     model = build_model(model_config(cfg), device=info.device)
     if cfg.train.channels_last:  # the convolutions' outputs follow their weights' layout
         model.visual_encoder.to(memory_format=torch.channels_last)
+    if cfg.train.inertial_dropout:
+        from vsvio.train.inertial_dropout import add_inertial_dropout
+
+        add_inertial_dropout(model, float(cfg.train.inertial_dropout))
     started = []  # logged once the run folder (and train.log) exists
     if cfg.train.flownet:
         report = load_flownet(cfg.train.flownet, model)
