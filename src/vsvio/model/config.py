@@ -143,7 +143,7 @@ class ModelConfig:
 POLICY_TRAINING_FIELDS: tuple[str, ...] = ("policy_standardize", "policy_detach_inertial")
 
 #: Named configs. ``tiny`` was sized so that one training step of 16 windows of 11 frames
-#: takes well under 0.5 s on two CPU cores (see bench/bench_train.py for the figure).
+#: takes well under 0.5 s on two CPU cores (``vsvio bench --train`` measures it).
 MODEL_PRESETS: dict[str, ModelConfig] = {
     "paper": ModelConfig(),
     "tiny": ModelConfig(
