@@ -108,6 +108,13 @@ class TrainConfig:
     burn_in: int = 0
     amp: AmpMode = AmpMode.off
     compile: bool = False
+    # the visual encoder's weights stored channels-last, so that oneDNN's convolutions run
+    # without re-laying NCHW out on every call (bench/NOTES.md, training speed)
+    channels_last: bool = False
+    # share of training windows whose inertial feature is zeroed (opt-in): the pose head
+    # must then read speed from vision, which the full model's shrunk scale shows it
+    # under-uses (docs/generalization.md, E17)
+    inertial_dropout: float = 0.0
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

@@ -23,12 +23,27 @@ def bench(
     calibration: str = typer.Option(None, "--calibration", help=CALIBRATION_HELP),
     threads: int = typer.Option(None, "--threads", help="Intra-op threads (default: all)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+    train: bool = typer.Option(
+        False, "--train", help="Time training steps (warm-up and joint) instead of streaming."
+    ),
+    steps: int = typer.Option(20, "--steps", help="--train: timed steps per stage."),
+    batch: int = typer.Option(None, "--batch", help="--train: windows a step (the preset's)."),
+    workers: int = typer.Option(None, "--workers", help="--train: loader workers (preset's)."),
+    data: Path = typer.Option(None, "--data", help="--train: KITTI-layout root (00, 01)."),
 ) -> None:
     """Time the streaming step: fps at full, adaptive and imu-only vision, encoder vs rest.
 
     Also the speed-up against its bound (u·enc + rest) and the encoder's GFLOP/s against
-    a matmul timed in the same run (and onnxruntime's int8 matmul with --engine onnx)."""
+    a matmul timed in the same run (and onnxruntime's int8 matmul with --engine onnx). With
+    --train: training windows/s, the share of data, forward, backward and optimizer, and
+    GFLOP/s against the same-run matmul."""
     import torch
+
+    if train:
+        from vsvio.cli.bench_train import bench_train
+
+        return bench_train(preset, steps, batch, workers, data, device, dtype, engine,
+                           calibration, threads, as_json)  # fmt: skip
 
     from vsvio.engine.choice import choose_engine
     from vsvio.speed import check_args, run_bench
