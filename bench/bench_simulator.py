@@ -32,7 +32,7 @@ from vsvio.sim import simulate
 from vsvio.sim.diversity import draw_style
 from vsvio.sim.drives import FRAME_RATE, random_drive
 from vsvio.sim.extrinsics import intrinsics
-from vsvio.sim.pipeline import STYLE_STREAM, _route
+from vsvio.sim.pipeline import STYLE_STREAM
 from vsvio.sim.render import Renderer
 from vsvio.sim.style import Style
 from vsvio.sim.world import build_world
@@ -51,7 +51,7 @@ def bench_render(
         rng = np.random.default_rng(seed)
         style = draw_style(np.random.default_rng([seed, 0, STYLE_STREAM])) if diversity else Style()
         trajectory, _, ground = random_drive(frames, rng, motion=style.motion)
-        world = build_world(_route(trajectory), ground, seed, style)
+        world = build_world(trajectory.route(), ground, seed, style)
         renderer = Renderer(world, intrinsics(resolution), resolution)
         poses = trajectory.camera_poses(np.arange(frames) / FRAME_RATE)
         renderer.render(poses[0])  # warm-up: road tiles near the start

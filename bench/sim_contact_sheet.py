@@ -23,7 +23,7 @@ from vsvio.cli.simulate import parse_resolution
 from vsvio.sim.diversity import draw_style
 from vsvio.sim.drives import FRAME_RATE, random_drive
 from vsvio.sim.extrinsics import intrinsics
-from vsvio.sim.pipeline import STYLE_STREAM, _route
+from vsvio.sim.pipeline import STYLE_STREAM
 from vsvio.sim.render import Renderer
 from vsvio.sim.style import Style
 from vsvio.sim.world import build_world
@@ -37,7 +37,7 @@ def world_frames(
     rng = np.random.default_rng([seed, 0])
     count = max(frames) + 1
     trajectory, _, ground = random_drive(count, rng, motion=style.motion)
-    world = build_world(_route(trajectory), ground, int(rng.integers(2**31)), style)
+    world = build_world(trajectory.route(), ground, int(rng.integers(2**31)), style)
     renderer = Renderer(world, intrinsics(resolution), resolution)
     poses = trajectory.camera_poses(np.arange(count) / FRAME_RATE)
     noise = np.random.default_rng(seed)

@@ -14,7 +14,7 @@ from vsvio.sim import simulate
 from vsvio.sim.diversity import draw_style
 from vsvio.sim.drives import MAX_YAW_RATE, random_drive
 from vsvio.sim.ground import WaveGround
-from vsvio.sim.pipeline import STYLE_STREAM, _route
+from vsvio.sim.pipeline import STYLE_STREAM
 from vsvio.sim.style import Layout, Style
 from vsvio.sim.world import Kind, build_world
 
@@ -56,7 +56,7 @@ def test_draws_differ_between_seeds_and_span_their_ranges():
 def test_layout_densities_change_the_world():
     rng = np.random.default_rng(0)
     traj, _, ground = random_drive(150, rng)
-    route = _route(traj)
+    route = traj.route()
     empty = Style(layout=Layout(building_skip_near=1.0, building_skip_far=1.0))
     green = Style(layout=Layout(tree_probability=1.0, bushes_per_100m=20.0))
     nominal = build_world(route, ground, seed=1)

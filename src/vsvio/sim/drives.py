@@ -79,6 +79,12 @@ class Trajectory:
             "angular_rate": self.rotation(t, 1),
         }
 
+    def route(self) -> np.ndarray:
+        """``(n, 2)`` the car's path on the ground, one point a frame period (the world is
+        built along it)."""
+        t = np.arange(0.0, self.duration + 1e-9, FRAME_PERIOD_S)
+        return self.position(t)[:, :2]
+
 
 @dataclass(frozen=True)
 class DrivePlan:

@@ -1,4 +1,9 @@
-"""The simulator recipe: drive → world → IMU → frames → KITTI layout on disk."""
+"""The simulator recipe: drive → world → IMU → frames → KITTI layout on disk.
+
+The argument checks live in :mod:`vsvio.sim.checks`, the pose and IMU files in
+:mod:`vsvio.sim.sources`, ``sim.yaml`` in :mod:`vsvio.sim.record` and the KITTI layout in
+:mod:`vsvio.sim.writer`; :func:`simulate` strings them together.
+"""
 
 from __future__ import annotations
 
@@ -9,30 +14,34 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from vsvio.atomic import unwritable_reason
-from vsvio.conventions import imu_samples
 from vsvio.data.kitti import sequence_paths
-from vsvio.errors import Interrupted, SimulationError, TrajectoryFormatError
-from vsvio.geometry import invert, path_length
+from vsvio.errors import Interrupted, SimulationError
+from vsvio.geometry import invert
 from vsvio.progress import ProgressBar
+from vsvio.sim.checks import check_arguments, check_names, check_resolution
 from vsvio.sim.diversity import draw_style
 from vsvio.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
-from vsvio.sim.extrinsics import T_CAM_IMU, T_IMU_CAM, calib_matrices, intrinsics
-from vsvio.sim.flow import OCCLUSION_TOLERANCE, flow_from_depth
-from vsvio.sim.imu import ImuNoise, add_noise, imu_times, synthesize_imu
+from vsvio.sim.extrinsics import calib_matrices, intrinsics
+from vsvio.sim.flow import flow_from_depth
+from vsvio.sim.imu import ImuNoise
+from vsvio.sim.record import (
+    normalised,
+    recorded_sequences,
+    sequence_record,
+    sim_params,
+    write_sim_yaml,
+)
 from vsvio.sim.render import RenderOptions
 from vsvio.sim.render_jobs import RenderJob, render_frames, worker_count
+from vsvio.sim.sources import load_imu, load_trajectory, make_imu
 from vsvio.sim.style import Camera, Style
-from vsvio.sim.world import World, build_world
-from vsvio.sim.writer import check_overwrite, write_config, write_sequence
-from vsvio.trajectory_io import read_kitti
+from vsvio.sim.world import build_world
+from vsvio.sim.writer import check_overwrite, write_sequence
 
 logger = logging.getLogger(__name__)
 
 STYLE_STREAM = 1  # sequence i draws its style from the seed sequence (seed, i, STYLE_STREAM)
-CONFIG_VERSION = 2  # 2: per-sequence styles (diversity)
 
 
 def simulate(
@@ -95,29 +104,21 @@ def simulate(
         Interrupted: on Ctrl-C, saying which sequences are complete.
     """
     root = Path(root)
-    names = _check_names(names)
-    problem = unwritable_reason(root)
-    if problem:
-        raise SimulationError(f"{root}: cannot write the dataset here: {problem}")
-    height, width = _check_resolution(resolution)
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
-    if workers is not None and (not isinstance(workers, (int, np.integer)) or workers < 1):
-        raise SimulationError(f"workers must be a positive integer, got {workers!r}")
-    if imu is not None and trajectory is None:
-        raise SimulationError(f"{imu}: an IMU file needs --trajectory (the poses it belongs to)")
+    names = check_names(names)
+    check_arguments(root, seed, workers, trajectory, imu)
+    height, width = check_resolution(resolution)
     given_poses, file_poses = (
-        _load_trajectory(trajectory, frames) if trajectory is not None else (None, 0)
+        load_trajectory(trajectory, frames) if trajectory is not None else (None, 0)
     )
     if given_poses is None and (frames is None or int(frames) < 2):
         raise SimulationError(f"frames must be at least 2, got {frames}")
     n_frames = len(given_poses) if given_poses is not None else int(frames)
-    given_imu = _load_imu(imu, trajectory, file_poses, n_frames) if imu is not None else None
+    given_imu = load_imu(imu, trajectory, file_poses, n_frames) if imu is not None else None
     imu_noise = imu_noise or ImuNoise()
     camera_matrix = intrinsics((height, width))
     options = RenderOptions()
-    params = _sim_params(seed, (height, width), noise, depth, flow, diversity, trajectory, imu,
-                         imu_noise, options, camera_matrix)  # fmt: skip
+    params = sim_params(seed, (height, width), noise, depth, flow, diversity, trajectory, imu,
+                        imu_noise, options, camera_matrix)  # fmt: skip
     todo, kept = _plan(root, names, n_frames, params, trajectory, imu, force)
     calib = calib_matrices(camera_matrix)
 
@@ -127,30 +128,18 @@ def simulate(
         with ProgressBar(progress, transient=False) as bar:
             for index, name in todo:
                 rng = np.random.default_rng([int(seed), index])
-                style = Style()
-                if diversity:
-                    style = draw_style(np.random.default_rng([int(seed), index, STYLE_STREAM]))
-                if not noise:
-                    style = dataclasses.replace(style, camera=style.camera.noiseless())
-                if given_poses is None:
-                    traj, _, ground = random_drive(n_frames, rng, motion=style.motion)
-                    world_poses = traj.camera_poses(np.arange(n_frames) / FRAME_RATE)
-                    poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
-                    poses[0] = np.eye(4)  # exactly, not with 1e-18 rounding off the axes
-                else:
-                    traj, to_world, ground = trajectory_from_camera_poses(given_poses)
-                    world_poses = to_world @ given_poses
-                    poses = given_poses
+                style = _style(seed, index, diversity, noise)
+                traj, ground, world_poses, poses = _drive(n_frames, given_poses, rng, style)
                 world = build_world(
-                    _route(traj), ground, seed=int(rng.integers(2**31)), style=style
+                    traj.route(), ground, seed=int(rng.integers(2**31)), style=style
                 )
-                record = _record(
+                record = sequence_record(
                     name, index, n_frames, world, ground, poses, trajectory, imu, style
                 )
                 # recorded before its files: the folder, renamed into place last, says
                 # whether they are complete (see _plan)
-                _write_sim_yaml(root, {name: record}, params)
-                imu_data = _make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
+                write_sim_yaml(root, {name: record}, params)
+                imu_data = make_imu(traj, n_frames, given_imu, noise, imu_noise, rng)
                 job = RenderJob(world, camera_matrix, (height, width), options, depth or flow)
                 images, depths = render_frames(
                     job,
@@ -182,41 +171,29 @@ def simulate(
     return written
 
 
-def _sim_params(
-    seed: int,
-    resolution: tuple[int, int],
-    noise: bool,
-    depth: bool,
-    flow: bool,
-    diversity: bool,
-    trajectory: str | os.PathLike | None,
-    imu: str | os.PathLike | None,
-    imu_noise: ImuNoise,
-    options: RenderOptions,
-    camera_matrix: np.ndarray,
-) -> dict:
-    """Every simulator parameter shared by the sequences of one call (``sim.yaml``)."""
-    return {
-        "seed": int(seed),
-        "resolution": [int(resolution[0]), int(resolution[1])],
-        "frame_rate_hz": FRAME_RATE,
-        "noise": bool(noise),
-        "depth": bool(depth),
-        "flow": bool(flow),
-        "diversity": bool(diversity),
-        "trajectory": None if trajectory is None else str(trajectory),
-        "imu": None if imu is None else str(imu),
-        "imu_noise": imu_noise.to_dict() if noise and imu is None else None,
-        "render": {
-            "max_depth_m": options.max_depth,
-            "cull_radius_m": options.cull_radius,
-            "haze_distance_m": options.haze_distance,
-        },
-        "flow_occlusion_tolerance": OCCLUSION_TOLERANCE if flow else None,
-        "camera_matrix": camera_matrix.round(9).tolist(),
-        "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
-        "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
-    }
+def _style(seed: int, index: int, diversity: bool, noise: bool) -> Style:
+    """Sequence ``index``'s look: nominal, or drawn from its own seed under ``diversity``."""
+    style = Style()
+    if diversity:
+        style = draw_style(np.random.default_rng([int(seed), index, STYLE_STREAM]))
+    if not noise:
+        style = dataclasses.replace(style, camera=style.camera.noiseless())
+    return style
+
+
+def _drive(
+    frames: int, given_poses: np.ndarray | None, rng: np.random.Generator, style: Style
+) -> tuple[Trajectory, object, np.ndarray, np.ndarray]:
+    """The trajectory, its ground, the camera poses in the world and as KITTI writes them
+    (the first one the identity): a random drive, or along ``given_poses``."""
+    if given_poses is None:
+        traj, _, ground = random_drive(frames, rng, motion=style.motion)
+        world_poses = traj.camera_poses(np.arange(frames) / FRAME_RATE)
+        poses = invert(world_poses[0]) @ world_poses  # KITTI: first pose = identity
+        poses[0] = np.eye(4)  # exactly, not with 1e-18 rounding off the axes
+        return traj, ground, world_poses, poses
+    traj, to_world, ground = trajectory_from_camera_poses(given_poses)
+    return traj, ground, to_world @ given_poses, given_poses
 
 
 def _plan(
@@ -235,12 +212,12 @@ def _plan(
     interruption keeps it and writes the rest. Any other existing sequence is refused
     unless ``force``.
     """
-    recorded = _recorded_sequences(root)
+    recorded = recorded_sequences(root)
     todo, kept = [], []
     for index, name in enumerate(names):
         paths = sequence_paths(root, name)
         complete = all(p.exists() for p in paths.values())
-        wanted = _normalised(
+        wanted = normalised(
             {**params, "index": index, "frames": frames,
              "source": "trajectory" if trajectory is not None else "random drive",
              "imu_source": "file" if imu is not None else "synthesised"}
@@ -255,23 +232,6 @@ def _plan(
     return todo, kept
 
 
-def _normalised(value: dict) -> dict:
-    """``value`` as it reads back from ``sim.yaml`` (lists, plain floats)."""
-    return yaml.safe_load(yaml.dump(value, Dumper=_PlainDumper))
-
-
-def _recorded_sequences(root: Path) -> dict[str, dict]:
-    path = root / "sim.yaml"
-    if not path.is_file():
-        return {}
-    try:
-        content = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        sequences = dict(content.get("sequences", {}) or {})
-    except (yaml.YAMLError, AttributeError, TypeError, ValueError, UnicodeDecodeError):
-        return {}
-    return {str(k): v for k, v in sequences.items() if isinstance(v, dict)}
-
-
 def _interrupted_message(root: Path, kept: list[str], todo: list[tuple[int, str]]) -> str:
     rest = [name for _, name in todo if name not in kept]
     if kept:
@@ -282,96 +242,6 @@ def _interrupted_message(root: Path, kept: list[str], todo: list[tuple[int, str]
         f"{head}; {', '.join(rest)} not written (nothing half-written is visible); "
         "run the same command again to write the rest"
     )
-
-
-def _check_names(names: Sequence[str]) -> list[str]:
-    if isinstance(names, str):
-        names = [names]
-    names = [str(n) for n in names]
-    if not names:
-        raise SimulationError("no sequence names given")
-    if len(set(names)) != len(names):
-        raise SimulationError(f"duplicate sequence names in {names}")
-    for name in names:
-        if not name or "/" in name or "\\" in name or name.startswith(".") or name != name.strip():
-            raise SimulationError(f"bad sequence name {name!r}")
-    return names
-
-
-def _check_resolution(resolution: tuple[int, int] | None) -> tuple[int, int]:
-    if resolution is None:  # frames that reach the tiny model unresized
-        from vsvio.model.config import preset_config
-
-        resolution = preset_config("tiny").image_size
-    try:
-        height, width = (int(v) for v in resolution)
-    except (TypeError, ValueError):
-        raise SimulationError(f"resolution must be (height, width), got {resolution!r}") from None
-    if not (8 <= height <= 4096 and 8 <= width <= 4096):
-        raise SimulationError(f"resolution {height}x{width} is outside 8..4096 pixels per side")
-    return height, width
-
-
-def _load_trajectory(path: str | os.PathLike, frames: int | None) -> tuple[np.ndarray, int]:
-    """The first ``frames`` poses of a KITTI file (all when ``None``), and the file's count."""
-    try:
-        poses = read_kitti(path)
-    except TrajectoryFormatError as exc:
-        raise SimulationError(str(exc)) from None
-    total = len(poses)
-    if frames is not None:
-        if int(frames) < 2:
-            raise SimulationError(f"frames must be at least 2, got {frames}")
-        if int(frames) > len(poses):
-            raise SimulationError(f"{path}: --frames {frames}, but the file has {len(poses)} poses")
-        poses = poses[: int(frames)]
-    if len(poses) < 2:
-        raise SimulationError(f"{path}: needs at least 2 poses, found {len(poses)}")
-    return poses, total
-
-
-def _load_imu(
-    path: str | os.PathLike, trajectory: str | os.PathLike, file_poses: int, frames: int
-) -> np.ndarray:
-    """The IMU of the trajectory file, cut to ``frames`` frames.
-
-    The file must fit the whole trajectory file (``10(P-1)+1`` samples for ``P`` poses): a
-    longer IMU belongs to another drive as surely as a shorter one does.
-    """
-    from vsvio.data.imu_io import read_imu_mat
-    from vsvio.errors import DataError
-
-    try:
-        data = read_imu_mat(path)  # refuses a damaged file, a wrong shape, non-finite rows
-    except DataError as exc:
-        raise SimulationError(str(exc)) from None
-    need = imu_samples(file_poses)
-    if len(data) != need:
-        raise SimulationError(
-            f"{path}: {len(data)} IMU samples, but {trajectory} has {file_poses} poses, which "
-            f"need {need} (10 per frame gap + 1); is it the IMU of another drive?"
-        )
-    return data[: imu_samples(frames)]
-
-
-def _route(traj: Trajectory) -> np.ndarray:
-    """``(n, 2)`` the car's path on the ground, every 0.1 s."""
-    t = np.arange(0.0, traj.duration + 1e-9, 0.1)
-    return traj.position(t)[:, :2]
-
-
-def _make_imu(
-    traj: Trajectory,
-    frames: int,
-    given: np.ndarray | None,
-    noise: bool,
-    params: ImuNoise,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    if given is not None:
-        return given
-    data = synthesize_imu(traj, imu_times(frames))
-    return add_noise(data, params, rng) if noise else data
 
 
 def _frame_settings(
@@ -402,66 +272,3 @@ def _flows(
     """Flow ``t → t+1`` for every frame gap, computed as the writer asks for it."""
     for t in range(len(depths) - 1):
         yield flow_from_depth(depths[t], poses[t], poses[t + 1], camera_matrix, depths[t + 1])
-
-
-def _record(
-    name: str,
-    index: int,
-    frames: int,
-    world: World,
-    ground: object,
-    poses: np.ndarray,
-    trajectory: str | os.PathLike | None,
-    imu: str | os.PathLike | None,
-    style: Style,
-) -> dict:
-    drawn = style.describe()
-    if trajectory is not None:
-        drawn["motion"] = None  # the drive comes from the pose file
-    return {
-        "index": index,
-        "frames": frames,
-        "distance_m": round(float(path_length(poses)[-1]), 3),
-        "world_seed": world.seed,
-        "world": world.describe(),
-        "ground": ground.describe(),
-        "source": "trajectory" if trajectory is not None else "random drive",
-        "imu_source": "file" if imu is not None else "synthesised",
-        "style": drawn,
-    }
-
-
-class _PlainDumper(yaml.SafeDumper):
-    """Writes repeated values out in full: ``sim.yaml`` is for people, not anchors."""
-
-    def ignore_aliases(self, data: object) -> bool:
-        return True
-
-
-def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
-    # A list of numbers (a colour, a range, a matrix row) on one line; the rest in blocks.
-    flat = all(not isinstance(v, (list, tuple, dict)) for v in data)
-    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flat)
-
-
-_PlainDumper.add_representer(list, _represent_list)
-
-
-def _write_sim_yaml(root: Path, records: dict[str, dict], params: dict) -> None:
-    """Write ``sim.yaml``; sequences written by earlier runs into the same root are kept."""
-    path = root / "sim.yaml"
-    sequences: dict[str, dict] = {}
-    if path.exists():
-        try:
-            old = yaml.safe_load(path.read_text()) or {}
-            sequences = dict(old.get("sequences", {}) or {})
-        except (yaml.YAMLError, AttributeError):
-            logger.warning("%s: unreadable, rewriting it", path)
-    for name, record in records.items():
-        sequences[name] = {**record, **params}
-    text = yaml.dump(
-        {"simulator": "vsvio", "version": CONFIG_VERSION, **params, "sequences": sequences},
-        Dumper=_PlainDumper,
-        sort_keys=False,
-    )
-    write_config(root, text)
