@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 import vsvio.report.draw as draw
+import vsvio.report.draw_drive as draw_drive
 from vsvio.errors import PlotError
 
 
@@ -118,7 +119,7 @@ def test_usage_by_motion_bar_heights():
 def test_decisions_figure_one_panel_per_segment():
     decisions = np.array([1, 1, 0, 0, 1, 0, 0, 0])
     probs = np.linspace(0.1, 0.8, 8)
-    fig = draw.decisions_figure(decisions, probs, [(0, 4), (4, 8)], ["turn", "straight"])
+    fig = draw_drive.decisions_figure(decisions, probs, [(0, 4), (4, 8)], ["turn", "straight"])
     first, second = fig.axes
     step, prob = first.lines
     np.testing.assert_array_equal(step.get_xdata(), [0, 1, 2, 3])
@@ -127,7 +128,7 @@ def test_decisions_figure_one_panel_per_segment():
     np.testing.assert_array_equal(second.lines[0].get_ydata(), [1, 0, 0, 0])
     assert first.get_title(loc="left") == "frame gaps 0–3 · turn · usage 50 %"
     assert second.get_title(loc="left") == "frame gaps 4–7 · straight · usage 25 %"
-    no_probs = draw.decisions_figure(decisions, np.full(8, np.nan), [])
+    no_probs = draw_drive.decisions_figure(decisions, np.full(8, np.nan), [])
     (only,) = no_probs.axes
     assert [line.get_label() for line in only.lines] == ["decision $d_t$"]  # no p_t line
 
@@ -143,7 +144,7 @@ def test_every_figure_is_written_as_png(tmp_path):
         draw.plot_usage_heatmap(tmp_path / "usage.png", gt, decisions),
         draw.plot_speed_heatmap(tmp_path / "speed.png", gt, speed),
         draw.plot_usage_by_motion(tmp_path / "bins.png", {"a": (decisions, omega, speed)}),
-        draw.plot_decisions(tmp_path / "dec.png", decisions, rng.random(len(gt) - 1), []),
+        draw_drive.plot_decisions(tmp_path / "dec.png", decisions, rng.random(len(gt) - 1), []),
     ]
     for path in written:
         _check_png(path)

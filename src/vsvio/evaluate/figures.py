@@ -70,6 +70,7 @@ def make_plots(
     Per method that runs the policy: its anatomy (p by frames since the last visual frame).
     """
     import vsvio.report.draw as draw
+    import vsvio.report.draw_drive as draw_drive
     from vsvio.model.selection import Learned, Oracle, Random, parse_selection
 
     plot_dir = out_dir / "plots"
@@ -122,7 +123,7 @@ def make_plots(
                 )
             )
             out["decisions"].setdefault(name, {})[seq] = rel(
-                draw.plot_decisions(
+                draw_drive.plot_decisions(
                     plot_dir / f"decisions_{slug}_{seq}.png",
                     run.decisions,
                     run.probs,

@@ -36,6 +36,7 @@ def plot_pair(
         kind (``trajectory``, ``errors``; ``decision_plot``, ``usage_plot`` for a run) → path.
     """
     import vsvio.report.draw as draw
+    import vsvio.report.draw_drive as draw_drive
 
     plane = _plane(dataset)
     if gt is not None:  # drawn from the ground truth's first pose (a run starts there)
@@ -46,7 +47,7 @@ def plot_pair(
         )
     }
     if metrics is not None and gt is not None:
-        paths["errors"] = draw.plot_errors(
+        paths["errors"] = draw_drive.plot_errors(
             out_dir / f"{name}_errors.png", gt, est, metrics["per_length"], f"{name}: errors"
         )
     return paths
@@ -56,13 +57,14 @@ def plot_run(run, sequence, out_dir: Path, dataset: str = "kitti") -> dict[str, 
     """:func:`plot_pair` of a :class:`~vsvio.evaluate.stream.SequenceRun`, plus its decision
     plot and usage heatmap (``NN_decisions.png``, ``NN_usage.png``)."""
     import vsvio.report.draw as draw
+    import vsvio.report.draw_drive as draw_drive
     from vsvio.evaluate.figures import choose_segments, gap_angular_velocity
 
     name = run.sequence
     paths = plot_pair(out_dir, name, sequence.poses, run.poses, run.metrics, dataset,
                       label=run.selection)  # fmt: skip
     segments = choose_segments(gap_angular_velocity(sequence.imu))
-    paths["decision_plot"] = draw.plot_decisions(
+    paths["decision_plot"] = draw_drive.plot_decisions(
         out_dir / f"{name}_decisions.png", run.decisions, run.probs,
         [s for s, _ in segments], [c for _, c in segments],
         title=f"{run.selection} on sequence {name}",

@@ -1,11 +1,12 @@
 """How vsvio draws: figures from plain numpy arrays into PNG files, with matplotlib.
 
-This is the only vsvio module that imports matplotlib (which figures a report holds, and
-of what, is :mod:`vsvio.evaluate.figures`). It never touches pyplot's global
-state: every figure is a :class:`matplotlib.figure.Figure` drawn on an Agg canvas, so plots
-work headless, in threads and in tests. Each figure has a ``*_figure`` function that draws
-it and returns the :class:`~matplotlib.figure.Figure` (what the tests inspect), and a
-``plot_*`` function that draws it into one PNG, atomically, and returns the path.
+Only the ``vsvio.report.draw*`` modules and :mod:`vsvio.report.canvas` import matplotlib
+(which figures a report holds, and of what, is :mod:`vsvio.evaluate.figures`). They never
+touch pyplot's global state: every figure is a :class:`matplotlib.figure.Figure` drawn on
+an Agg canvas, so plots work headless, in threads and in tests. Each figure has a
+``*_figure`` function that draws it and returns the :class:`~matplotlib.figure.Figure`
+(what the tests inspect), and a ``plot_*`` function that draws it into one PNG,
+atomically, and returns the path.
 
 Figures:
 
@@ -14,28 +15,27 @@ Figures:
 - :func:`plot_usage_heatmap`: visual usage along the path, moving average over 31 frames.
 - :func:`plot_speed_heatmap`: speed along the path.
 - :func:`plot_usage_by_motion`: usage in angular-velocity and speed bins (paper Fig. 6).
-- :func:`plot_decisions`: decision pulses d_t and probabilities p_t over segments (Fig. 5).
-- :func:`plot_errors`: position error along the drive, t_rel and r_rel by segment length.
+
+The figures along one drive's time axis (decisions, errors) are in
+:mod:`vsvio.report.draw_drive`, the policy anatomy in :mod:`vsvio.report.draw_anatomy`, and
+the figure and file helpers they share in :mod:`vsvio.report.canvas`.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from vsvio.atomic import atomic_path
 from vsvio.errors import PlotError
+from vsvio.report.canvas import figure, line_colors, plane_xy, save_png, style_top_view
 
 #: Bin edges of the paper's Figure 6: [0, 0.1) … [0.6, 0.7) rad/s and [0, 2) … [14, 16) m/s.
 ANGULAR_VELOCITY_EDGES = np.round(np.arange(0.0, 0.75, 0.1), 2)
 SPEED_EDGES = np.arange(0.0, 17.0, 2.0)
 USAGE_WINDOW = 31  # frames, as in the paper's usage heatmaps
-
-_AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-_DPI = 120
 
 
 def moving_average(values: np.ndarray, window: int = USAGE_WINDOW) -> np.ndarray:
@@ -82,36 +82,6 @@ def usage_in_bins(
     return usage, counts
 
 
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: str | os.PathLike) -> Path:
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=_DPI)
-    return path
-
-
-def _plane(poses_or_positions: np.ndarray, plane: tuple[str, str]) -> np.ndarray:
-    """``(N, 2)`` coordinates of ``(N, 4, 4)`` poses or ``(N, 3)`` positions on ``plane``."""
-    arr = np.asarray(poses_or_positions, dtype=np.float64)
-    positions = arr[:, :3, 3] if arr.ndim == 3 else arr[:, :3]
-    return positions[:, [_AXIS_INDEX[plane[0]], _AXIS_INDEX[plane[1]]]]
-
-
-def _style_top_view(ax, plane: tuple[str, str]) -> None:
-    ax.set_xlabel(f"{plane[0]} (m)")
-    ax.set_ylabel(f"{plane[1]} (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-
-
 def plot_trajectories(
     path: str | os.PathLike,
     estimates: Mapping[str, np.ndarray],
@@ -120,7 +90,7 @@ def plot_trajectories(
     title: str = "",
 ) -> Path:
     """:func:`trajectory_figure` as a PNG at ``path``."""
-    return _save(trajectory_figure(estimates, ground_truth, plane, title), path)
+    return save_png(trajectory_figure(estimates, ground_truth, plane, title), path)
 
 
 def trajectory_figure(
@@ -136,27 +106,20 @@ def trajectory_figure(
         ground_truth: ``(N, 4, 4)`` reference poses, drawn dashed black; optional.
         plane: the two world axes to show, e.g. ``("x", "z")`` for KITTI camera poses.
     """
-    fig = _figure(6.4, 5.6)
+    fig = figure(6.4, 5.6)
     ax = fig.add_subplot()
     if ground_truth is not None:
-        gt = _plane(ground_truth, plane)
+        gt = plane_xy(ground_truth, plane)
         ax.plot(gt[:, 0], gt[:, 1], "k--", lw=2.0, label="ground truth", zorder=1)
         ax.plot(gt[0, 0], gt[0, 1], "ko", ms=6, label="start", zorder=6)
-    colors = _colors(len(estimates))
+    colors = line_colors(len(estimates))
     for (name, poses), color in zip(estimates.items(), colors, strict=True):
-        xy = _plane(poses, plane)
+        xy = plane_xy(poses, plane)
         ax.plot(xy[:, 0], xy[:, 1], color=color, lw=1.4, label=name)
-    _style_top_view(ax, plane)
+    style_top_view(ax, plane)
     ax.set_title(title or "trajectory (top view)")
     ax.legend(loc="best", fontsize=8, framealpha=0.85)
     return fig
-
-
-def _colors(count: int) -> list:
-    from matplotlib import colormaps
-
-    cmap = colormaps["tab10"]
-    return [cmap(i % 10) for i in range(count)]
 
 
 def _path_heatmap(
@@ -173,7 +136,7 @@ def _path_heatmap(
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
-    xy = _plane(poses, plane)
+    xy = plane_xy(poses, plane)
     values = np.asarray(values, dtype=np.float64).reshape(-1)
     if len(values) != len(xy) - 1:
         raise PlotError(f"{len(values)} values for {len(xy)} poses; need one per frame gap")
@@ -182,7 +145,7 @@ def _path_heatmap(
     vmax = float(np.nanmax(values)) if vmax is None else vmax
     if vmax <= vmin:  # a constant series still needs a non-empty colour range
         vmax = vmin + 1.0
-    fig = _figure(6.4, 5.6)
+    fig = figure(6.4, 5.6)
     ax = fig.add_subplot()
     lines = LineCollection(
         segments, cmap=cmap, norm=Normalize(vmin, vmax), linewidths=3.0, capstyle="round"
@@ -191,7 +154,7 @@ def _path_heatmap(
     ax.add_collection(lines)
     ax.plot(xy[0, 0], xy[0, 1], "ko", ms=6, label="start")
     ax.autoscale_view()
-    _style_top_view(ax, plane)
+    style_top_view(ax, plane)
     ax.legend(loc="best", fontsize=8)
     fig.colorbar(lines, ax=ax, label=label, shrink=0.85)
     ax.set_title(title)
@@ -207,7 +170,7 @@ def plot_usage_heatmap(
     title: str = "",
 ) -> Path:
     """:func:`usage_heatmap_figure` as a PNG at ``path``."""
-    return _save(usage_heatmap_figure(poses, decisions, window, plane, title), path)
+    return save_png(usage_heatmap_figure(poses, decisions, window, plane, title), path)
 
 
 def usage_heatmap_figure(
@@ -245,7 +208,7 @@ def plot_speed_heatmap(
     title: str = "",
 ) -> Path:
     """:func:`speed_heatmap_figure` as a PNG at ``path``."""
-    return _save(speed_heatmap_figure(poses, speed, plane, title), path)
+    return save_png(speed_heatmap_figure(poses, speed, plane, title), path)
 
 
 def speed_heatmap_figure(
@@ -275,7 +238,7 @@ def plot_usage_by_motion(
     title: str = "",
 ) -> Path:
     """:func:`usage_by_motion_figure` as a PNG at ``path``."""
-    return _save(usage_by_motion_figure(methods, angular_edges, speed_edges, title), path)
+    return save_png(usage_by_motion_figure(methods, angular_edges, speed_edges, title), path)
 
 
 def usage_by_motion_figure(
@@ -290,13 +253,13 @@ def usage_by_motion_figure(
         methods: name → ``(decisions (T,), angular velocity (T,) rad/s, speed (T,) m/s)``,
             one entry per frame gap, pooled over sequences.
     """
-    fig = _figure(10.0, 4.2)
+    fig = figure(10.0, 4.2)
     axes = fig.subplots(1, 2)
     panels = (
         (axes[0], 1, np.asarray(angular_edges), "angular velocity (rad/s)", "{:.1f}"),
         (axes[1], 2, np.asarray(speed_edges), "speed (m/s)", "{:.0f}"),
     )
-    colors = _colors(len(methods))
+    colors = line_colors(len(methods))
     width = 0.8 / max(1, len(methods))
     for ax, column, edges, xlabel, fmt in panels:
         centers = np.arange(len(edges) - 1)
@@ -324,119 +287,4 @@ def usage_by_motion_figure(
     axes[1].legend(loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
-    return fig
-
-
-def plot_decisions(
-    path: str | os.PathLike,
-    decisions: np.ndarray,
-    probs: np.ndarray,
-    segments: Sequence[tuple[int, int]],
-    labels: Sequence[str] | None = None,
-    title: str = "",
-) -> Path:
-    """:func:`decisions_figure` as a PNG at ``path``."""
-    return _save(decisions_figure(decisions, probs, segments, labels, title), path)
-
-
-def decisions_figure(
-    decisions: np.ndarray,
-    probs: np.ndarray,
-    segments: Sequence[tuple[int, int]],
-    labels: Sequence[str] | None = None,
-    title: str = "",
-):
-    """Decision pulses d_t and policy probabilities p_t over segments (the paper's Figure 5).
-
-    Args:
-        decisions: ``(T,)`` 0/1 per frame gap.
-        probs: ``(T,)`` probability of using vision per gap; NaN where the strategy has none.
-        segments: ``[(start, stop), ...]`` gap ranges to show, one panel each.
-        labels: a caption per segment (e.g. "sharpest turn").
-    """
-    decisions = np.asarray(decisions, dtype=np.float64).reshape(-1)
-    probs = np.asarray(probs, dtype=np.float64).reshape(-1)
-    if not segments:
-        segments = [(0, len(decisions))]
-    fig = _figure(9.0, 1.0 + 1.9 * len(segments))
-    axes = np.atleast_1d(fig.subplots(len(segments), 1, squeeze=False)[:, 0])
-    for i, (ax, (start, stop)) in enumerate(zip(axes, segments, strict=True)):
-        frames = np.arange(start, stop)
-        d = decisions[start:stop]
-        ax.fill_between(frames, d, step="post", color="tab:blue", alpha=0.35, lw=0)
-        ax.step(frames, d, where="post", color="tab:blue", lw=1.0, label="decision $d_t$")
-        p = probs[start:stop]
-        if np.isfinite(p).any():
-            ax.plot(
-                frames, p, color="tab:orange", lw=1.4, marker=".", ms=3, label="probability $p_t$"
-            )
-        ax.set_ylim(-0.05, 1.1)
-        ax.set_xlim(start, max(stop - 1, start + 1))
-        ax.set_ylabel("use vision")
-        caption = labels[i] if labels is not None and i < len(labels) else ""
-        usage = 100.0 * d.mean() if d.size else float("nan")
-        caption = f" · {caption}" if caption else ""
-        ax.set_title(
-            f"frame gaps {start}–{stop - 1}{caption} · usage {usage:.0f} %",
-            fontsize=9,
-            loc="left",
-        )
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("frame gap t")
-    axes[0].legend(loc="upper right", fontsize=8, ncols=2)
-    if title:
-        fig.suptitle(title)
-    return fig
-
-
-def plot_errors(
-    path: str | os.PathLike,
-    ground_truth: np.ndarray,
-    estimate: np.ndarray,
-    per_length: Mapping,
-    title: str = "",
-) -> Path:
-    """:func:`errors_figure` as a PNG at ``path``."""
-    return _save(errors_figure(ground_truth, estimate, per_length, title), path)
-
-
-def errors_figure(
-    ground_truth: np.ndarray, estimate: np.ndarray, per_length: Mapping, title: str = ""
-):
-    """Position error along the drive, and t_rel / r_rel by segment length (the devkit's).
-
-    Args:
-        ground_truth, estimate: ``(N, 4, 4)`` poses in one frame (the estimate starts at the
-            ground truth's first pose, as vsvio's runs do).
-        per_length: ``{length_m: {"t_rel", "r_rel", "segments"}}`` of
-            :func:`vsvio.metrics.trajectory_metrics`; lengths without a segment are left out.
-    """
-    gt = np.asarray(ground_truth, dtype=np.float64)[:, :3, 3]
-    est = np.asarray(estimate, dtype=np.float64)[:, :3, 3]
-    distance = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt, axis=0), axis=1))])
-    fig = _figure(12.0, 3.4)
-    axes = fig.subplots(1, 3)
-    axes[0].plot(distance, np.linalg.norm(est - gt, axis=1), color="tab:red", lw=1.2)
-    axes[0].set_xlabel("distance travelled (m)")
-    axes[0].set_ylabel("position error (m)")
-    axes[0].set_ylim(bottom=0)
-    axes[0].grid(True, alpha=0.3)
-    rows = sorted(
-        (int(k), v) for k, v in per_length.items() if v.get("segments") and v["t_rel"] is not None
-    )
-    for ax, key, label in (
-        (axes[1], "t_rel", "translation error (%)"),
-        (axes[2], "r_rel", "rotation error (deg/100 m)"),
-    ):
-        if not rows:
-            ax.text(0.5, 0.5, f"{label}:\nno KITTI segment\n(the drive is under 100 m)",
-                    ha="center", va="center", transform=ax.transAxes)  # fmt: skip
-            ax.set_axis_off()
-            continue
-        ax.plot([k for k, _ in rows], [v[key] for _, v in rows], "o-", color="tab:blue")
-        ax.set_xlabel("segment length (m)")
-        ax.set_ylabel(label)
-        ax.set_ylim(bottom=0)
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(title or "errors")
     return fig

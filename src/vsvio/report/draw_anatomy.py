@@ -4,8 +4,7 @@ The paper's Figure 5 shows an integrate-and-fire policy along a drive: p falls t
 when the encoder runs and climbs until the next visual frame. This figure folds that
 pattern over every gap of every run: one line per learned method, p against how many gaps
 ago vision last ran. A flat line is a policy that ignores when it last looked. It draws
-through :mod:`vsvio.report.draw`'s figure and file helpers (still the only module that imports
-matplotlib).
+through :mod:`vsvio.report.canvas`'s figure and file helpers.
 """
 
 from __future__ import annotations
@@ -16,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vsvio.report.draw import _colors, _figure, _save
+from vsvio.report.canvas import figure, line_colors, save_png
 
 
 def plot_since_visual(path: str | os.PathLike, methods: Mapping[str, Mapping], title: str = ""):
     """:func:`since_visual_figure` as a PNG at ``path``."""
-    return _save(since_visual_figure(methods, title), Path(path))
+    return save_png(since_visual_figure(methods, title), Path(path))
 
 
 def since_visual_figure(methods: Mapping[str, Mapping], title: str = ""):
@@ -31,11 +30,11 @@ def since_visual_figure(methods: Mapping[str, Mapping], title: str = ""):
         methods: name → ``{"bins": [B labels], "mean": [B] (None/NaN for an empty bin),
             "n": [B] gap counts}``, as :func:`vsvio.evaluate.anatomy.pool_since` gives.
     """
-    fig = _figure(7.5, 3.8)
+    fig = figure(7.5, 3.8)
     ax = fig.subplots()
     bins: list[str] = []
     totals = None
-    for (name, profile), color in zip(methods.items(), _colors(len(methods)), strict=True):
+    for (name, profile), color in zip(methods.items(), line_colors(len(methods)), strict=True):
         bins = list(profile["bins"])
         mean = np.array([np.nan if v is None else v for v in profile["mean"]], dtype=float)
         counts = np.asarray(profile["n"], dtype=int)
