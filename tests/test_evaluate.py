@@ -203,12 +203,11 @@ def test_gap_quantities_and_segments():
 def test_run_sequence_full_and_imu_only(kitti_root, checkpoint):
     from vsvio.model import load_checkpoint
 
-    model, _ = load_checkpoint(checkpoint)
-    model.train()  # training validation hands over a model in training mode
+    model, _ = load_checkpoint(checkpoint)  # in eval mode, as streaming needs
     sequence = load_dataset("kitti", kitti_root, ["01"]).sequences["01"]
     n = len(sequence)
     full = run_sequence(model, sequence, "full")
-    assert model.training  # restored for the trainer
+    assert not model.training  # the mode is the caller's: left as it was
     assert full.rel_poses.shape == (n - 1, 6) and full.poses.shape == (n, 4, 4)
     assert full.decisions.tolist() == [1] * (n - 1) and full.usage == 100.0
     assert np.allclose(full.poses, accumulate(full.rel_poses, sequence.poses[0]), atol=1e-9)

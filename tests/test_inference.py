@@ -147,3 +147,16 @@ def test_run_a_whole_sequence(model):
     assert np.isnan(run["probs"][0]) and np.all(np.isfinite(run["probs"][1:]))
     with pytest.raises(ModelError, match="for 9 frames"):
         StreamingVIO(model, "full").run(resized, imu[:-1])
+
+
+def test_streaming_leaves_the_model_mode_to_the_caller(model):
+    frames, imu = sequence(3)
+    stream(StreamingVIO(model, "full"), frames, imu)
+    assert not model.training  # an eval-mode model stays in eval mode
+    model.train()
+    vio = StreamingVIO(model, "full")
+    assert model.training  # constructing the stream does not switch it
+    vio.push(frames[0], None)
+    with pytest.raises(ModelError, match=r"model\.eval\(\)"):
+        vio.push(frames[1], imu[:11])
+    assert model.training

@@ -6,7 +6,7 @@
 file                     graph (batch 1, fp32 unless stated)
 =======================  ================================================================
 ``visual_encoder.onnx``  ``previous``, ``current`` ``(1, 3, h, w)`` uint8 frames →
-                         ``feature (1, v_dim)`` (normalised ``x/255 - 0.5`` inside)
+                         ``feature (1, v_dim)`` (normalised inside, as in training)
 ``step.onnx``            ``imu (1, 11, 6)``, ``feature (1, v_dim)`` (zeros for a skipped
                          frame), ``h``, ``c`` ``(layers, 1, hidden)`` → ``pose (1, 6)``,
                          ``p_visual (1,)`` (the policy's probability for this gap), ``h_out``,
@@ -43,6 +43,7 @@ import torch
 from torch import nn
 
 from vsvio.conventions import IMU_WINDOW
+from vsvio.data.preprocess import normalize
 from vsvio.errors import VSVIOError
 from vsvio.model.policy import vision_probability
 from vsvio.model.vio import VIO
@@ -78,28 +79,26 @@ class EncoderGraph(nn.Module):
 
     def __init__(self, model: VIO) -> None:
         super().__init__()
-        self.encoder = model.visual_encoder
+        self.model = model
 
     def forward(self, previous: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-        pair = torch.cat([previous, current], dim=1).to(torch.float32) / 255.0 - 0.5
-        return self.encoder(pair)
+        return self.model.encode(normalize(previous), normalize(current))
 
 
 class StepGraph(nn.Module):
-    """Everything but the encoder for one gap, as ``VIO.step`` computes it."""
+    """Everything but the encoder for one gap: the policy's probability and
+    :meth:`VIO.update <vsvio.model.vio.VIO.update>`."""
 
     def __init__(self, model: VIO) -> None:
         super().__init__()
         self.model = model
 
     def forward(self, imu, feature, h, c):
-        m = self.model
-        fi = m.inertial_encoder(imu[:, None])[:, 0]
-        p_visual = vision_probability(m.policy(fi, h[-1]))
-        fused = m.fusion(feature[:, None], fi[:, None])
-        out, (h_out, c_out) = m.pose_net.run(fused, (h, c))
-        pose = m._with_prior(m.pose_net.regress(out)[:, 0], imu)  # rotation_prior=gyro
-        return pose, p_visual, h_out, c_out
+        windows = imu[:, None]  # (1, 1, 11, 6): one gap
+        inertial = self.model.inertial_feature(windows)
+        p_visual = vision_probability(self.model.policy_logits(inertial[:, 0], h))
+        pose, (h_out, c_out) = self.model.update(feature[:, None], inertial, windows, (h, c))
+        return pose[:, 0], p_visual, h_out, c_out
 
 
 class PolicyGraph(nn.Module):
@@ -110,8 +109,8 @@ class PolicyGraph(nn.Module):
         self.model = model
 
     def forward(self, imu, h):
-        fi = self.model.inertial_encoder(imu[:, None])[:, 0]
-        return self.model.policy(fi, h[-1])
+        inertial = self.model.inertial_feature(imu[:, None])[:, 0]
+        return self.model.policy_logits(inertial, h)
 
 
 def _example_inputs(model: VIO) -> dict[str, tuple[torch.Tensor, ...]]:

@@ -51,13 +51,13 @@ class StreamingVIO:
     """Push frames and IMU windows one at a time; get poses back.
 
     Args:
-        model: a :class:`~vsvio.model.vio.VIO` (put in eval mode and moved to ``device``).
+        model: a :class:`~vsvio.model.vio.VIO` in eval mode (``model.eval()``; streaming is
+            inference, and the mode stays the caller's); moved to ``device``.
         selection: a selection string (``learned``, ``learned:0.5``, ``regular:5`` …).
         device: where the model runs.
         seed: seed of the generator used by sampling strategies (``learned``, ``random:P``).
-        temperature: Gumbel temperature (only used if the model is in training mode).
         engine: how a step is computed (:data:`vsvio.engine.ENGINES`): ``reference``
-            (``VIO.step``, the numerics of ``vsvio evaluate``), ``fast`` (the optimised
+            (the model's own step, the numerics of ``vsvio evaluate``), ``fast`` (the optimised
             copy, for deployment and ``vsvio bench``) or ``onnx`` (onnxruntime); or a
             ready :class:`~vsvio.engine.StepEngine`.
         dtype: ``fp32`` or ``bf16`` (the fast engine only).
@@ -69,18 +69,16 @@ class StreamingVIO:
         selection: str | Selection = "learned",
         device: torch.device | str = "cpu",
         seed: int = 0,
-        temperature: float = 1.0,
         engine: str | StepEngine = "reference",
         dtype: str = "fp32",
     ) -> None:
         self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
+        self.model = model.to(self.device)
         self.selection = parse_selection(selection)
         if self.selection.privileged and isinstance(engine, str):
             # only an engine that holds the ground truth (the evaluation's oracle) can run it
             raise ModelError(privileged_refusal(self.selection.spec))
         self.seed = seed
-        self.temperature = temperature
         self.image_size = tuple(model.config.image_size)
         if isinstance(engine, str):
             engine = build_engine(self.model, engine, dtype=dtype, device=self.device)
@@ -156,7 +154,7 @@ class StreamingVIO:
             raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
         self.engine.push_frame(frame)
         rel_pose, used, prob = self.engine.step(
-            window.cpu(), self.selection, self.steps, self.generator, self.temperature
+            window.cpu(), self.selection, self.steps, self.generator
         )
         self.pose = self.pose @ pose_from_vector(rel_pose)
         self.steps += 1

@@ -6,7 +6,8 @@ There is exactly one path from a camera image to the model's input, so that stre
 1. :func:`resize_uint8`: HxWx3 (or HxW grey) uint8 → ``(3, h, w)`` uint8 at the model's
    input size (bilinear with antialiasing, rounded back to uint8). The frame cache stores
    exactly this.
-2. :func:`normalize`: uint8 → float32 ``x/255 - 0.5``, as the paper's code did.
+2. :func:`normalize`: uint8 → float32 ``x/255 - 0.5``, as the paper's code did
+   (:func:`normalize_` in place, for a buffer an engine reuses).
 """
 
 from __future__ import annotations
@@ -54,4 +55,17 @@ def resize_uint8(image: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
 
 def normalize(images: torch.Tensor) -> torch.Tensor:
     """uint8 ``(..., 3, h, w)`` → float32 ``x/255 - 0.5``."""
-    return images.to(torch.float32).div_(255.0).sub_(0.5)
+    return normalize_(images.to(torch.float32))
+
+
+def normalize_(pixels: torch.Tensor) -> torch.Tensor:
+    """Pixel values 0…255 held in a float32 or bfloat16 tensor → ``x/255 - 0.5``, in place.
+
+    The one definition of the model's input scale: :func:`normalize`, the fast engine's
+    reused input buffer and the ONNX encoder graph all call it.
+    """
+    if pixels.dtype == torch.bfloat16:
+        # (x - 127.5) / 255 is x/255 - 0.5 with one rounding: a uint8 value and x - 127.5
+        # are exact in bf16's 8 significant bits, so only the division rounds
+        return pixels.sub_(127.5).div_(255.0)
+    return pixels.div_(255.0).sub_(0.5)

@@ -1,9 +1,10 @@
 """What every streaming engine does: take frames, decide before vision, step the state.
 
 An engine computes one frame gap of :class:`~vsvio.model.vio.VIO` for
-:class:`~vsvio.inference.StreamingVIO`. The reference engine calls ``VIO.step`` itself;
-the others (the fast torch step, onnxruntime) split the step into the four parts that the
-decision-first order needs, and :class:`DecideFirstEngine` runs them in that order:
+:class:`~vsvio.inference.StreamingVIO`. Each one (the reference step on the live model, the
+fast torch copy, onnxruntime) gives the step's four parts, which ``VIO`` defines, and
+:class:`DecideFirstEngine` runs them in the decision-first order, the one place that order
+is written:
 
 1. ``begin(imu)``: the inertial feature of the gap (kept for the other parts);
 2. ``logits()``: the policy's logits from it and the previous LSTM state (learned only);
@@ -64,7 +65,6 @@ class StepEngine(ABC):
         selection: Selection,
         step: int,
         generator: torch.Generator,
-        temperature: float,
     ) -> tuple[np.ndarray, bool, float]:
         """The gap from the previous to the current frame.
 
@@ -73,7 +73,6 @@ class StepEngine(ABC):
             selection: the strategy deciding whether the encoder runs.
             step: frame gaps already processed in this sequence.
             generator: random source of sampling strategies (on :attr:`device`).
-            temperature: Gumbel temperature (training-mode models only).
 
         Returns:
             ``rel_pose (6,)`` float64, whether vision was used, and the probability of
@@ -112,13 +111,13 @@ class DecideFirstEngine(StepEngine):
     def encoder_only(self) -> None:
         self.encode()
 
-    def step(self, imu, selection, step, generator, temperature):
+    def step(self, imu, selection, step, generator):
         self.begin(imu)
         logits = self.logits() if selection.uses_policy and step > 0 else None
+        # streaming is inference: ``learned`` draws from its probability, no Gumbel-Softmax
         decision, prob = selection.decide(
-            step, 1, logits=logits, training=False, temperature=temperature,
-            generator=generator, device=self.device,
-        )  # fmt: skip
+            step, 1, logits=logits, training=False, generator=generator, device=self.device
+        )
         used = bool(decision[0] > 0.5)
         if used:
             self.encode()

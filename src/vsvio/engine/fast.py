@@ -7,7 +7,7 @@ policy, regressor) into fp32 functional ops with BatchNorm folded
 uint8 frames, the channels-last pair, the features and the state. A frame is normalised
 only when the encoder runs, so a skipped frame costs one uint8 copy. Under
 ``rotation_prior=gyro`` the gyro's rotation is integrated on the CPU (numpy, float64) from
-the CPU samples and added to the regressed angles, as ``VIO.step`` does.
+the CPU samples and added to the regressed angles, as ``VIO.regress`` does.
 
 On CUDA it can replay the four parts as CUDA graphs (one launch each instead of dozens of
 small kernels); the graphs read and write only the engine's fixed buffers. This path has
@@ -28,11 +28,12 @@ import numpy as np
 import torch
 
 from vsvio.conventions import IMU_WINDOW
+from vsvio.data.preprocess import normalize_
 from vsvio.engine.base import DecideFirstEngine, torch_dtype
 from vsvio.engine.fast_parts import PACK_MIN_WEIGHTS, FastEncoder, FastLSTM
 from vsvio.engine.fast_small import folded_ops, gyro_euler_numpy, run_ops
 from vsvio.errors import ModelError
-from vsvio.model.fusion import CatFusion
+from vsvio.model.step_layers import step_layers
 from vsvio.model.vio import VIO
 
 logger = logging.getLogger(__name__)
@@ -43,6 +44,12 @@ def _frozen_copy(module: torch.nn.Module, device: torch.device) -> torch.nn.Modu
     for p in part.parameters():
         p.requires_grad_(False)
     return part
+
+
+def _frozen_ops(modules: list[torch.nn.Module | None], device: torch.device) -> list:
+    """:func:`folded_ops` of a copy: the ops must not share storage with weights that train
+    on."""
+    return folded_ops([None if m is None else _frozen_copy(m, device) for m in modules])
 
 
 class FastEngine(DecideFirstEngine):
@@ -75,22 +82,22 @@ class FastEngine(DecideFirstEngine):
         cfg = model.config
         self.torch_dtype = torch_dtype(dtype)
         self.image_size = tuple(cfg.image_size)
-        self.split_visual = isinstance(model.fusion, CatFusion)
+        # concatenation fusion: the LSTM's visual columns are a matrix a skipped frame skips
+        self.split_visual = model.visual_columns > 0
         self.gyro_prior = cfg.rotation_prior == "gyro"
         with torch.no_grad():
-            inertial = _frozen_copy(model.inertial_encoder, device)
-            self._inertial_ops = folded_ops([*inertial.encoder_conv])
-            self._inertial_proj = folded_ops([inertial.proj])
-            policy = _frozen_copy(model.policy, device)
-            self._policy_ops = folded_ops([policy.input_norm, *policy.net])
-            self._regressor_ops = folded_ops(_frozen_copy(model.pose_net.regressor, device))
-            self.fusion = _frozen_copy(model.fusion, device)
-            self.encoder = FastEncoder(model.visual_encoder, self.torch_dtype, device)
+            layers = step_layers(model)
+            self._inertial_ops = _frozen_ops(layers.inertial_conv, device)
+            self._inertial_proj = _frozen_ops(layers.inertial_proj, device)
+            self._policy_ops = _frozen_ops(layers.policy, device)
+            self._regressor_ops = _frozen_ops(layers.regressor, device)
+            self.fusion = _frozen_copy(layers.fusion, device)
+            self.encoder = FastEncoder(layers.visual, self.torch_dtype, device)
             # bf16 pays for the LSTM only when its weights are big enough to be bound by
             # memory (the paper's 2x1024: 2.2x); the tiny preset's 96 units stay fp32
-            rnn = model.pose_net.rnn
+            rnn = layers.lstm
             big = sum(p.numel() for p in rnn.parameters()) >= PACK_MIN_WEIGHTS
-            self.lstm = FastLSTM(rnn, cfg.v_dim if self.split_visual else 0,
+            self.lstm = FastLSTM(rnn, model.visual_columns,
                                  self.torch_dtype if big else torch.float32, device)  # fmt: skip
         h, w = self.image_size
         layers, hidden = cfg.lstm_layers, cfg.lstm_hidden
@@ -129,13 +136,7 @@ class FastEngine(DecideFirstEngine):
         nchw = self._pair_nchw
         nchw[0, :3].copy_(prev)
         nchw[0, 3:].copy_(cur)
-        if nchw.dtype == torch.float32:
-            nchw.div_(255.0).sub_(0.5)  # the ops of vsvio.data.preprocess.normalize
-        else:
-            # (x - 127.5) / 255 = x/255 - 0.5: uint8 → bf16 and x - 127.5 are exact in bf16's
-            # 8 significant bits, so the division is the only rounding, on half the bytes
-            nchw.sub_(127.5).div_(255.0)
-        self._pair.copy_(nchw)
+        self._pair.copy_(normalize_(nchw))
 
     # ------------------------------------------------------- the four parts (static I/O)
 
@@ -188,7 +189,7 @@ class FastEngine(DecideFirstEngine):
         self._run("update_visual" if visual else "update_skip",
                   lambda: self._update_static(visual))  # fmt: skip
         pose = self._pose[0].to("cpu", torch.float64).numpy()
-        if self.gyro_prior:  # as VIO._with_prior: the gyro's angles plus the regressed ones
+        if self.gyro_prior:  # as VIO.regress: the gyro's angles plus the regressed ones
             pose[:3] += self._prior
         return pose
 

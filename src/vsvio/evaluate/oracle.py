@@ -2,7 +2,7 @@
 
 ``oracle:U`` is for ``vsvio evaluate`` only, because it reads the ground truth. At each frame
 gap it runs the model's step both ways from the current state, vision on and vision off
-(:class:`OracleEngine`, ``VIO.step`` twice). It scores each branch's relative pose against
+(:class:`OracleEngine`: the model's update twice). It scores each branch's relative pose against
 the ground truth with the training loss's weighting (:func:`gap_error`), uses vision where
 the gain ``error without - error with`` exceeds a threshold, and continues from the chosen
 branch's state. The first gap uses vision, as with every selection. The threshold is fitted
@@ -24,13 +24,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from vsvio.engine.reference import ReferenceEngine
 from vsvio.errors import EvaluationError
 from vsvio.evaluate.stream import SequenceRun, run_sequence
 from vsvio.metrics import trajectory_metrics
-from vsvio.model.selection import Full, ImuOnly, Oracle, parse_selection
+from vsvio.model.selection import Oracle, parse_selection
 
 logger = logging.getLogger(__name__)
 
@@ -41,8 +40,6 @@ ANGLE_WEIGHT = 100.0
 MAX_PASSES = 12
 #: How far (in frame gaps) the fitted drive's visual gaps may lie from U of its gaps.
 TOLERANCE_GAPS = 1
-
-_VISION, _NO_VISION = Full(), ImuOnly()  # from step 1 on: always / never the encoder
 
 
 def gap_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -59,10 +56,10 @@ def gap_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 
 class OracleEngine(ReferenceEngine):
-    """``VIO.step`` both ways at every gap; the branch the threshold picks goes on.
+    """The model's update both ways at every gap; the branch the threshold picks goes on.
 
     Args:
-        model: the network.
+        model: the network (eval mode).
         gt_rel: ``(N-1, 6)`` ground-truth relative poses of the drive's gaps.
         threshold: vision where ``error without - error with > threshold``.
         device: where the model is.
@@ -79,26 +76,21 @@ class OracleEngine(ReferenceEngine):
         self.threshold = float(threshold)
         self.gains = np.full(len(self.gt_rel), np.nan)
 
-    def step(self, imu, selection, step, generator, temperature):
-        window = imu.to(self.device)[None]
-
-        def branch(sel):
-            rel, _, _, state = self.model.step(self._prev, self._current, window, sel,
-                                               self._state, temperature=temperature)  # fmt: skip
-            return rel[0].to("cpu", torch.float64).numpy(), state
-
-        with_vision, state = branch(_VISION)
+    def step(self, imu, selection, step, generator):
+        self.begin(imu)
+        self.encode()
+        with_vision, state = self.advance(True)
         if step == 0:  # the first gap uses vision, as with every selection
-            self._state = state
+            self._hc = state
             return with_vision, True, float("nan")
-        without, state_without = branch(_NO_VISION)
+        without, state_without = self.advance(False)
         gt = self.gt_rel[step]
         gain = float(gap_error(without, gt) - gap_error(with_vision, gt))
         self.gains[step] = gain
         if gain > self.threshold:
-            self._state = state
+            self._hc = state
             return with_vision, True, float("nan")
-        self._state = state_without
+        self._hc = state_without
         return without, False, float("nan")
 
 
@@ -219,7 +211,7 @@ def run_oracle(
     """Stream ``oracle:U`` over one drive: fit its threshold, return the closest pass.
 
     Args:
-        model: a :class:`vsvio.model.VIO`.
+        model: a :class:`vsvio.model.VIO` in eval mode.
         sequence: a sequence with images and ground-truth poses (possibly degraded).
         selection: ``oracle:U``.
         seed: recorded with the run (the oracle draws nothing).
@@ -250,7 +242,6 @@ def run_oracle(
         windows.append(frame.imu)
     gt_rel = relative_poses(sequence.poses)
     tick = on_frame or (lambda: None)
-    was_training = model.training
 
     def run_pass(threshold: float) -> OraclePass:
         engine = OracleEngine(model, gt_rel, threshold, device=device)
@@ -280,10 +271,7 @@ def run_oracle(
         )  # fmt: skip
         return OraclePass(run, engine.gains.copy())
 
-    try:
-        best, threshold, passes = fit_threshold(run_pass, len(frames) - 1, oracle.usage)
-    finally:
-        model.train(was_training)
+    best, threshold, passes = fit_threshold(run_pass, len(frames) - 1, oracle.usage)
     for _ in range((MAX_PASSES - passes) * len(frames)):
         tick()
     target = target_gaps(oracle.usage, len(frames) - 1)

@@ -67,7 +67,7 @@ def run_sequence(
     """Stream one sequence through the model, frame by frame, as a deployed system would.
 
     Args:
-        model: a :class:`vsvio.model.VIO` (any preset).
+        model: a :class:`vsvio.model.VIO` (any preset) in eval mode.
         sequence: a :class:`vsvio.data.sequence.Sequence` with images.
         selection: selection string (``learned``, ``full``, ``random:0.3``, …).
         seed: seed of the strategy's random source.
@@ -75,32 +75,13 @@ def run_sequence(
         progress: show a progress bar (for interactive use).
         on_frame: called after every pushed frame (the evaluation's overall bar).
         engine, dtype: how a step is computed (:data:`vsvio.engine.ENGINES`); the default
-            ``reference`` fp32 is ``VIO.step`` itself. ``engine`` may be a
+            ``reference`` fp32 is the model's own step. ``engine`` may be a
             :class:`vsvio.engine.choice.EngineChoice` (``--engine``/``--dtype``), which
             then names the dtype too.
 
     Returns:
         The :class:`SequenceRun`; ``metrics`` is filled when the sequence has GT.
     """
-    was_training = model.training  # StreamingVIO switches to eval; the trainer wants it back
-    try:
-        with ProgressBar(progress) as bar:
-            task = bar.add_task(f"{sequence.name} · {selection}", total=len(sequence))
-
-            def advance() -> None:
-                bar.advance(task)
-                if on_frame is not None:
-                    on_frame()
-
-            return _stream(model, sequence, selection, seed, device, advance, engine, dtype)
-    finally:
-        model.train(was_training)
-
-
-def _stream(
-    model, sequence, selection, seed, device, advance, engine="reference", dtype="fp32"
-) -> SequenceRun:
-    """:func:`run_sequence` without the training-mode and progress-bar bookkeeping."""
     from vsvio.engine.choice import EngineChoice
     from vsvio.inference import StreamingVIO
 
@@ -110,8 +91,16 @@ def _stream(
                        dtype=dtype)  # fmt: skip
     start = None if sequence.poses is None else sequence.poses[0]
     vio.reset(initial_pose=start)
-    pushes = ((frame.image, frame.imu) for frame in sequence.frames())
-    out = vio.stream(pushes, after_push=advance)
+    with ProgressBar(progress) as bar:
+        task = bar.add_task(f"{sequence.name} · {selection}", total=len(sequence))
+
+        def advance() -> None:
+            bar.advance(task)
+            if on_frame is not None:
+                on_frame()
+
+        pushes = ((frame.image, frame.imu) for frame in sequence.frames())
+        out = vio.stream(pushes, after_push=advance)
     poses = out["poses"]
     metrics = None if sequence.poses is None else trajectory_metrics(sequence.poses, poses)
     return SequenceRun(

@@ -1,8 +1,16 @@
 """The adaptive VIO network: encoders, fusion, pose LSTM and policy, with real skipping.
 
-``forward`` reads like the paper's diagram: inertial features for every gap, a decision per
-gap (fixed schedule, or the policy over ``[x_imu, h_prev]``), visual features only where the
-decision is 1, fusion, a 2-layer LSTM and a pose MLP.
+The step of the paper's Figure 2 is defined here once, as four public parts that
+``forward``, every streaming engine (:mod:`vsvio.engine`) and the ONNX graphs
+(:mod:`vsvio.export`) are built from:
+
+1. :meth:`VIO.inertial_feature`: the inertial encoder on the gap's IMU window;
+2. :meth:`VIO.policy_logits`: the policy over ``[x_imu, h_prev]``, before any vision;
+3. :meth:`VIO.encode`: the visual encoder on the frame pair, only where the decision is 1;
+4. :meth:`VIO.update`: fusion, the LSTM, the pose regressor and the rotation prior.
+
+``forward`` runs them over windows of ``T`` gaps (fixed schedules in one batch, ``learned``
+one gap at a time, since its decision at ``t`` needs ``h_{t-1}``).
 
 When the encoder runs (the point of this module):
 
@@ -26,16 +34,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from vsvio.conventions import IMU_WINDOW, imu_samples
 from vsvio.errors import ModelError
 from vsvio.model.config import ModelConfig, preset_config
-from vsvio.model.fusion import build_fusion
+from vsvio.model.fusion import CatFusion, build_fusion
 from vsvio.model.gyro_prior import gyro_euler
 from vsvio.model.inertial import InertialEncoder
 from vsvio.model.policy import Policy
+from vsvio.model.pose_lstm import PoseLSTM
 from vsvio.model.selection import Selection, parse_selection
 from vsvio.model.visual import VisualEncoder
 
@@ -80,65 +88,6 @@ class VIOOutput:
     state: VIOState
 
 
-class PoseLSTM(nn.Module):
-    """Fused features → LSTM → MLP → relative pose (names as the original ``Pose_net``)."""
-
-    def __init__(
-        self, in_dim: int, hidden: int, layers: int, dropout: float, regressor_hidden: int
-    ) -> None:
-        super().__init__()
-        self.rnn = nn.LSTM(
-            in_dim, hidden, num_layers=layers, batch_first=True,
-            dropout=dropout if layers > 1 else 0.0,
-        )  # fmt: skip
-        self.dropout = nn.Dropout(dropout)
-        self.regressor = nn.Sequential(
-            nn.Linear(hidden, regressor_hidden), nn.LeakyReLU(0.1, inplace=True),
-            nn.Linear(regressor_hidden, 6),
-        )  # fmt: skip
-
-    def run(
-        self, fused: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor] | None
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """``(B, T, in_dim)`` → LSTM outputs ``(B, T, hidden)`` and the new ``(h, c)``."""
-        if fused.shape[1] == 1:
-            return self._single_step(fused, hc)
-        return self.rnn(fused, hc)
-
-    def _single_step(
-        self, fused: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor] | None
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        # Written out with the nn.LSTM's own weights because, on CPU, oneDNN's LSTM lays
-        # its weights out afresh on every call: one step of the paper's 2x1024 LSTM took
-        # 32 ms that way and 8 ms as plain matmuls. Streaming runs one step per frame.
-        rnn = self.rnn
-        batch = fused.shape[0]
-        if hc is None:
-            zeros = fused.new_zeros(rnn.num_layers, batch, rnn.hidden_size)
-            hc = (zeros, zeros)
-        x = fused[:, 0]
-        h_out, c_out = [], []
-        for layer in range(rnn.num_layers):
-            if layer > 0:
-                x = F.dropout(x, rnn.dropout, self.training)
-            gates = F.linear(
-                x, getattr(rnn, f"weight_ih_l{layer}"), getattr(rnn, f"bias_ih_l{layer}")
-            )
-            gates = gates + F.linear(
-                hc[0][layer], getattr(rnn, f"weight_hh_l{layer}"), getattr(rnn, f"bias_hh_l{layer}")
-            )
-            i, f, g, o = gates.chunk(4, dim=-1)  # nn.LSTM's gate order
-            c = torch.sigmoid(f) * hc[1][layer] + torch.sigmoid(i) * torch.tanh(g)
-            x = torch.sigmoid(o) * torch.tanh(c)
-            h_out.append(x)
-            c_out.append(c)
-        return x[:, None], (torch.stack(h_out), torch.stack(c_out))
-
-    def regress(self, out: torch.Tensor) -> torch.Tensor:
-        """LSTM outputs ``(B, T, hidden)`` → poses ``(B, T, 6)``."""
-        return self.regressor(self.dropout(out))
-
-
 class VIO(nn.Module):
     """The whole network. Build it with :func:`build_model`.
 
@@ -170,34 +119,85 @@ class VIO(nn.Module):
             standardize=config.policy_standardize, detach_inertial=config.policy_detach_inertial,
         )  # fmt: skip
 
-    # ----------------------------------------------------------------- building blocks
+    # -------------------------------------------------- the step's parts (Figure 2)
 
     @staticmethod
     def imu_windows(imu: torch.Tensor) -> torch.Tensor:
         """``(B, 10T+1, 6)`` → ``(B, T, 11, 6)``; gap ``t`` owns ``imu[10t : 10t+11]``."""
         return imu.unfold(1, IMU_WINDOW, IMU_WINDOW - 1).transpose(2, 3)
 
-    def encode_pairs(
-        self, first: torch.Tensor, second: torch.Tensor, decisions: torch.Tensor
-    ) -> torch.Tensor:
-        """Visual features where ``decisions`` is 1, zeros elsewhere.
+    def inertial_feature(self, windows: torch.Tensor) -> torch.Tensor:
+        """The inertial encoder: ``(B, T, 11, 6)`` IMU windows → ``(B, T, i_dim)``."""
+        return self.inertial_encoder(windows)
+
+    def policy_logits(self, inertial: torch.Tensor, h: torch.Tensor | None) -> torch.Tensor:
+        """The policy: ``(B, 2)`` logits (index 0 = use vision) from this gap's inertial
+        feature ``(B, i_dim)`` and the LSTM hidden state ``(layers, B, hidden)`` after the
+        previous gap (``None``: zeros, before the first)."""
+        if h is None:
+            h_prev = inertial.new_zeros(inertial.shape[0], self.config.lstm_hidden)
+        else:
+            h_prev = h[-1]  # last layer, as in the original
+        return self.policy(inertial, h_prev)
+
+    def encode(self, first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:
+        """The visual encoder on frame pairs: ``(..., 3, h, w)`` normalised frames
+        (:func:`vsvio.data.preprocess.normalize`) → ``(..., v_dim)``."""
+        pairs = torch.cat([first, second], dim=-3)
+        lead = pairs.shape[:-3]
+        return self.visual_encoder(pairs.flatten(0, len(lead) - 1)).view(*lead, -1)
+
+    def update(
+        self,
+        visual: torch.Tensor,
+        inertial: torch.Tensor,
+        windows: torch.Tensor,
+        hc: tuple[torch.Tensor, torch.Tensor] | None,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """Fusion, the LSTM, the pose regressor and the rotation prior over ``T`` gaps.
 
         Args:
-            first, second: ``(..., 3, h, w)`` the two frames of each gap.
-            decisions: ``(...)`` float {0, 1}.
+            visual: ``(B, T, v_dim)`` visual features (zeros where vision was skipped).
+            inertial: ``(B, T, i_dim)``.
+            windows: ``(B, T, 11, 6)`` the gaps' IMU windows (for the gyro prior).
+            hc: LSTM state after the previous gap (``None`` before the first).
 
         Returns:
-            ``(..., v_dim)``; the encoder runs once, on the selected pairs only.
+            ``(B, T, 6)`` relative poses and the new ``(h, c)``.
         """
-        if bool(decisions.detach().all()):  # `full`: no gather/scatter copies needed
-            pairs = torch.cat([first, second], dim=-3).flatten(0, decisions.ndim - 1)
-            return self.visual_encoder(pairs).view(*decisions.shape, -1)
-        index = decisions.detach().nonzero(as_tuple=True)
-        out = first.new_zeros((*decisions.shape, self.config.v_dim))
-        if index[0].numel():
-            pairs = torch.cat([first[index], second[index]], dim=1)
-            out = out.index_put(index, self.visual_encoder(pairs).to(out.dtype))
-        return out
+        out, hc = self.recur(visual, inertial, hc)
+        return self.regress(out, windows), hc
+
+    def recur(
+        self,
+        visual: torch.Tensor,
+        inertial: torch.Tensor,
+        hc: tuple[torch.Tensor, torch.Tensor] | None,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """The first half of :meth:`update`: fusion and the LSTM → outputs ``(B, T, hidden)``
+        and the new ``(h, c)``."""
+        return self.pose_net.run(self.fusion(visual, inertial), hc)
+
+    def regress(self, out: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
+        """The second half of :meth:`update`: LSTM outputs ``(B, T, hidden)`` → poses
+        ``(B, T, 6)``; under ``rotation_prior=gyro`` the gyro's rotation of each window
+        ``(B, T, 11, 6)`` is added to the regressed angles."""
+        poses = self.pose_net.regress(out)
+        if self.config.rotation_prior != "gyro":
+            return poses
+        prior = gyro_euler(windows).to(poses.dtype)
+        return torch.cat([poses[..., :3] + prior, poses[..., 3:]], dim=-1)
+
+    # ------------------------------------------------- for engines that compile a copy
+
+    @property
+    def visual_columns(self) -> int:
+        """How many leading columns of the LSTM's first-layer input only the visual feature
+        reaches: ``v_dim`` under concatenation fusion (``[visual, inertial]``), so a skipped
+        frame's zero feature never needs them; 0 for the attention fusions, which mix it."""
+        return self.config.v_dim if isinstance(self.fusion, CatFusion) else 0
+
+    # ----------------------------------------------------------------------- forward
 
     def decide(
         self,
@@ -216,17 +216,32 @@ class VIO(nn.Module):
         """
         logits = None
         if selection.uses_policy and step > 0:
-            if hc is None:
-                h_prev = fi.new_zeros(fi.shape[0], self.config.lstm_hidden)
-            else:
-                h_prev = hc[0][-1]  # last layer, as in the original
-            logits = self.policy(fi, h_prev)
+            logits = self.policy_logits(fi, None if hc is None else hc[0])
         return selection.decide(
             step, fi.shape[0], logits=logits, training=self.training, temperature=temperature,
             generator=generator, device=fi.device,
         )  # fmt: skip
 
-    # ----------------------------------------------------------------------- forward
+    def encode_pairs(
+        self, first: torch.Tensor, second: torch.Tensor, decisions: torch.Tensor
+    ) -> torch.Tensor:
+        """Visual features where ``decisions`` is 1, zeros elsewhere.
+
+        Args:
+            first, second: ``(..., 3, h, w)`` the two frames of each gap.
+            decisions: ``(...)`` float {0, 1}.
+
+        Returns:
+            ``(..., v_dim)``; the encoder runs once, on the selected pairs only.
+        """
+        if bool(decisions.detach().all()):  # `full`: no gather/scatter copies needed
+            return self.encode(first, second)
+        index = decisions.detach().nonzero(as_tuple=True)
+        out = first.new_zeros((*decisions.shape, self.config.v_dim))
+        if index[0].numel():
+            features = self.encode(first[index], second[index])
+            out = out.index_put(index, features.to(out.dtype))
+        return out
 
     def forward(
         self,
@@ -258,33 +273,32 @@ class VIO(nn.Module):
             raise ModelError(f"state is for {state.h.shape[1]} sequences, the input has {batch}")
         start = 0 if state is None else state.step
         hc = None if state is None else (state.h, state.c)
-        fi = self.inertial_encoder(self.imu_windows(imu))
+        windows = self.imu_windows(imu)
+        fi = self.inertial_feature(windows)
         first, second = images[:, :-1], images[:, 1:]
 
         if not sel.uses_policy:
             decisions, probs = sel.schedule(start, steps, batch, generator, images.device)
-            fused = self.fusion(self.encode_pairs(first, second, decisions), fi)
-            out, hc = self.pose_net.run(fused, hc)
-        else:
-            dense = self.training and torch.is_grad_enabled()
-            if dense:  # the straight-through gradient needs every feature
-                pairs = torch.cat([first, second], dim=2).flatten(0, 1)
-                fv_all = self.visual_encoder(pairs).view(batch, steps, -1)
-            outs, dec_list, prob_list = [], [], []
-            for t in range(steps):
-                d, p = self.decide(sel, start + t, fi[:, t], hc, temperature, generator)
-                if dense:
-                    fv = fv_all[:, t] * d[:, None]
-                else:
-                    fv = self.encode_pairs(first[:, t], second[:, t], d)
-                o, hc = self.pose_net.run(self.fusion(fv[:, None], fi[:, t : t + 1]), hc)
-                outs.append(o)
-                dec_list.append(d)
-                prob_list.append(p)
-            out = torch.cat(outs, dim=1)
-            decisions, probs = torch.stack(dec_list, 1), torch.stack(prob_list, 1)
+            poses, hc = self.update(self.encode_pairs(first, second, decisions), fi, windows, hc)
+            return VIOOutput(poses, decisions, probs, VIOState(hc[0], hc[1], start + steps))
 
-        poses = self._with_prior(self.pose_net.regress(out), self.imu_windows(imu))
+        # learned: the decision at t needs h_{t-1}, so the LSTM goes one gap at a time
+        dense = self.training and torch.is_grad_enabled()
+        if dense:  # the straight-through gradient needs every feature
+            fv_all = self.encode(first, second)
+        outs, dec_list, prob_list = [], [], []
+        for t in range(steps):
+            d, p = self.decide(sel, start + t, fi[:, t], hc, temperature, generator)
+            if dense:
+                fv = fv_all[:, t] * d[:, None]
+            else:
+                fv = self.encode_pairs(first[:, t], second[:, t], d)
+            o, hc = self.recur(fv[:, None], fi[:, t : t + 1], hc)
+            outs.append(o)
+            dec_list.append(d)
+            prob_list.append(p)
+        poses = self.regress(torch.cat(outs, dim=1), windows)
+        decisions, probs = torch.stack(dec_list, 1), torch.stack(prob_list, 1)
         return VIOOutput(poses, decisions, probs, VIOState(hc[0], hc[1], start + steps))
 
     def step(
@@ -297,7 +311,7 @@ class VIO(nn.Module):
         temperature: float = 1.0,
         generator: torch.Generator | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, VIOState]:
-        """One frame gap: decide first, then run the encoder only if chosen.
+        """One frame gap of ``B`` sequences: decide first, then encode only where chosen.
 
         Args:
             first, second: ``(B, 3, h, w)`` normalised frames.
@@ -308,23 +322,12 @@ class VIO(nn.Module):
         """
         start = 0 if state is None else state.step
         hc = None if state is None else (state.h, state.c)
-        fi = self.inertial_encoder(imu_window[:, None])[:, 0]
-        d, p = self.decide(selection, start, fi, hc, temperature, generator)
+        windows = imu_window[:, None]
+        fi = self.inertial_feature(windows)
+        d, p = self.decide(selection, start, fi[:, 0], hc, temperature, generator)
         fv = self.encode_pairs(first, second, d)
-        out, hc = self.pose_net.run(self.fusion(fv[:, None], fi[:, None]), hc)
-        pose = self._with_prior(self.pose_net.regress(out)[:, 0], imu_window)
-        return pose, d, p, VIOState(hc[0], hc[1], start + 1)
-
-    def _with_prior(self, poses: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
-        """Add the gyro's rotation to the regressed angles under ``rotation_prior=gyro``.
-
-        Args:
-            poses: ``(..., 6)`` regressor outputs; windows: ``(..., 11, 6)`` their IMU.
-        """
-        if self.config.rotation_prior != "gyro":
-            return poses
-        prior = gyro_euler(windows).to(poses.dtype)
-        return torch.cat([poses[..., :3] + prior, poses[..., 3:]], dim=-1)
+        poses, hc = self.update(fv[:, None], fi, windows, hc)
+        return poses[:, 0], d, p, VIOState(hc[0], hc[1], start + 1)
 
     def _check_inputs(self, images: torch.Tensor, imu: torch.Tensor) -> tuple[int, int]:
         h, w = self.config.image_size

@@ -93,13 +93,12 @@ def taught_forward(
         charge: ``(B,)`` decide by :func:`fire` from this charge instead of sampling
             (``None``: Bernoulli samples of p, the paper's inference).
     """
-    batch, steps = model._check_inputs(images, imu)
+    _, steps = model._check_inputs(images, imu)
     start = 0 if state is None else state.step
     hc = None if state is None else (state.h, state.c)
     windows = model.imu_windows(imu)
-    fi = model.inertial_encoder(windows)
-    pairs = torch.cat([images[:, :-1], images[:, 1:]], dim=2).flatten(0, 1)
-    fv_all = model.visual_encoder(pairs).view(batch, steps, -1)
+    fi = model.inertial_feature(windows)
+    fv_all = model.encode(images[:, :-1], images[:, 1:])
     blind = torch.zeros_like(fv_all[:, :1])
     selection = Learned()
     poses, decisions, probs, gains, taught = [], [], [], [], []
@@ -116,9 +115,8 @@ def taught_forward(
             d = torch.bernoulli(p.detach(), generator=generator)
         branches = []
         for fv in (fv_all[:, t : t + 1], blind):
-            o, branch_hc = model.pose_net.run(model.fusion(fv, fi[:, t : t + 1]), hc)
-            pose = model._with_prior(model.pose_net.regress(o)[:, 0], windows[:, t])
-            branches.append((pose, branch_hc))
+            pose, branch_hc = model.update(fv, fi[:, t : t + 1], windows[:, t : t + 1], hc)
+            branches.append((pose[:, 0], branch_hc))
         (pose_v, hc_v), (pose_b, hc_b) = branches
         with torch.no_grad():
             gains.append(_gain(model, fi, windows, target, t, horizon, angle_weight,
@@ -148,9 +146,8 @@ def _gain(model, fi, windows, target, t, horizon, angle_weight, vision, blind) -
     for j in later:
         errors = []
         for hc in (hc_b, hc_v):
-            o, hc_next = model.pose_net.run(model.fusion(zeros, fi[:, j : j + 1]), hc)
-            pose = model._with_prior(model.pose_net.regress(o)[:, 0], windows[:, j])
-            errors.append((gap_error(pose, target[:, j], angle_weight), hc_next))
+            pose, hc_next = model.update(zeros, fi[:, j : j + 1], windows[:, j : j + 1], hc)
+            errors.append((gap_error(pose[:, 0], target[:, j], angle_weight), hc_next))
         (e_b, hc_b), (e_v, hc_v) = errors
         gain = gain + e_b - e_v
     return gain / (1 + len(later))

@@ -43,25 +43,21 @@ def validate_model(
     from vsvio.evaluate import run_sequence
 
     selection = cfg.train.val_selection or epoch.stage.selection
-    was_training = model.training
-    model.eval()
+    model.eval()  # streaming is inference; every epoch puts the model back in training mode
     per_sequence = {}
-    try:
-        # the stream must not consume the training RNG (it is re-seeded per epoch anyway)
-        with torch.random.fork_rng(devices=[]), torch.no_grad():
-            for seq in sequences:
-                run = run_sequence(
-                    model, seq, selection, seed=int(cfg.train.val_seed), device=str(info.device)
-                )
-                metrics = run.metrics or {}
-                per_sequence[seq.name] = {
-                    "t_rel": metrics.get("t_rel"),
-                    "r_rel": metrics.get("r_rel"),
-                    "t_rmse": metrics.get("t_rmse"),
-                    "usage": run.usage,
-                }
-    finally:
-        model.train(was_training)
+    # the stream must not consume the training RNG (it is re-seeded per epoch anyway)
+    with torch.random.fork_rng(devices=[]), torch.no_grad():
+        for seq in sequences:
+            run = run_sequence(
+                model, seq, selection, seed=int(cfg.train.val_seed), device=str(info.device)
+            )
+            metrics = run.metrics or {}
+            per_sequence[seq.name] = {
+                "t_rel": metrics.get("t_rel"),
+                "r_rel": metrics.get("r_rel"),
+                "t_rmse": metrics.get("t_rmse"),
+                "usage": run.usage,
+            }
     rows = list(per_sequence.values())
     return {
         "val_selection": selection,
