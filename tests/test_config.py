@@ -177,3 +177,16 @@ def test_cli_config_errors_are_one_line_exit_2(capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "model.nope" in err and "\n" not in err
     assert main(["config", "show", "tiny", "--set", "train.batch_size=abc"]) == 2
+
+
+def test_named_schedules_chain_their_base_and_apply_as_overrides():
+    from vsvio.config import schedule_overrides
+
+    base, kitti = schedule_overrides("sim-models"), schedule_overrides("kitti-sim")
+    assert kitti[: len(base)] == base  # the base schedule's overrides come first
+    cfg = load_config("tiny", list(kitti))
+    epochs = {s.name: s.epochs for s in cfg.train.stages}
+    assert epochs == {"warmup": 4, "joint": 3, "finetune": 1}  # the later overrides win
+    assert cfg.data.stride == 10 and cfg.train.threads == 1  # from the base
+    with pytest.raises(ConfigError, match="unknown preset 'nope'"):
+        schedule_overrides("nope")

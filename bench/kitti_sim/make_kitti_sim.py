@@ -32,8 +32,9 @@ from pathlib import Path
 
 import typer
 
+from vsvio.config import schedule_overrides
 from vsvio.recipes.demo import PRETRAINED_ENCODER, method_list
-from vsvio.recipes.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
+from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -53,14 +54,9 @@ SCALE = DemoScale(
     frames=0,  # every pose of each route
     test_frames=0,
     seeds=10,
-    # The shared schedule with the tiny preset's own epochs (warm-up 4, joint 3, fine-tune
-    # 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
-    train_overrides=(
-        *BENCH_SCHEDULE,
-        "train.stages.warmup.epochs=4",
-        "train.stages.joint.epochs=3",
-        "train.stages.finetune.epochs=1",
-    ),
+    # The shipped models' schedule with the tiny preset's own epochs (warm-up 4, joint 3,
+    # fine-tune 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
+    train_overrides=schedule_overrides("kitti-sim"),
     # 3e-4 and 6e-4 both kept ~69 % usage on the validation drive: KITTI's faster, noisier
     # motion makes the pose loss ~3.5x the simulated worlds' and vision worth more, so the
     # sweep reaches further up than the shipped models' (1e-4 … 1e-3); 3e-3 was added when

@@ -22,8 +22,9 @@ from pathlib import Path
 
 import typer
 
+from vsvio.config import schedule_overrides
 from vsvio.recipes.demo import method_list
-from vsvio.recipes.variants import BENCH_SCHEDULE, DemoScale, Variant, train_variants
+from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent
 PACKAGE_MODELS = HERE.parents[1] / "src" / "vsvio" / "pretrained"
@@ -38,7 +39,7 @@ SCALE = DemoScale(
     frames=250,
     test_frames=0,
     seeds=10,
-    train_overrides=BENCH_SCHEDULE,
+    train_overrides=schedule_overrides("sim-models"),
     lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
     train_seed=100,
 )

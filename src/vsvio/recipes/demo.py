@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from vsvio.atomic import atomic_write_text
+from vsvio.config import schedule_overrides
 from vsvio.errors import DemoError
 from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
@@ -55,12 +56,7 @@ SCALES: dict[str, DemoScale] = {
         frames=250,
         test_frames=500,
         seeds=3,
-        train_overrides=(
-            "data.augment=true",
-            "train.stages.warmup.epochs=8",
-            "train.stages.joint.epochs=6",
-            "train.stages.finetune.epochs=2",
-        ),
+        train_overrides=schedule_overrides("demo-standard"),
     ),
     "quick": DemoScale(
         train=("00", "01"),
@@ -69,13 +65,7 @@ SCALES: dict[str, DemoScale] = {
         frames=130,
         test_frames=130,
         seeds=2,
-        train_overrides=(
-            "data.augment=true",
-            "train.stages.warmup.epochs=1",
-            "train.stages.joint.epochs=1",
-            "train.stages.finetune.epochs=1",
-            "train.max_steps_per_epoch=6",
-        ),
+        train_overrides=schedule_overrides("demo-quick"),
     ),
 }
 

@@ -21,27 +21,14 @@ logger = logging.getLogger(__name__)
 #: The visual usage the adaptive variant aims for (the paper's ~20 %; issue band 15–35 %).
 USAGE_BAND = (15.0, 35.0)
 
-#: The paper's three-stage schedule scaled down to a 2-core CPU, shared by the recipes that
-#: train the shipped models (bench/sim_models) and the KITTI-motion benchmark
-#: (bench/kitti_sim): 11-frame windows at stride 10, augmented; warm-up 6 epochs (lr 1e-3,
-#: random 50 %), joint 4 (lr 3e-4), fine-tune 2 (lr 1e-5), batch 8.
-BENCH_SCHEDULE = (
-    "data.augment=true",
-    "data.stride=10",
-    "train.stages.warmup.epochs=6",
-    "train.stages.joint.epochs=4",
-    "train.stages.finetune.epochs=2",
-    "train.val_every=4",
-    # one thread: the LSTM's small ops stall on a second, busy core
-    "train.threads=1",
-)
-
 
 @dataclass(frozen=True)
 class DemoScale:
     """How big a run of the recipe is. ``standard`` fits 15 minutes on 2 CPU cores.
 
     Attributes:
+        train_overrides: ``--set`` overrides of every run, the scale's training schedule
+            (:func:`vsvio.config.schedule_overrides` of the schedule the recipe names).
         lambdas: usage penalties to try for the adaptive variant; they share one warm-up,
             and the one whose validation usage lands in :data:`USAGE_BAND` (or nearest to its
             middle) is kept. Empty: the preset's λ only.
