@@ -180,7 +180,7 @@ def test_cli_config_errors_are_one_line_exit_2(capsys):
 
 
 def test_named_schedules_chain_their_base_and_apply_as_overrides():
-    from vsvio.config import schedule_overrides
+    from vsvio.recipes.schedules import schedule_overrides
 
     base, kitti = schedule_overrides("sim-models"), schedule_overrides("kitti-sim")
     assert kitti[: len(base)] == base  # the base schedule's overrides come first

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import typer
 
-from vsvio.config import schedule_overrides
 from vsvio.recipes.demo import PRETRAINED_ENCODER, method_list
+from vsvio.recipes.schedules import schedule_overrides
 from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent

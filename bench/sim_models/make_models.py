@@ -22,8 +22,8 @@ from pathlib import Path
 
 import typer
 
-from vsvio.config import schedule_overrides
 from vsvio.recipes.demo import method_list
+from vsvio.recipes.schedules import schedule_overrides
 from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
 HERE = Path(__file__).resolve().parent

@@ -69,27 +69,6 @@ def read_preset(preset: str, folder: str = RUN_PRESETS) -> tuple[str, dict]:
     return source, raw
 
 
-#: The package folder of the named training schedules: ``--set`` overrides over a run preset
-#: that a recipe names (the demo's scales, the shipped models', the KITTI-sim benchmark's).
-SCHEDULES = "presets/schedules"
-
-
-def schedule_overrides(name: str) -> tuple[str, ...]:
-    """The ``--set`` overrides of the schedule ``vsvio/presets/schedules/<name>.yaml``: those
-    of its ``base`` schedule first (where it names one), then its own ``overrides``.
-
-    Raises:
-        ConfigError: an unknown schedule, or one whose ``overrides`` are not ``KEY=VALUE``
-            strings.
-    """
-    source, raw = read_preset(name, SCHEDULES)
-    own = raw.get("overrides") or []
-    if not isinstance(own, list) or not all(isinstance(o, str) and "=" in o for o in own):
-        raise ConfigError(f"{source}: overrides must be a list of KEY=VALUE strings")
-    base = raw.get("base")
-    return (*(schedule_overrides(str(base)) if base else ()), *own)
-
-
 def read_yaml_mapping(path: Path) -> dict:
     """A saved run config (``config.yaml``) as a plain mapping (used by ``--resume``)."""
     try:

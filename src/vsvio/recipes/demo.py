@@ -30,8 +30,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from vsvio.atomic import atomic_write_text
-from vsvio.config import schedule_overrides
 from vsvio.errors import DemoError
+from vsvio.recipes.schedules import schedule_overrides
 from vsvio.recipes.variants import DemoScale, Variant, train_variants
 
 logger = logging.getLogger(__name__)

@@ -28,7 +28,7 @@ class DemoScale:
 
     Attributes:
         train_overrides: ``--set`` overrides of every run, the scale's training schedule
-            (:func:`vsvio.config.schedule_overrides` of the schedule the recipe names).
+            (:func:`vsvio.recipes.schedules.schedule_overrides` of the one the recipe names).
         lambdas: usage penalties to try for the adaptive variant; they share one warm-up,
             and the one whose validation usage lands in :data:`USAGE_BAND` (or nearest to its
             middle) is kept. Empty: the preset's λ only.
