@@ -23,7 +23,15 @@ from vsvio.data.imu_io import read_imu_mat, write_imu_mat
 from vsvio.trajectory_io import read_kitti, write_kitti
 
 FRAMES = 24
-LOG_PREFIXES = ("INFO ", "WARNING ", "DEBUG ", "training on ", "validating on ", "threads: ")
+LOG_PREFIXES = (
+    "INFO ",
+    "WARNING ",
+    "DEBUG ",
+    "training on ",
+    "validating on ",
+    "threads: ",
+    "dtype auto → ",
+)  # the engine choice says what auto picked
 
 
 @pytest.fixture(autouse=True)
@@ -183,6 +191,12 @@ def _with(prepare: Callable[[Path], object], setup: Callable) -> Callable:
         return argv
 
     return wrapped
+
+
+def _export_folder(work: Path, manifest: str = '{"format": "vsvio-onnx", "version": 1}') -> None:
+    """A folder that says it is a ``vsvio export`` (the refusals read no graph)."""
+    (work / "graphs").mkdir()
+    (work / "graphs" / "vsvio_onnx.json").write_text(manifest)
 
 
 def _damaged_checkpoint(work: Path) -> None:
@@ -553,6 +567,45 @@ CASES = [
         "run-checkpoint-is-a-folder",
         _run(checkpoint="WORK"),
         "is a folder, not a checkpoint file; it holds tiny.pt",
+    ),
+    Case(
+        "run-export-folder-on-the-reference-engine",
+        _with(_export_folder, _run(checkpoint="WORK/graphs")),
+        "graphs: an ONNX export (vsvio_onnx.json), not a checkpoint; only the onnx engine runs it",
+    ),
+    Case(
+        "run-export-folder-that-is-not-vsvios",
+        _with(
+            lambda work: _export_folder(work, '{"format": "other"}'),
+            _run("--engine", "onnx", checkpoint="WORK/graphs"),
+        ),  # fmt: skip
+        "vsvio_onnx.json: not a vsvio ONNX manifest",
+    ),
+    Case(
+        "evaluate-export-folder-on-the-reference-engine",
+        _with(_export_folder, _evaluate(method="a=WORK/graphs")),
+        "graphs: an ONNX export (vsvio_onnx.json), not a checkpoint; only the onnx engine",
+    ),
+    Case(
+        "evaluate-oracle-on-an-export-folder",
+        _with(_export_folder, _evaluate("--engine", "onnx", method="a=WORK/graphs:oracle:0.2")),
+        "the oracle steps the torch model both ways at every gap, which an ONNX export",
+    ),
+    Case(
+        "export-asl-over-an-existing-folder",
+        _with(
+            lambda work: _used_out(work, "asl"),
+            lambda work, base: [
+                "export-asl",
+                "--data",
+                str(base["data"]),
+                "--sequence",
+                "00",
+                "--out",
+                str(work / "asl"),
+            ],
+        ),  # fmt: skip
+        "asl: already exists; pass --force to replace it",
     ),
     Case(
         "run-out-used",

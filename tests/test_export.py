@@ -114,18 +114,24 @@ def test_onnxruntime_matches_pytorch_and_skips_the_encoder_graph(exported, selec
         assert np.allclose(got["probs"], ref["probs"], atol=1e-5, equal_nan=True)
 
 
-@pytest.mark.slow
-def test_cli_run_with_the_onnx_engine_matches_the_reference(exported, tmp_path, capsys):
+def _write_drive(model, root, n=12):
+    """A KITTI-layout sequence ``00`` of the model's size under ``root/data``: ``root/data``."""
     from vsvio.sim.writer import write_sequence
 
-    model, checkpoint, _ = exported
-    frames, imu = _stream(model, n=12, seed=2)
-    poses = np.repeat(np.eye(4)[None], 12, axis=0)
-    poses[:, 2, 3] = np.arange(12) * 1.0
+    frames, imu = _stream(model, n=n, seed=2)
+    poses = np.repeat(np.eye(4)[None], n, axis=0)
+    poses[:, 2, 3] = np.arange(n) * 1.0
     images = [f.permute(1, 2, 0).numpy() for f in frames]
     calib = {f"P{i}": np.hstack([np.eye(3), np.zeros((3, 1))]) for i in range(4)}
-    write_sequence(tmp_path / "data", "00", images, poses, imu.astype(np.float64),
-                   np.arange(12) * 0.1, calib)  # fmt: skip
+    write_sequence(root / "data", "00", images, poses, imu.astype(np.float64),
+                   np.arange(n) * 0.1, calib)  # fmt: skip
+    return root / "data"
+
+
+@pytest.mark.slow
+def test_cli_run_with_the_onnx_engine_matches_the_reference(exported, tmp_path, capsys):
+    model, checkpoint, _ = exported
+    _write_drive(model, tmp_path)
     out = {}
     for engine in ("reference", "onnx"):
         argv = ["run", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "data"),
@@ -135,6 +141,64 @@ def test_cli_run_with_the_onnx_engine_matches_the_reference(exported, tmp_path, 
         out[engine] = np.loadtxt(tmp_path / engine / "00_pred.txt")
     assert out["reference"].shape == (12, 12)
     assert np.abs(out["onnx"] - out["reference"]).max() <= POSE_ATOL
+
+
+@pytest.mark.slow
+def test_an_export_folder_goes_wherever_a_checkpoint_does(exported, tmp_path, monkeypatch):
+    """``run`` and ``evaluate`` from the folder ``vsvio export`` wrote give the poses of the
+    checkpoint it came from, without exporting anything again; other engines refuse it."""
+    from vsvio.errors import CheckpointError, ModelError
+
+    monkeypatch.setenv("VSVIO_CACHE", str(tmp_path / "cache"))
+    model, checkpoint, folder = exported
+    info = json.loads((folder / "vsvio_onnx.json").read_text())
+    assert info["source"] == str(checkpoint) and "vsvio_version" in info["meta"]
+    data = _write_drive(model, tmp_path)
+    out = {}
+    for name, source, engine in (("torch", checkpoint, "reference"), ("folder", folder, "onnx")):
+        argv = ["run", "--checkpoint", str(source), "--data", str(data), "--sequence", "00",
+                "--selection", "regular:2", "--engine", engine, "--no-plots",
+                "--out", str(tmp_path / name)]  # fmt: skip
+        assert main(argv) == 0
+        out[name] = np.loadtxt(tmp_path / name / "00_pred.txt")
+    assert np.abs(out["folder"] - out["torch"]).max() <= POSE_ATOL
+    assert json.loads((tmp_path / "folder" / "run.json").read_text())["engine"] == "onnx"
+    assert not (tmp_path / "cache").exists()  # the folder's graphs ran: no export was made
+
+    argv = ["evaluate", "--data", str(data), "--sequences", "00", "--seeds", "1",
+            "--engine", "onnx", "--method", f"folder={folder}:regular:2",
+            "--method", f"checkpoint={checkpoint}:regular:2", "--no-plots", "--no-matched",
+            "--out", str(tmp_path / "eval")]  # fmt: skip
+    assert main(argv) == 0
+    methods = json.loads((tmp_path / "eval" / "results.json").read_text())["methods"]
+    both = [methods[m]["mean"]["t_rmse"] for m in ("folder", "checkpoint")]
+    assert both[0] == pytest.approx(both[1], abs=1e-5)
+
+    frames, imu = _stream(model)
+    ref = StreamingVIO(model, "regular:3").run(frames, imu)
+    got = StreamingVIO.from_checkpoint(folder, "regular:3", engine="onnx").run(frames, imu)
+    assert np.abs(got["poses"] - ref["poses"]).max() <= POSE_ATOL
+    with pytest.raises(CheckpointError, match="only the onnx engine runs it"):
+        StreamingVIO.from_checkpoint(folder)
+    with pytest.raises(ModelError, match="runs the folder's own int8 encoder"):
+        StreamingVIO.from_checkpoint(folder, engine="onnx", dtype="int8")  # fp32 graphs only
+
+
+@pytest.mark.slow
+def test_an_export_folder_keeps_the_sensor_setup_run_checks(exported, tmp_path, capsys):
+    import shutil
+
+    model, _, folder = exported
+    data = _write_drive(model, tmp_path)
+    shutil.copytree(folder, tmp_path / "graphs")
+    manifest = tmp_path / "graphs" / "vsvio_onnx.json"
+    info = json.loads(manifest.read_text())
+    info["meta"]["sensor"] = {"frame_rate": 10.0, "gravity": "+x"}  # trained on EuRoC axes
+    manifest.write_text(json.dumps(info))
+    argv = ["run", "--checkpoint", str(tmp_path / "graphs"), "--data", str(data),
+            "--sequence", "00", "--engine", "onnx", "--out", str(tmp_path / "run")]  # fmt: skip
+    assert main(argv) == 2
+    assert "gravity" in capsys.readouterr().err and not (tmp_path / "run").exists()
 
 
 def test_export_without_the_packages_says_what_to_install(tmp_path, monkeypatch, capsys):

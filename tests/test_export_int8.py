@@ -101,6 +101,30 @@ def test_the_policy_decides_as_in_fp32(exported, drives):
     assert np.nanmax(np.abs(int8.probs - fp32.probs)) <= PROB_ATOL
 
 
+@pytest.mark.slow
+def test_an_int8_export_folder_runs_its_own_encoder(exported, drives, tmp_path, capsys):
+    """``--checkpoint FOLDER --engine onnx --dtype int8`` runs the int8 encoder that
+    ``vsvio export --int8`` wrote into the folder: the poses of the checkpoint's int8 run
+    (the same calibration, so the same graph). A folder is not quantised again."""
+    out = {}
+    for name, source in (("folder", exported), ("checkpoint", "sim-tiny-full")):
+        argv = ["run", "--checkpoint", str(source), "--data", str(drives / "test"),
+                "--sequence", "00", "--selection", "full", "--engine", "onnx", "--dtype",
+                "int8", "--no-plots", "--out", str(tmp_path / name)]  # fmt: skip
+        assert main(argv) == 0
+        out[name] = np.loadtxt(tmp_path / name / "00_pred.txt")
+    assert np.abs(out["folder"] - out["checkpoint"]).max() <= 1e-6
+    fp32 = _stream(("full", "sim-tiny-full"), "fp32", drives / "test")
+    assert np.abs(out["folder"][:, [3, 7, 11]] - fp32.poses[:, :3, 3]).max() > 0  # quantised
+    capsys.readouterr()
+    argv = ["run", "--checkpoint", str(exported), "--data", str(drives / "test"), "--sequence",
+            "00", "--engine", "onnx", "--dtype", "int8", "--calibration",
+            f"{drives / 'calibration'}:00", "--out", str(tmp_path / "again")]  # fmt: skip
+    assert main(argv) == 2
+    assert "runs the folder's own int8 encoder" in capsys.readouterr().err
+    assert not (tmp_path / "again").exists()
+
+
 def test_int8_without_an_export_or_calibration_is_one_line(tmp_path, capsys):
     from vsvio.model import build_model, save_checkpoint
 

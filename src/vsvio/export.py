@@ -14,11 +14,17 @@ file                     graph (batch 1, fp32 unless stated)
 ``policy.onnx``          ``imu``, ``h`` → ``logits (1, 2)``: the decision *before* the
                          encoder, for learned selections (fixed schedules need only the
                          two graphs above)
-``vsvio_onnx.json``      the model config, the preset, the opset and the graphs' I/O names
+``vsvio_onnx.json``      what the folder is (``"format": "vsvio-onnx"``): the model config,
+                         the preset, the checkpoint's ``meta`` (its sensor setup), the
+                         opset and the graphs' I/O names
 ``visual_encoder_int8``  with ``--int8``: the encoder statically quantised
 ``.onnx``                (:mod:`vsvio.export_int8`); the manifest's ``int8`` says what was
                          quantised and on which calibration frames
 =======================  ================================================================
+
+Such a folder goes wherever a checkpoint does when the onnx engine runs it
+(:func:`vsvio.engine.source.load_source`): :func:`load_export` opens it as an
+:class:`ExportedModel`.
 
 The policy needs only the IMU and the previous state, but the step graph needs the visual
 feature, so a runtime that must decide before running the encoder cannot get the
@@ -37,6 +43,7 @@ import json
 import logging
 import os
 import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -45,13 +52,15 @@ from torch import nn
 from vsvio.conventions import IMU_WINDOW
 from vsvio.data.preprocess import normalize
 from vsvio.errors import VSVIOError
+from vsvio.model.config import ModelConfig
 from vsvio.model.policy import vision_probability
 from vsvio.model.vio import VIO
+from vsvio.model.zoo import EXPORT_MANIFEST
 
 logger = logging.getLogger(__name__)
 
 ENCODER_FILE, STEP_FILE, POLICY_FILE = "visual_encoder.onnx", "step.onnx", "policy.onnx"
-MANIFEST_FILE = "vsvio_onnx.json"
+MANIFEST_FILE = EXPORT_MANIFEST
 INT8_ENCODER_FILE = "visual_encoder_int8.onnx"  # with --int8 (vsvio.export_int8)
 OPSET = 18
 _INSTALL_HINT = 'pip install -e ".[export]" from a clone (onnx, onnxruntime, onnxscript)'
@@ -211,15 +220,19 @@ def cached_graphs(model: VIO) -> dict[str, bytes]:
     return graphs
 
 
-def manifest(model: VIO) -> dict:
-    """What a runtime needs besides the graphs (sizes, the I/O names)."""
+def manifest(model: VIO, meta: dict | None = None, source: str | None = None) -> dict:
+    """What a runtime needs besides the graphs (sizes, the I/O names), and what vsvio needs
+    to run the folder as it ran the checkpoint: its ``meta`` (the sensor setup the model was
+    trained with, which ``run`` and ``evaluate`` check data against) and where it came from."""
     from vsvio import __version__
 
     return {
         "format": "vsvio-onnx",
         "version": 1,
         "vsvio": __version__,
+        "source": source,
         "preset": model.preset,
+        "meta": json.loads(json.dumps(meta or {}, default=str)),  # plain JSON, whatever it held
         "model_config": model.config.to_dict(),
         "opset": OPSET,
         "graphs": {
@@ -233,10 +246,17 @@ def export_onnx(
     out_dir: str | os.PathLike,
     overwrite: bool = False,
     int8: tuple[bytes, dict] | None = None,
+    meta: dict | None = None,
+    source: str | None = None,
 ) -> dict[str, Path]:
     """Write the graphs and the manifest into the folder ``out_dir`` (all or nothing).
 
     Args:
+        model: the model to export.
+        out_dir: the folder to write.
+        overwrite: replace an existing folder.
+        meta: the checkpoint's ``meta``, kept in the manifest (its sensor setup).
+        source: the checkpoint it came from, for the record.
         int8: an int8 encoder and its record (:func:`vsvio.export_int8.int8_encoder`),
             written beside the fp32 graphs.
 
@@ -253,7 +273,7 @@ def export_onnx(
     if out_dir.exists() and not overwrite:
         raise ExportError(f"{out_dir} exists; choose a new folder or pass --force")
     graphs = cached_graphs(model)
-    info = manifest(model)
+    info = manifest(model, meta=meta, source=source)
     paths = {key: out_dir / GRAPHS[key][1] for key in GRAPHS}
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
         tmp = Path(tmp)
@@ -291,3 +311,52 @@ def read_export(folder: str | os.PathLike) -> tuple[dict, dict[str, bytes]]:
             raise ExportError(f"{folder}: {name} is missing")
         graphs[key] = file.read_bytes()
     return info, graphs
+
+
+@dataclass(frozen=True)
+class ExportedModel:
+    """An export folder, opened: what stands in for a :class:`VIO` where the onnx engine runs
+    (:func:`vsvio.engine.build_engine`) and the model's size is read (FLOPs, image size).
+
+    Attributes:
+        folder: the folder.
+        config: the exported model's config.
+        preset: the preset it was built from.
+        meta: the checkpoint's ``meta`` (``{}`` for a folder exported before it was kept).
+        graphs: the serialised ``encoder``, ``step`` and ``policy`` graphs.
+        int8: the manifest's record of its int8 encoder (``vsvio export --int8``), or
+            ``None``.
+        int8_encoder: that encoder's graph, or ``None``.
+    """
+
+    folder: Path
+    config: ModelConfig
+    preset: str
+    meta: dict = field(default_factory=dict)
+    graphs: dict[str, bytes] = field(default_factory=dict, repr=False)
+    int8: dict | None = None
+    int8_encoder: bytes | None = field(default=None, repr=False)
+
+
+def load_export(folder: str | os.PathLike) -> ExportedModel:
+    """Open a folder written by :func:`export_onnx`.
+
+    Raises:
+        ExportError: see :func:`read_export`, or a model config it cannot build.
+    """
+    from vsvio.errors import ModelError
+
+    info, graphs = read_export(folder)
+    try:
+        config = ModelConfig.from_dict(info["model_config"])
+    except (KeyError, TypeError, ModelError) as exc:
+        raise ExportError(f"{Path(folder) / MANIFEST_FILE}: bad model_config ({exc})") from None
+    meta = info.get("meta") if isinstance(info.get("meta"), dict) else {}
+    int8, int8_encoder = info.get("int8") if isinstance(info.get("int8"), dict) else None, None
+    if int8 is not None:
+        path = Path(folder) / str(int8.get("file", INT8_ENCODER_FILE))
+        if not path.is_file():
+            raise ExportError(f"{folder}: {path.name} is missing (the manifest names it)")
+        int8_encoder = path.read_bytes()
+    preset = str(info.get("preset", "custom"))
+    return ExportedModel(Path(folder), config, preset, meta, graphs, int8, int8_encoder)

@@ -52,7 +52,8 @@ class StreamingVIO:
 
     Args:
         model: a :class:`~vsvio.model.vio.VIO` in eval mode (``model.eval()``; streaming is
-            inference, and the mode stays the caller's); moved to ``device``.
+            inference, and the mode stays the caller's); moved to ``device``. Or an export
+            folder opened by :func:`vsvio.export.load_export` (``engine="onnx"``).
         selection: a selection string (``learned``, ``learned:0.5``, ``regular:5`` …).
         device: where the model runs.
         seed: seed of the generator used by sampling strategies (``learned``, ``random:P``).
@@ -73,7 +74,8 @@ class StreamingVIO:
         dtype: str = "fp32",
     ) -> None:
         self.device = torch.device(device)
-        self.model = model.to(self.device)
+        # an export folder (vsvio.export.ExportedModel) holds graphs, not a module
+        self.model = model.to(self.device) if isinstance(model, torch.nn.Module) else model
         self.selection = parse_selection(selection)
         if self.selection.privileged and isinstance(engine, str):
             # only an engine that holds the ground truth (the evaluation's oracle) can run it
@@ -95,10 +97,11 @@ class StreamingVIO:
         engine: str = "reference",
         dtype: str = "fp32",
     ) -> StreamingVIO:
-        """Load a vsvio checkpoint (see :func:`vsvio.model.load_checkpoint`)."""
-        from vsvio.model.checkpoint import load_checkpoint
+        """Load a vsvio checkpoint, a shipped model's name, or (with ``engine="onnx"``) a
+        folder written by ``vsvio export`` (see :func:`vsvio.engine.source.load_source`)."""
+        from vsvio.engine.source import load_source
 
-        model, _ = load_checkpoint(path, device=device)
+        model, _ = load_source(path, engine=engine, device=device)
         return cls(model, selection=selection, device=device, seed=seed, engine=engine,
                    dtype=dtype)  # fmt: skip
 

@@ -100,23 +100,23 @@ def check_args(frames: int, usage: float, threads: int, device: str) -> None:
         raise BenchError("--device cuda: this torch build sees no CUDA device")
 
 
-def load_model(source: str, device: str):
-    """A preset name (``paper``, ``tiny``: seeded random weights), a checkpoint path or a
-    shipped model's name (``vsvio models``)."""
+def load_model(source: str, device: str, engine: str = "fast"):
+    """A preset name (``paper``, ``tiny``: seeded random weights), a checkpoint path, a
+    shipped model's name (``vsvio models``) or, for the onnx engine, an export folder."""
+    from vsvio.engine.source import load_source, resolve_source
     from vsvio.errors import CheckpointError
-    from vsvio.model import MODEL_PRESETS, build_model, load_checkpoint
-    from vsvio.model.zoo import resolve_checkpoint
+    from vsvio.model import MODEL_PRESETS, build_model
 
     if source in MODEL_PRESETS:
         torch.manual_seed(0)
         return build_model(source, device=device).eval()
     try:
-        path = resolve_checkpoint(source)
+        path = resolve_source(source, engine)
     except CheckpointError as exc:
         raise BenchError(f"--preset {source!r}: neither a preset ({', '.join(MODEL_PRESETS)}) "
                          f"nor a checkpoint: {exc}") from None  # fmt: skip
-    model, _ = load_checkpoint(path, device=device)
-    return model.eval()
+    model, _ = load_source(path, engine, device=device)
+    return model
 
 
 def _loadavg() -> str | None:
@@ -211,7 +211,7 @@ def run_bench(
     dtype = choice.dtype
     torch.set_num_threads(threads)
     load_before = _loadavg()
-    model = load_model(preset, device)
+    model = load_model(preset, device, choice.engine)
     engine = choice.build(model, device=device, threads=threads)
     vio = StreamingVIO(model, selection="full", device=device, engine=engine)
     per_round = min(ROUND, frames)

@@ -1,135 +1,57 @@
-"""Write a :class:`vsvio.data.sequence.Sequence` as one EuRoC (ASL format) sequence.
-
-The inverse of :class:`vsvio.data.euroc.EuRoC` for one sequence, used to build EuRoC
-fixtures from KITTI-layout test data. vsvio itself only reads EuRoC, so this lives with the
-tests.
-"""
+"""EuRoC and TUM-VI fixtures for the tests, written by code."""
 
 from __future__ import annotations
 
-import logging
-import os
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
-from vsvio.data.euroc import GT_FOLDER
-from vsvio.data.frame_grid import frame_grid
-from vsvio.data.sequence import Sequence
-from vsvio.errors import DataError
-
-logger = logging.getLogger(__name__)
+from vsvio.data.asl_export import export_asl
 
 
-def _yaml_matrix(mat: np.ndarray) -> str:
-    values = ", ".join(f"{v:.12g}" for v in np.asarray(mat, dtype=np.float64).reshape(-1))
-    return f"T_BS:\n  cols: 4\n  rows: 4\n  data: [{values}]\n"
+def write_euroc(root, sequence, t_bs_cam=None, with_gt=True, **options):
+    """``export_asl(sequence, root, …)`` with the camera at the body (identity ``T_BS``)
+    unless ``t_bs_cam`` says otherwise, as the tests' hand-made rigs assume."""
+    t_bs = np.eye(4) if t_bs_cam is None else t_bs_cam
+    return export_asl(sequence, root, t_bs_cam=t_bs, with_gt=with_gt, **options)
 
 
-def write_euroc(
-    root: str | os.PathLike,
-    sequence: Sequence,
-    t_bs_cam: np.ndarray | None = None,
-    with_gt: bool = True,
-    grey: bool = True,
-    start_ns: int = 1_400_000_000_000_000_000,
-    intrinsics: tuple[float, float, float, float] | None = None,
-    overwrite: bool = False,
-) -> Path:
-    """Write ``sequence`` as one ASL-format EuRoC sequence at ``root`` (atomically).
+# IMU → camera of a made-up rig, worked out on paper: camera z = IMU x, camera x = −IMU y,
+# camera y = −IMU z; the IMU sits 0.1 m ahead of the camera along its z.
+T_CAM_IMU = np.array([[0, -1, 0, 0], [0, 0, -1, 0], [1, 0, 0, 0.1], [0, 0, 0, 1.0]])
 
-    The inverse of :class:`EuRoC` for one sequence: the IMU is written at the frame-grid
-    times (10 per gap) in the IMU (body) frame, so reading it back returns the same IMU; the
-    ground truth is the body pose ``T_WB = P_cam · inv(T_BS)`` at the frame times, so reading
-    it back returns the same camera poses.
 
-    Args:
-        root: the sequence folder to create (it will hold ``mav0``).
-        sequence: the source, with images; poses needed when ``with_gt``.
-        t_bs_cam: ``(4, 4)`` camera → body; identity when ``None``.
-        with_gt: write ``state_groundtruth_estimate0``.
-        grey: store 8-bit grey PNGs as the real cam0 does (``False`` keeps RGB).
-        start_ns: nanosecond timestamp of ``sequence.timestamps == 0``.
-        intrinsics: ``(fu, fv, cu, cv)``; from ``calib["P2"]``/``calib["K"]`` when ``None``.
-        overwrite: replace an existing ``root``.
-
-    Returns:
-        ``root``.
-    """
-    from PIL import Image
-
-    from vsvio.atomic import atomic_directory
-    from vsvio.geometry import invert
-
-    root = Path(root)
-    if with_gt and sequence.poses is None:
-        raise DataError(f"sequence {sequence.name}: has no poses to write as ground truth")
-    if root.exists() and not overwrite:
-        raise DataError(f"{root}: already exists (pass overwrite=True to replace it)")
-    t_bs = np.eye(4) if t_bs_cam is None else np.asarray(t_bs_cam, dtype=np.float64)
-    frame_ns = start_ns + np.round(sequence.timestamps * 1e9).astype(np.int64)
-    if intrinsics is None:
-        k = sequence.calib.get("K", sequence.calib.get("P2"))
-        intrinsics = (1.0, 1.0, 0.0, 0.0) if k is None else (k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-
-    with atomic_directory(root, overwrite=overwrite) as tmp:
-        cam_dir = tmp / "mav0" / "cam0"
-        (cam_dir / "data").mkdir(parents=True)
-        lines = ["#timestamp [ns],filename"]
-        height = width = 0
-        for i, ns in enumerate(frame_ns):
-            image = sequence.load_image(i)
-            height, width = image.shape[:2]
-            pil = Image.fromarray(image)
-            (pil.convert("L") if grey else pil).save(cam_dir / "data" / f"{ns}.png")
-            lines.append(f"{ns},{ns}.png")
-        (cam_dir / "data.csv").write_text("\n".join(lines) + "\n")
-        fu, fv, cu, cv = (float(v) for v in intrinsics)
-        (cam_dir / "sensor.yaml").write_text(
-            "%YAML:1.0\nsensor_type: camera\ncomment: written by vsvio\n"
-            + _yaml_matrix(t_bs)
-            + f"rate_hz: {1.0 / float(np.median(np.diff(sequence.timestamps))):.6g}\n"
-            + f"resolution: [{width}, {height}]\ncamera_model: pinhole\n"
-            + f"intrinsics: [{fu:.9g}, {fv:.9g}, {cu:.9g}, {cv:.9g}]\n"
-            + "distortion_model: radial-tangential\ndistortion_coefficients: [0, 0, 0, 0]\n"
-        )
-
-        imu_dir = tmp / "mav0" / "imu0"
-        imu_dir.mkdir()
-        imu_ns = frame_grid(frame_ns)
-        rows = [
-            "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
-        ]
-        for ns, (ax, ay, az, wx, wy, wz) in zip(imu_ns, sequence.imu, strict=True):
-            rows.append(f"{ns},{wx:.17g},{wy:.17g},{wz:.17g},{ax:.17g},{ay:.17g},{az:.17g}")
-        (imu_dir / "data.csv").write_text("\n".join(rows) + "\n")
-        (imu_dir / "sensor.yaml").write_text(
-            "%YAML:1.0\nsensor_type: imu\ncomment: written by vsvio\n" + _yaml_matrix(np.eye(4))
-        )
-
-        if with_gt:
-            from scipy.spatial.transform import Rotation
-
-            gt_dir = tmp / "mav0" / GT_FOLDER
-            gt_dir.mkdir()
-            body = sequence.poses @ invert(t_bs)
-            quat = Rotation.from_matrix(body[:, :3, :3]).as_quat()[:, [3, 0, 1, 2]]
-            pos = body[:, :3, 3]
-            vel = np.gradient(pos, sequence.timestamps, axis=0)
-            rows = [
-                "#timestamp,p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],"
-                "q_RS_y [],q_RS_z [],v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1],"
-                "b_w_RS_S_x [rad s^-1],b_w_RS_S_y [rad s^-1],b_w_RS_S_z [rad s^-1],"
-                "b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]"
-            ]
-            for ns, p, q, v in zip(frame_ns, pos, quat, vel, strict=True):
-                numbers = ",".join(f"{x:.17g}" for x in (*p, *q, *v))
-                rows.append(f"{ns},{numbers},0,0,0,0,0,0")
-            (gt_dir / "data.csv").write_text("\n".join(rows) + "\n")
-            (gt_dir / "sensor.yaml").write_text(
-                "%YAML:1.0\nsensor_type: visual-inertial\ncomment: written by vsvio\n"
-                + _yaml_matrix(np.eye(4))
-            )
-    logger.info("wrote EuRoC sequence %s (%d frames) at %s", sequence.name, len(sequence), root)
+def write_tumvi(root: Path, frames: int = 8, hole: tuple[float, float] | None = None) -> Path:
+    """A small TUM-VI export: 16-bit frames, 200 Hz IMU, 120 Hz mocap of the IMU."""
+    mav = root / "mav0"
+    (mav / "cam0/data").mkdir(parents=True)
+    t0 = 1_520_000_000_000_000_000
+    lines = ["#timestamp [ns],filename"]
+    for k in range(frames):
+        ns = t0 + k * 50_000_000
+        pixels = (np.arange(64).reshape(8, 8) * 1000 + k * 256).astype(np.uint16)
+        Image.fromarray(pixels).save(mav / "cam0/data" / f"{ns}.png")
+        lines.append(f"{ns},{ns}.png")
+    (mav / "cam0/data.csv").write_text("\n".join(lines) + "\n")
+    (mav / "imu0").mkdir()
+    t_imu = np.arange(-10, frames * 10 + 10) * 5_000_000
+    rows = ["#timestamp [ns],w_RS_S_x,w_RS_S_y,w_RS_S_z,a_RS_S_x,a_RS_S_y,a_RS_S_z"]
+    rows += [f"{t0 + t},0.1,0.2,0.3,1.0,2.0,9.81" for t in t_imu]
+    (mav / "imu0/data.csv").write_text("\n".join(rows) + "\n")
+    (mav / "mocap0").mkdir()
+    rows = ["#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w,q_RS_x,q_RS_y,q_RS_z"]
+    for j in range(-3, int(frames * 0.05 * 120) + 3):
+        t = j / 120
+        if hole and hole[0] < t < hole[1]:
+            continue
+        rows.append(f"{t0 + round(t * 1e9)},{t:.12f},0,0,1,0,0,0")  # 1 m/s along x
+    (mav / "mocap0/data.csv").write_text("\n".join(rows) + "\n")
+    (root / "dso").mkdir()
+    matrix = "\n".join(f"  - [{', '.join(str(v) for v in row)}]" for row in T_CAM_IMU)
+    (root / "dso/camchain.yaml").write_text(
+        f"cam0:\n  T_cam_imu:\n{matrix}\n  camera_model: pinhole\n"
+        "  distortion_model: equidistant\n  intrinsics: [190.9, 190.8, 254.9, 256.9]\n"
+        "  resolution: [512, 512]\n  rostopic: /cam0/image_raw\n"
+    )
     return root

@@ -5,37 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
+from helpers.layouts import read_layout, synthetic
 from vsvio.cli import main
 from vsvio.errors import CheckpointError
 from vsvio.model import build_model, convert_original, load_checkpoint, load_flownet
 from vsvio.model.import_original import ORIGINAL_PREFIXES
 from vsvio.model.visual import VisualEncoder
-
-
-def read_layout(path):
-    """``key shape [dtype]`` lines → ``{key: (shape, dtype)}`` (comments and totals skipped)."""
-    layout = {}
-    for line in path.read_text().splitlines():
-        parts = line.replace("\t", " ").split(" ", 1)
-        if line.startswith("#") or len(parts) < 2 or "[" not in parts[1]:
-            continue
-        shape_text, _, rest = parts[1].strip().partition("]")
-        if line.startswith("n_keys") or line.startswith("non-BN"):
-            continue
-        shape = [int(v) for v in shape_text.strip("[ ").split(",") if v.strip()]
-        dtype = torch.int64 if "int64" in rest or parts[0].endswith("num_batches_tracked") else (
-            torch.float32
-        )  # fmt: skip
-        layout[parts[0]] = (shape, dtype)
-    return layout
-
-
-def synthetic(layout) -> dict[str, torch.Tensor]:
-    """Each tensor filled with its own constant (its index + 1)."""
-    return {
-        key: torch.full(shape, float(i + 1)).to(dtype)
-        for i, (key, (shape, dtype)) in enumerate(layout.items())
-    }
 
 
 def vsvio_key(key: str) -> str:

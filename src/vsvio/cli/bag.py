@@ -1,4 +1,5 @@
-"""``vsvio import-bag``, ``vsvio import-asl`` (recordings → KITTI layout) and ``export-bag``."""
+"""``vsvio import-bag``, ``vsvio import-asl`` (recordings → KITTI layout), ``export-bag`` and
+``export-asl`` (a sequence → a recording)."""
 
 from __future__ import annotations
 
@@ -120,5 +121,29 @@ def export_bag_cmd(
     console.print(
         f"wrote {path}: {len(seq)} frames on {topics.image}, {len(seq.imu)} IMU samples on "
         f"{topics.imu}{gt}",
+        highlight=False,
+    )
+
+
+@app.command("export-asl")
+def export_asl_cmd(
+    data: Path = typer.Option(..., "--data", help="Dataset root."),
+    sequence: str = typer.Option(..., "--sequence", help="Sequence name, e.g. 00."),
+    out: Path = typer.Option(
+        ..., "--out", help="The EuRoC sequence folder to write (mav0 inside)."
+    ),
+    dataset: str = typer.Option("kitti", "--dataset", "-d", help="kitti, euroc or tumvi."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing folder."),
+) -> None:
+    """Write a sequence as a EuRoC (ASL) folder: cam0, imu0 and the ground truth."""
+    from vsvio.data.asl_export import export_asl
+    from vsvio.data.registry import build_dataset
+
+    seq = build_dataset(dataset, data, [sequence])[sequence]
+    path = export_asl(seq, out, overwrite=force)
+    gt = " and the ground truth" if seq.has_gt else ""
+    console.print(
+        f"wrote {path}: {len(seq)} frames in mav0/cam0, {len(seq.imu)} IMU samples in "
+        f"mav0/imu0{gt}",
         highlight=False,
     )

@@ -128,7 +128,7 @@ def export(
         parse_calibration(calibration)  # a bad folder fails before the export
     if out.exists() and not force:  # export_onnx says it again, but only after seconds
         raise ExportError(f"{out} exists; choose a new folder or pass --force")
-    model, _ = load_checkpoint(checkpoint)
+    model, ckpt = load_checkpoint(checkpoint)
     quantised = None
     if int8:
         from vsvio.export_int8 import int8_encoder
@@ -141,6 +141,7 @@ def export(
             f"{','.join(q['calibration']['sequences'])} at {q['calibration']['root']}",
             highlight=False, soft_wrap=True,
         )  # fmt: skip
-    paths = export_onnx(model, out, overwrite=force, int8=quantised)
+    paths = export_onnx(model, out, overwrite=force, int8=quantised, meta=ckpt.get("meta"),
+                        source=str(checkpoint))  # fmt: skip
     for path in paths.values():
         err_console.print(f"wrote {path}", highlight=False)

@@ -26,12 +26,12 @@ _DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
 _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
 
-def check_inputs(checkpoint: Path, selection: str) -> Path:
+def check_inputs(checkpoint: Path, selection: str, engine: str = "reference") -> Path:
     """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option; the
-    checkpoint's file (a shipped name resolved)."""
+    checkpoint's file (a shipped name resolved) or, for the onnx engine, an export folder."""
+    from vsvio.engine.source import resolve_source
     from vsvio.errors import CheckpointError, EvaluationError, ModelError
     from vsvio.model.selection import parse_selection, privileged_refusal
-    from vsvio.model.zoo import resolve_checkpoint
 
     try:
         privileged = parse_selection(selection).privileged
@@ -40,7 +40,7 @@ def check_inputs(checkpoint: Path, selection: str) -> Path:
     if privileged:  # an oracle reads the ground truth: a deployed run has none
         raise EvaluationError(f"--selection: {privileged_refusal(selection)}")
     try:
-        return resolve_checkpoint(checkpoint)
+        return resolve_source(checkpoint, engine)
     except CheckpointError as exc:
         raise EvaluationError(f"--checkpoint {exc}") from None  # exc starts with the path
 
@@ -130,7 +130,11 @@ def anatomy_line(name: str, anatomy: dict) -> str:
 
 @app.command()
 def run(
-    checkpoint: Path = typer.Option(..., "--checkpoint", help="Model checkpoint (.pt)."),
+    checkpoint: Path = typer.Option(
+        ...,
+        "--checkpoint",
+        help="Checkpoint (.pt), shipped model, or (onnx) a vsvio export folder.",
+    ),
     data: Path = typer.Option(..., "--data", help="Dataset root."),
     dataset: str = typer.Option("kitti", "--dataset", help=_DATASET_HELP),
     imu_frame: str = typer.Option("imu", "--imu-frame", help=_IMU_FRAME_HELP),
@@ -160,13 +164,13 @@ def run(
     run.json, the plots and, with ground truth, NN_metrics.json."""
     from vsvio.atomic import atomic_directory, atomic_write_text
     from vsvio.cli.metrics import metrics_table
+    from vsvio.engine.source import load_source
     from vsvio.errors import EvaluationError
     from vsvio.evaluate import load_dataset, run_gflops, run_sequence, write_run_files
     from vsvio.evaluate.sensor_check import checkpoint_setup, fit_sequence
-    from vsvio.model.checkpoint import load_checkpoint
 
     choice = engine_choice(engine, dtype, device, calibration)  # before any loading
-    resolved = check_inputs(checkpoint, selection)
+    resolved = check_inputs(checkpoint, selection, choice.engine)
     if rerun is not None:
         from vsvio.evaluate.rerun_log import require_rerun
 
@@ -178,8 +182,8 @@ def run(
     seq = data_set.sequences[sequence]
     if not seq.has_images:
         raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
-    model, ckpt = load_checkpoint(checkpoint, device=device)
-    seq, note = fit_sequence(seq, checkpoint_setup(ckpt.get("meta")), imu_frame)
+    model, meta = load_source(resolved, choice.engine, device=device)
+    seq, note = fit_sequence(seq, checkpoint_setup(meta), imu_frame)
     if note:
         err_console.print(note, highlight=False, soft_wrap=True)
     set_threads(threads, [resolved])  # said once the inputs are known to be good
@@ -257,6 +261,7 @@ def evaluate(
     from vsvio.errors import EvaluationError, Interrupted
     from vsvio.evaluate import evaluate_methods, load_dataset, normalize_methods
     from vsvio.evaluate.degrade import parse_faults
+    from vsvio.evaluate.pipeline import check_engine
     from vsvio.report.summary import fmt, summary
 
     if seeds < 1:
@@ -266,6 +271,7 @@ def evaluate(
         raise EvaluationError("--sequences: give at least one sequence name")
     spec = normalize_methods(method)
     choice = engine_choice(engine, dtype, device, calibration)
+    check_engine(spec, choice.engine, matched_oracle)
     if threads < 0:
         set_threads(threads)  # refused before any work
     faults = parse_faults(degrade)
@@ -355,11 +361,11 @@ def _robustness_table(robustness: dict, count: int):
 
 def _fit_sequences(data_set, checkpoints, imu_frame: str) -> None:
     """Every sequence checked against (or resampled to) the checkpoints' sensor setup."""
+    from vsvio.engine.source import source_meta
     from vsvio.errors import EvaluationError
     from vsvio.evaluate.sensor_check import checkpoint_setup, fit_sequence
-    from vsvio.model.checkpoint import read_checkpoint
 
-    setups = {path: checkpoint_setup(read_checkpoint(path).get("meta")) for path in checkpoints}
+    setups = {path: checkpoint_setup(source_meta(path)) for path in checkpoints}
     if len(set(setups.values())) > 1:
         raise EvaluationError(
             "the methods' checkpoints were trained with different sensor setups: "

@@ -44,7 +44,9 @@ def _meta_model(preset: str):
 @app.command()
 def info(
     preset: str = typer.Option(None, "--preset", help="Model preset: paper or tiny."),
-    checkpoint: Path = typer.Option(None, "--checkpoint", help="A vsvio checkpoint (.pt)."),
+    checkpoint: Path = typer.Option(
+        None, "--checkpoint", help="A vsvio checkpoint (.pt), shipped model or export folder."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
 ) -> None:
     """Parameter count and per-part FLOPs of a model preset or checkpoint."""
@@ -53,12 +55,26 @@ def info(
     if (preset is None) == (checkpoint is None):
         raise ModelError("give exactly one of --preset (paper, tiny) or --checkpoint CKPT")
     if checkpoint is not None:
-        from vsvio.model import load_checkpoint
+        from vsvio.model.zoo import is_export_folder
 
-        model, ckpt = load_checkpoint(checkpoint)
+        if is_export_folder(checkpoint):  # its sizes are in the manifest: count on a skeleton
+            import torch
+
+            from vsvio.export import load_export
+            from vsvio.model import build_model
+
+            exported = load_export(checkpoint)
+            model = build_model(exported.config, device=torch.device("meta"))
+            model.preset = exported.preset
+            meta = exported.meta
+        else:
+            from vsvio.model import load_checkpoint
+
+            model, ckpt = load_checkpoint(checkpoint)
+            meta = ckpt.get("meta", {})
         summary = model_summary(model)
         summary["checkpoint"] = str(checkpoint)
-        summary["meta"] = ckpt.get("meta", {})
+        summary["meta"] = meta
     else:
         summary = model_summary(_meta_model(preset))
     if as_json:

@@ -40,7 +40,8 @@ def build_engine(
     """The engine named ``engine`` for ``model``.
 
     Args:
-        model: a :class:`~vsvio.model.vio.VIO`.
+        model: a :class:`~vsvio.model.vio.VIO`, or an export folder opened as a
+            :class:`~vsvio.export.ExportedModel` (the onnx engine only).
         engine: a key of :data:`ENGINES`.
         dtype: ``fp32``, ``bf16`` (the fast engine), ``int8`` (onnx) or ``auto``
             (:func:`vsvio.engine.choice.choose_engine`).

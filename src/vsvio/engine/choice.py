@@ -57,8 +57,18 @@ class EngineChoice:
         """The :class:`~vsvio.engine.base.StepEngine` for ``model``.
 
         Args:
+            model: a :class:`~vsvio.model.vio.VIO`, or an export folder opened as a
+                :class:`~vsvio.export.ExportedModel` (the onnx engine only).
             threads: intra-op threads of the onnx engine (``None``: torch's).
+
+        Raises:
+            ModelError: an export folder for another engine, or int8 for a folder without
+                an int8 encoder (or with ``--calibration``: a folder is not re-quantised).
         """
+        from vsvio.export import ExportedModel
+
+        if isinstance(model, ExportedModel):  # graphs only: nothing else can run them
+            return self._build_exported(model, device, threads)
         if self.engine == "reference":
             from vsvio.engine.reference import ReferenceEngine
 
@@ -72,6 +82,27 @@ class EngineChoice:
         int8 = self.dtype == "int8"
         return OnnxEngine.from_model(model, device=device, threads=threads, int8=int8,
                                      calibration=self.calibration)  # fmt: skip
+
+    def _build_exported(self, model, device, threads: int | None):
+        """The onnx engine on an export folder's own graphs (its int8 encoder for int8)."""
+        from vsvio.engine.onnx import OnnxEngine
+        from vsvio.model.zoo import export_refusal
+
+        if self.engine != "onnx":
+            raise ModelError(export_refusal(model.folder))
+        graphs = dict(model.graphs)
+        if self.dtype == "int8":
+            if self.calibration is not None or model.int8_encoder is None:
+                raise ModelError(
+                    f"{model.folder}: --dtype int8 runs the folder's own int8 encoder; "
+                    "write one with vsvio export --int8 --calibration ROOT[:SEQS], or pass "
+                    "the checkpoint to calibrate it here"
+                )
+            graphs["encoder"] = model.int8_encoder
+        engine = OnnxEngine(graphs, model.config, device=device, threads=threads,
+                            dtype=self.dtype)  # fmt: skip
+        engine.int8 = model.int8 if self.dtype == "int8" else None
+        return engine
 
 
 def choose_engine(

@@ -127,7 +127,7 @@ def normalize_methods(methods) -> MethodSpec:
 
         try:
             parse_selection(selection)
-            checkpoint = resolve_checkpoint(checkpoint)
+            checkpoint = resolve_checkpoint(checkpoint, exports=True)  # engine: checked later
         except (ModelError, CheckpointError) as exc:
             raise EvaluationError(f"method {name!r}: {exc}") from None
         out[str(name)] = (checkpoint, str(selection), matched_to)

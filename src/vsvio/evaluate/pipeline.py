@@ -16,6 +16,7 @@ from vsvio.errors import EvaluationError, VSVIOError
 from vsvio.evaluate.degrade import Fault, parse_fault
 from vsvio.evaluate.faults import check_faults, evaluate_faults
 from vsvio.evaluate.methods import (
+    MethodSpec,
     is_adaptive,
     is_deterministic,
     is_privileged,
@@ -85,6 +86,8 @@ def evaluate_methods(
             :mod:`vsvio.evaluate.faults`), and the report gets the robustness table.
         engine: how every non-privileged run computes a step, an
             :class:`~vsvio.engine.choice.EngineChoice` (``None``: the reference, fp32).
+            A method's checkpoint may be a folder written by ``vsvio export`` when
+            the engine is ``onnx``.
 
     Returns:
         The results dict described in :mod:`vsvio.report.summary`.
@@ -92,6 +95,8 @@ def evaluate_methods(
     from vsvio.report.summary import write_report
 
     spec = normalize_methods(methods)
+    engine_name = "reference" if engine is None else engine.engine
+    check_engine(spec, engine_name, matched_oracle)
     seeds = seed_list(seeds)
     names = _sequence_names(dataset, sequences)
     faults = [f if isinstance(f, Fault) else parse_fault(f) for f in degrade]
@@ -103,7 +108,7 @@ def evaluate_methods(
         results["engine"] = {"engine": engine.engine, "dtype": engine.dtype}
     kept: dict[str, dict[str, SequenceRun]] = {}  # first-seed runs, for the figures
     frames = sum(len(dataset.sequences[s]) for s in names)
-    models = _ModelCache(device)
+    models = _ModelCache(device, engine_name)
     with ProgressBar(progress) as bar:
         total = planned_frames(plan, frames) * (1 + len(faults))
         task = bar.add_task("evaluating", total=total)
@@ -184,18 +189,44 @@ def _header(dataset, names, seeds, device, title, notes) -> dict:
     }
 
 
-class _ModelCache:
-    """Each checkpoint loaded once, however many methods share it."""
+def check_engine(spec: MethodSpec, engine: str, matched_oracle: bool = False) -> None:
+    """Refuse, before anything runs, a method the engine cannot run: an export folder
+    (``vsvio export``) for an engine other than onnx, or under the oracle, which steps the
+    torch model both ways at every gap.
 
-    def __init__(self, device: str) -> None:
-        self.device = device
+    Raises:
+        EvaluationError: naming the method and what to give instead.
+    """
+    from vsvio.engine.source import resolve_source
+    from vsvio.errors import CheckpointError
+    from vsvio.model.zoo import is_export_folder
+
+    for name, (checkpoint, selection, _) in spec.items():
+        try:
+            resolve_source(checkpoint, engine)
+        except CheckpointError as exc:
+            raise EvaluationError(f"method {name!r}: {exc}") from None
+        oracle = is_privileged(selection) or (matched_oracle and is_adaptive(selection))
+        if oracle and is_export_folder(checkpoint):
+            raise EvaluationError(
+                f"method {name!r}: the oracle steps the torch model both ways at every gap, "
+                f"which an ONNX export ({checkpoint}) cannot; give the checkpoint it was "
+                "exported from"
+            )
+
+
+class _ModelCache:
+    """Each checkpoint (or export folder) loaded once, however many methods share it."""
+
+    def __init__(self, device: str, engine: str = "reference") -> None:
+        self.device, self.engine = device, engine
         self.models: dict[Path, object] = {}
 
     def get(self, path: Path):
         if path not in self.models:
-            from vsvio.model.checkpoint import load_checkpoint
+            from vsvio.engine.source import load_source
 
-            self.models[path], _ = load_checkpoint(path, device=self.device)
+            self.models[path], _ = load_source(path, self.engine, device=self.device)
         return self.models[path]
 
 

@@ -67,7 +67,8 @@ def run_sequence(
     """Stream one sequence through the model, frame by frame, as a deployed system would.
 
     Args:
-        model: a :class:`vsvio.model.VIO` (any preset) in eval mode.
+        model: a :class:`vsvio.model.VIO` (any preset) in eval mode, or an
+            :class:`~vsvio.export.ExportedModel` for the onnx engine.
         sequence: a :class:`vsvio.data.sequence.Sequence` with images.
         selection: selection string (``learned``, ``full``, ``random:0.3``, …).
         seed: seed of the strategy's random source.

@@ -25,6 +25,10 @@ from typing import Any
 from vsvio.errors import CheckpointError
 
 MANIFEST = "manifest.json"
+#: The file that marks a folder written by ``vsvio export`` (:mod:`vsvio.export`).
+EXPORT_MANIFEST = "vsvio_onnx.json"
+#: The command-line words that choose the engine an export folder needs.
+ONNX_ENGINE_OPTION = "--engine onnx"
 
 
 @dataclass(frozen=True)
@@ -65,8 +69,26 @@ def shipped_models() -> dict[str, ShippedModel]:
     return out
 
 
-def resolve_checkpoint(spec: str | os.PathLike) -> Path:
+def is_export_folder(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder written by ``vsvio export`` (it holds the manifest)."""
+    return (Path(path) / EXPORT_MANIFEST).is_file()
+
+
+def export_refusal(path: str | os.PathLike) -> str:
+    """The one line for an export folder given where a torch checkpoint is needed."""
+    return (
+        f"{path}: an ONNX export ({EXPORT_MANIFEST}), not a checkpoint; only the onnx engine "
+        f"runs it ({ONNX_ENGINE_OPTION}), or give the .pt it was exported from"
+    )
+
+
+def resolve_checkpoint(spec: str | os.PathLike, exports: bool = False) -> Path:
     """A checkpoint path, or the file of the shipped model named ``spec``.
+
+    Args:
+        spec: a file, a shipped model's name, or (with ``exports``) an export folder.
+        exports: accept a folder written by ``vsvio export`` and return it as is (for the
+            onnx engine); without it such a folder is refused with :func:`export_refusal`.
 
     Raises:
         CheckpointError: neither a file nor a shipped name; the message lists the names, or
@@ -75,6 +97,10 @@ def resolve_checkpoint(spec: str | os.PathLike) -> Path:
     path = Path(spec)
     if path.is_file():
         return path
+    if is_export_folder(path):
+        if exports:
+            return path
+        raise CheckpointError(export_refusal(path))
     models = shipped_models()
     if str(spec) in models:
         shipped = models[str(spec)]
