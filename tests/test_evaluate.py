@@ -235,8 +235,8 @@ def test_evaluate_json_shape_and_files(evaluated):
     out, printed = evaluated
     assert set(printed["methods"]) == {*METHOD_NAMES, "learned@random", "learned@regular"}
     for method in printed["methods"].values():
-        assert set(method["mean"]) == {"t_rel", "r_rel", "t_rmse", "r_rmse", "ate", "usage",
-                                       "gflops", "ms_per_frame"}  # fmt: skip
+        assert set(method["mean"]) == {"t_rel", "r_rel", "t_rmse", "r_rmse", "ate", "scale",
+                                       "path_ratio", "usage", "gflops", "ms_per_frame"}  # fmt: skip
         assert set(method["sequences"]) == {"00", "01"}
         assert set(method["sequences"]["00"]["usage"]) >= {"mean", "std"}
     for name in ("results.json", "results.csv", "runs.csv", "report.md"):

@@ -129,6 +129,7 @@ def test_int8_without_an_export_or_calibration_is_one_line(tmp_path, capsys):
     from vsvio.model import build_model, save_checkpoint
 
     save_checkpoint(tmp_path / "tiny.pt", build_model("tiny"))
+    capsys.readouterr()  # what saving logged (when an earlier test left a handler) is not the CLI's
     argv = ["bench", "--preset", str(tmp_path / "tiny.pt"), "--frames", "2", "--engine",
             "onnx", "--dtype", "int8"]  # fmt: skip
     assert main(argv) == 2
