@@ -27,17 +27,24 @@ def manifest() -> dict:
 
 
 def test_manifest_names_the_allowed_models_with_their_selection(manifest):
-    from vsvio.model.selection import Learned, parse_selection
+    from vsvio.model.selection import parse_selection
 
     assert {"full", "random", "regular"} <= set(manifest)
-    lambdas = [n for n in manifest if n.startswith("adaptive-")]
-    assert len(lambdas) >= 3, "the issue asks for three or more λ"
-    assert set(manifest) == {"full", "random", "regular", *lambdas}
+    adaptive = [n for n in manifest if n.startswith("adaptive-")]
+    assert set(manifest) == {"full", "random", "regular", *adaptive}
+    taught = [n for n in adaptive if n.startswith("adaptive-u")]
+    if taught:  # the taught policy: one run at its target usage, no λ
+        assert adaptive == taught == ["adaptive-u0.2"]
+        assert manifest["adaptive-u0.2"]["lambda"] is None
+        assert manifest["adaptive-u0.2"]["selection"] == "learned:fire"
+    else:
+        assert len(adaptive) >= 3, "a λ sweep has three or more λ"
     for name, entry in manifest.items():
         assert {"file", "selection", "lambda"} <= set(entry), name
         parse_selection(entry["selection"])  # raises on a selection evaluate would refuse
         if name.startswith("adaptive-"):
-            assert isinstance(parse_selection(entry["selection"]), Learned), name
+            assert parse_selection(entry["selection"]).uses_policy, name
+        if name.startswith("adaptive-") and not taught:
             assert entry["lambda"] == pytest.approx(float(name.removeprefix("adaptive-")))
     assert manifest["full"]["selection"] == "full"
     assert re.fullmatch(r"random:0?\.\d+", manifest["random"]["selection"])

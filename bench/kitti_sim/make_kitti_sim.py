@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import shutil
 import time
 from dataclasses import dataclass
@@ -56,15 +57,12 @@ SCALE = DemoScale(
     seeds=10,
     # The shipped models' schedule with the tiny preset's own epochs (warm-up 4, joint 3,
     # fine-tune 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
-    train_overrides=schedule_overrides("kitti-sim"),
-    # 3e-4 and 6e-4 both kept ~69 % usage on the validation drive: KITTI's faster, noisier
-    # motion makes the pose loss ~3.5x the simulated worlds' and vision worth more, so the
-    # sweep reaches further up than the shipped models' (1e-4 … 1e-3); 3e-3 was added when
-    # 2e-3 and 4e-3 gave 38 % and 14 %, to have a λ between them near 20 %.
-    lambdas=(3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4e-3, 8e-3),
-    # The paper's operating point is ~20 % usage: keep the λ whose validation usage is
-    # nearest 20 % (within 10–30 %).
-    usage_band=(10.0, 30.0),
+    # Issue 21's taught policy, as the shipped models: one shared warm-up, then every variant
+    # on burn-in windows (trained alike); the adaptive run aims at 20 % usage, the paper's
+    # operating point, and random and regular are trained at that share. (Until 2026-12-17
+    # the recipe swept λ from 3e-4 to 8e-3 and kept the one nearest 20 %; README, History.)
+    train_overrides=(*schedule_overrides("kitti-sim"), *schedule_overrides("taught-policy")),
+    after_warmup=schedule_overrides("burn-in"),
 )
 RESOLUTION = SCALE.resolution  # the shipped (tiny) encoder's size; costs in the README
 NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep the recipe near 100 minutes
@@ -143,12 +141,12 @@ def usage_by_motion(eval_dir: Path, root: Path, results: dict) -> dict:
 
     from vsvio.data.registry import build_dataset
     from vsvio.evaluate.figures import gap_angular_velocity, gap_speed
-    from vsvio.evaluate.methods import method_slug
+    from vsvio.evaluate.methods import is_adaptive, method_slug
 
     dataset = build_dataset("kitti", root, list(results["sequences"]))
     out = {}
     for name, method in results["methods"].items():
-        if method["selection"] != "learned":
+        if not is_adaptive(method["selection"]):
             continue
         used, omega, speed = [], [], []
         for seq in results["sequences"]:
@@ -209,13 +207,33 @@ def goals(results: dict) -> list[dict]:
                     "met": gain >= GAIN_OVER_BASELINES_MIN})  # fmt: skip
     sweep = sorted(
         (float(n.removeprefix("adaptive-")), m["mean"]["usage"])
-        for n, m in methods.items() if n.startswith("adaptive-")
+        for n, m in methods.items() if re.fullmatch(r"adaptive-[0-9.e+-]+", n)
     )  # fmt: skip
-    usages = [u for _, u in sweep]
-    out.append({"goal": "usage strictly decreasing in lambda",
-                "value": ", ".join(f"{lam:g}: {u:.1f} %" for lam, u in sweep),
-                "met": all(a > b for a, b in pairwise(usages))})  # fmt: skip
+    if len(sweep) > 1:  # a λ sweep (the recipe before the taught policy)
+        usages = [u for _, u in sweep]
+        out.append({"goal": "usage strictly decreasing in lambda",
+                    "value": ", ".join(f"{lam:g}: {u:.1f} %" for lam, u in sweep),
+                    "met": all(a > b for a, b in pairwise(usages))})  # fmt: skip
+    anatomy = methods[kept].get("anatomy")
+    if anatomy:  # issue 21's goals on the policy's own behaviour (vsvio evaluate's anatomy)
+        mean = anatomy["mean"]
+        ratio, std_p, rho = mean["p_ratio"], mean["p_std"], mean["spearman_speed"]
+        usage = methods[kept]["mean"]["usage"]
+        out += [
+            {"goal": f"{kept} usage in 15-25 %", "value": f"{usage:.1f} %",
+             "met": 15.0 <= usage <= 25.0},
+            {"goal": "integrate-and-fire: p after a used gap <= 0.5x p after a skipped one",
+             "value": _maybe(ratio, "{:.2f}x"), "met": ratio is not None and ratio <= 0.5},
+            {"goal": "std of p along a drive >= 0.05", "value": _maybe(std_p, "{:.3f}"),
+             "met": std_p is not None and std_p >= 0.05},
+            {"goal": "Spearman(p, speed) >= 0.2", "value": _maybe(rho, "{:+.2f}"),
+             "met": rho is not None and rho >= 0.2},
+        ]  # fmt: skip
     return out
+
+
+def _maybe(value, fmt: str) -> str:
+    return "n/a" if value is None else fmt.format(value)
 
 
 def headline_markdown(results: dict, motion: dict) -> str:
@@ -263,7 +281,7 @@ def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
         save_checkpoint(ckpt_dir / f"{name}.pt", model, meta={
             "recipe": "bench/kitti_sim/make_kitti_sim.py", "trained_on": f"KITTI routes "
             f"{' '.join(TRAIN)} rendered at {RESOLUTION[0]}x{RESOLUTION[1]}, real IMU",
-            "usage_weight": variant.usage_weight})  # fmt: skip
+            "usage_weight": variant.usage_weight, "selection": variant.selection})  # fmt: skip
         mean = results["methods"][name]["mean"]
         manifest[name] = {
             "file": f"{name}.pt",

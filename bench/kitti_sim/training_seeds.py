@@ -39,11 +39,11 @@ logger = logging.getLogger("vsvio.speed.kitti_sim")
 METHODS = ("full", "adaptive", "random", "regular", "imu-only-full")
 
 
-def seed_scale(seed: int, kept_lambda: float):
+def seed_scale(seed: int, kept_lambda: float | None):
     """The recipe's scale with training seed ``seed`` and the kept λ only."""
     return replace(
         SCALE,
-        lambdas=(kept_lambda,),
+        lambdas=() if kept_lambda is None else (kept_lambda,),  # None: the taught run
         train_overrides=(*SCALE.train_overrides, f"train.seed={seed}"),
     )
 

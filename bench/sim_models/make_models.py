@@ -39,8 +39,10 @@ SCALE = DemoScale(
     frames=250,
     test_frames=0,
     seeds=10,
-    train_overrides=schedule_overrides("sim-models"),
-    lambdas=(1e-4, 2e-4, 3e-4, 6e-4, 1e-3),
+    # issue 21's taught policy on the shipped schedule; after one shared warm-up every
+    # variant trains on burn-in windows, so that the four are trained alike
+    train_overrides=(*schedule_overrides("sim-models"), *schedule_overrides("taught-policy")),
+    after_warmup=schedule_overrides("burn-in"),
     train_seed=100,
 )
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
@@ -198,11 +200,11 @@ def ship_models(work: Path, variants: dict[str, Variant], results: dict) -> None
         name = f"sim-tiny-{short}"
         save_checkpoint(PACKAGE_MODELS / f"{name}.pt", model, meta={
             "recipe": "bench/sim_models/make_models.py", "trained_on": _trained_on(),
-            "usage_weight": variant.usage_weight})  # fmt: skip
+            "usage_weight": variant.usage_weight, "selection": variant.selection})  # fmt: skip
         entries[name] = {
             "file": f"{name}.pt", "kind": "vio", "preset": "tiny",
             "image_size": list(model.config.image_size), "trained_on": _trained_on(),
-            "selection": "learned" if short == "adaptive" else variant.selection,
+            "selection": variant.selection,
             "usage": rows[short]["mean"]["usage"], "t_rel": rows[short]["mean"]["t_rel"],
             "r_rel": rows[short]["mean"]["r_rel"], "usage_weight": variant.usage_weight,
             "notes": f"t_rel/usage: mean over the reference test drives (vsvio simulate D "
@@ -212,11 +214,16 @@ def ship_models(work: Path, variants: dict[str, Variant], results: dict) -> None
     for name, variant in variants.items():
         if name.startswith("adaptive-") or name == "full-scratch":
             _copy_run_files(variant.checkpoint.parent, name)
+    if (work / "runs" / "warmup").is_dir():  # the shared warm-up the four continue from
+        _copy_run_files(work / "runs" / "warmup", "warmup")
     _write_manifest(entries)
     (HERE / "results").mkdir(exist_ok=True)
     for file in ("results.json", "results.csv", "report.md"):
         if (work / "eval" / file).is_file():
             shutil.copy(work / "eval" / file, HERE / "results" / file)
+    if (work / "eval" / "plots").is_dir():  # the report's figures, none left from a run before
+        shutil.rmtree(HERE / "results" / "plots", ignore_errors=True)
+        shutil.copytree(work / "eval" / "plots", HERE / "results" / "plots")
 
 
 def main(
@@ -262,13 +269,15 @@ def main(
     variants = train_variants(scale, roots["train"], work / "cache", runs, flownet=str(flownet),
                               timings=timings)  # fmt: skip
     # The same full-modality run without flow pretraining: the pretraining's effect.
-    scratch = replace(scale, lambdas=())
+    scratch = replace(scale, lambdas=(), after_warmup=())
     from vsvio.recipes.variants import run_config, train_or_resume
 
     t2 = time.perf_counter()
+    # train.flownet=null: the tiny preset itself starts from the shipped encoder
     cfg = run_config(
-        scratch, roots["train"], work / "cache", "cpu", ["train.selection_override=full"]
-    )
+        scratch, roots["train"], work / "cache", "cpu",
+        ["train.flownet=null", "train.selection_override=full"],
+    )  # fmt: skip
     train_or_resume(cfg, runs / "full-scratch")
     timings["train full-scratch"] = time.perf_counter() - t2
     variants["full-scratch"] = Variant(runs / "full-scratch" / "last.pt", "full")

@@ -91,17 +91,21 @@ class StreamingVIO:
     def from_checkpoint(
         cls,
         path: str | os.PathLike,
-        selection: str | Selection = "learned",
+        selection: str | Selection | None = None,
         device: torch.device | str = "cpu",
         seed: int = 0,
         engine: str = "reference",
         dtype: str = "fp32",
     ) -> StreamingVIO:
         """Load a vsvio checkpoint, a shipped model's name, or (with ``engine="onnx"``) a
-        folder written by ``vsvio export`` (see :func:`vsvio.engine.source.load_source`)."""
+        folder written by ``vsvio export`` (see :func:`vsvio.engine.source.load_source`).
+        Without ``selection`` it decides as the checkpoint records
+        (:func:`vsvio.model.selection.own_selection`)."""
         from vsvio.engine.source import load_source
+        from vsvio.model.selection import own_selection
 
-        model, _ = load_source(path, engine=engine, device=device)
+        model, meta = load_source(path, engine=engine, device=device)
+        selection = own_selection(meta) if selection is None else selection
         return cls(model, selection=selection, device=device, seed=seed, engine=engine,
                    dtype=dtype)  # fmt: skip
 

@@ -146,3 +146,12 @@ def test_the_oracle_parses_but_no_model_step_can_run_it():
             parse_selection(bad)
     with pytest.raises(ModelError, match="needs the ground truth and is evaluation-only"):
         sel.schedule(0, 3, 1)
+
+
+def test_own_selection_reads_the_checkpoints_record_or_falls_back_to_learned():
+    from vsvio.model.selection import own_selection
+
+    assert own_selection({"selection": "learned:fire"}) == "learned:fire"
+    assert own_selection({"selection": "full"}) == "full"
+    assert own_selection({}) == own_selection(None) == "learned"
+    assert own_selection({"selection": "lerned"}) == "learned"  # unreadable: the safe default

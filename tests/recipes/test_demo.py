@@ -166,8 +166,8 @@ def test_method_list_with_sweep_scores_every_lambda_and_matches_the_kept_one():
         "adaptive": lam["adaptive-0.0006"],
         **lam,
         "full": Variant(Path("full.pt"), "full"),
-        "random": Variant(Path("random.pt"), "random:0.21"),
-        "regular": Variant(Path("regular.pt"), "regular:5"),
+        "random": Variant(Path("random.pt"), "random:0.21", val_usage=21.0),
+        "regular": Variant(Path("regular.pt"), "regular:5", val_usage=21.0),
     }
     methods = {m[0]: m for m in method_list(variants, sweep=True)}
     assert set(methods) == {"full", *lam, "random", "regular", "imu-only"}

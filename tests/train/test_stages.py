@@ -75,3 +75,24 @@ def test_empty_plan_is_refused():
         StagePlan([])
     plan = StagePlan([Stage("a", 0, 1e-3, "full", False), Stage("b", 2, 1e-3, "learned", True)])
     assert plan.at(0).stage.name == "b" and plan.warmup_epochs == 0
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        ([], "learned"),
+        (["train.loss.policy_target=gain"], "learned"),  # the teacher, Bernoulli decisions
+        (["train.loss.policy_target=gain", "train.loss.teacher_decisions=fire"], "learned:fire"),
+        (["train.selection_override=full"], "full"),
+        (["train.stages.joint.selection=regular:5", "train.stages.finetune.selection=regular:5",
+          "train.stages.joint.policy_trainable=false",
+          "train.stages.finetune.policy_trainable=false"], "regular:5"),
+        # a warm-up alone (later stages of 0 epochs) decides as its warm-up did
+        (["train.stages.joint.epochs=0", "train.stages.finetune.epochs=0"], "random:0.5"),
+    ],
+)  # fmt: skip
+def test_inference_selection_is_the_last_trained_stages_rule(overrides, expected):
+    from vsvio.config import load_config
+    from vsvio.train.stages import inference_selection
+
+    assert inference_selection(load_config("tiny", overrides).train) == expected

@@ -80,6 +80,17 @@ def test_training_checkpoints_record_the_sensor_setup(tiny_run):
         assert sensor["frame_rate"] == 10.0 and sensor["gravity"] == "+z"  # simulated KITTI
 
 
+def test_training_checkpoints_record_how_the_model_decides(tiny_run):
+    """A plain tiny run records ``learned``; run and evaluate read it when given no selection."""
+    from vsvio.evaluate.methods import normalize_methods
+    from vsvio.model.checkpoint import read_checkpoint
+
+    assert read_checkpoint(tiny_run / "last.pt")["meta"]["selection"] == "learned"
+    last = tiny_run / "last.pt"
+    methods = normalize_methods([f"own={last}", f"full={last}:full"])
+    assert methods["own"][1] == "learned" and methods["full"][1] == "full"
+
+
 def test_large_lambda_lowers_usage_in_the_joint_stage(tiny_run, sim_root, cache_dir, tmp_path):
     usage = {}
     for lam in (0.0, 1.0):

@@ -17,24 +17,29 @@ from vsvio.cli._app import (
     parse_list,
 )
 
-_SELECTION_HELP = "learned | learned:THRESH | full | imu-only | random:P | regular:N"
+_SELECTION_HELP = (
+    "learned | learned:fire | learned:THRESH | full | imu-only | random:P | regular:N; "
+    "default: the checkpoint's own (learned:fire for the taught policy, else learned)"
+)
 _METHOD_HELP = (
-    "NAME=CKPT[:SELECTION], repeatable; selection defaults to learned. Besides those of "
-    "vsvio run: oracle:U, privileged (reads the ground truth) greedy timing at usage U."
+    "NAME=CKPT[:SELECTION], repeatable; selection defaults to the checkpoint's own. "
+    "Besides those of vsvio run: oracle:U, privileged (reads the ground truth) greedy "
+    "timing at usage U."
 )
 _DATASET_HELP = "Dataset format: kitti, euroc or tumvi."
 _IMU_FRAME_HELP = "imu: as stored; vehicle: rotate into KITTI's x-forward/z-up axes (T_cam_imu)."
 
 
-def check_inputs(checkpoint: Path, selection: str, engine: str = "reference") -> Path:
+def check_inputs(checkpoint: Path, selection: str | None, engine: str = "reference") -> Path:
     """``--checkpoint`` and ``--selection`` of ``vsvio run``, errors named by option; the
-    checkpoint's file (a shipped name resolved) or, for the onnx engine, an export folder."""
+    checkpoint's file (a shipped name resolved) or, for the onnx engine, an export folder.
+    ``None``: the checkpoint's own selection, read once it is loaded."""
     from vsvio.engine.source import resolve_source
     from vsvio.errors import CheckpointError, EvaluationError, ModelError
     from vsvio.model.selection import parse_selection, privileged_refusal
 
     try:
-        privileged = parse_selection(selection).privileged
+        privileged = selection is not None and parse_selection(selection).privileged
     except ModelError as exc:
         raise EvaluationError(f"--selection {selection!r}: {exc}") from None
     if privileged:  # an oracle reads the ground truth: a deployed run has none
@@ -139,7 +144,7 @@ def run(
     dataset: str = typer.Option("kitti", "--dataset", help=_DATASET_HELP),
     imu_frame: str = typer.Option("imu", "--imu-frame", help=_IMU_FRAME_HELP),
     sequence: str = typer.Option(..., "--sequence", help="Sequence name, e.g. 05."),
-    selection: str = typer.Option("learned", "--selection", help=_SELECTION_HELP),
+    selection: str | None = typer.Option(None, "--selection", help=_SELECTION_HELP),
     seed: int = typer.Option(0, "--seed", help="Seed of the selection's random source."),
     out: Path = typer.Option(..., "--out", help="Output folder (new, or replaced with --force)."),
     force: bool = typer.Option(
@@ -183,6 +188,10 @@ def run(
     if not seq.has_images:
         raise EvaluationError(f"sequence {sequence} at {data} has no images to stream")
     model, meta = load_source(resolved, choice.engine, device=device)
+    if selection is None:
+        from vsvio.model.selection import own_selection
+
+        selection = own_selection(meta)
     seq, note = fit_sequence(seq, checkpoint_setup(meta), imu_frame)
     if note:
         err_console.print(note, highlight=False, soft_wrap=True)

@@ -14,6 +14,9 @@ from pathlib import Path
 from vsvio.errors import CheckpointError, EvaluationError, ModelError
 from vsvio.model.zoo import resolve_checkpoint
 
+#: Without a selection, a method decides as its checkpoint records
+#: (:func:`vsvio.model.selection.own_selection`: ``learned:fire`` for the taught policy,
+#: ``full`` for a full-modality baseline), or by this for a checkpoint that records none.
 DEFAULT_SELECTION = "learned"
 
 #: ``{name: (checkpoint, selection, matched_to)}``; ``matched_to`` is ``{"method": NAME,
@@ -54,12 +57,12 @@ def is_adaptive(selection: str) -> bool:
     return parse_selection(selection).uses_policy
 
 
-def parse_method(text: str) -> tuple[str, Path, str]:
+def parse_method(text: str) -> tuple[str, Path, str | None]:
     """``"NAME=CKPT[:SELECTION]"`` → ``(name, checkpoint, selection)``.
 
     The selection is split off at the leftmost ``:`` whose remainder parses as a selection,
     so ``a.pt:learned:0.5`` gives ``learned:0.5`` and a path that itself holds ``:`` keeps
-    it. Without one the selection is ``learned``.
+    it. Without one it is ``None``: the checkpoint's own (:func:`normalize_methods`).
 
     Raises:
         EvaluationError: no ``=``, an empty name or an empty checkpoint.
@@ -89,7 +92,7 @@ def parse_method(text: str) -> tuple[str, Path, str]:
                     parse_selection(rest[match.end() :])
                 except ModelError as exc:
                     raise EvaluationError(f"method {text!r}: {exc}") from None
-    return name, Path(rest), DEFAULT_SELECTION
+    return name, Path(rest), None
 
 
 def normalize_methods(methods) -> MethodSpec:
@@ -111,7 +114,7 @@ def normalize_methods(methods) -> MethodSpec:
     items: Iterable
     if isinstance(methods, Mapping):
         items = [
-            (name, *(value if isinstance(value, (tuple, list)) else (value, DEFAULT_SELECTION)))
+            (name, *(value if isinstance(value, (tuple, list)) else (value, None)))
             for name, value in methods.items()
         ]
     else:
@@ -126,14 +129,30 @@ def normalize_methods(methods) -> MethodSpec:
         from vsvio.model.selection import parse_selection
 
         try:
-            parse_selection(selection)
             checkpoint = resolve_checkpoint(checkpoint, exports=True)  # engine: checked later
+            if selection is None:
+                selection = checkpoint_selection(checkpoint)
+            parse_selection(selection)
         except (ModelError, CheckpointError) as exc:
             raise EvaluationError(f"method {name!r}: {exc}") from None
         out[str(name)] = (checkpoint, str(selection), matched_to)
     if not out:
         raise EvaluationError("no methods to evaluate: give at least one --method")
     return out
+
+
+def checkpoint_selection(checkpoint: Path) -> str:
+    """The selection a checkpoint (or export folder) records, for a method given none;
+    :data:`DEFAULT_SELECTION` where it cannot be read here: loading it later says why, in
+    the words of the engine that would run it."""
+    from vsvio.engine.source import source_meta
+    from vsvio.errors import VSVIOError
+    from vsvio.model.selection import own_selection
+
+    try:
+        return own_selection(source_meta(checkpoint))
+    except VSVIOError:
+        return DEFAULT_SELECTION
 
 
 def method_label(name: str, selection: str) -> str:

@@ -126,10 +126,12 @@ def method_list(
     if sweep:
         adaptive = [(n, v) for n, v in variants.items() if n.startswith("adaptive-")]
     kept_name = next(n for n, v in adaptive if v.checkpoint == kept.checkpoint)
-    target = {"method": kept_name, "usage": kept.val_usage}
+    # the usage the baselines were trained at (the kept run's validation usage, or the
+    # taught run's target)
+    target = {"method": kept_name, "usage": variants["random"].val_usage}
     methods = [
         ("full", variants["full"].checkpoint, "full", None),
-        *[(name, v.checkpoint, "learned", None) for name, v in adaptive],
+        *[(name, v.checkpoint, v.selection, None) for name, v in adaptive],
         ("random", variants["random"].checkpoint, variants["random"].selection, target),
         ("regular", variants["regular"].checkpoint, variants["regular"].selection, target),
         ("imu-only", kept.checkpoint, "imu-only", None),

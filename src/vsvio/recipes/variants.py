@@ -4,6 +4,12 @@ Adaptive (one run per λ, sharing a warm-up; the one whose validation usage land
 :data:`USAGE_BAND` is kept), full modality, and random and regular skipping at the adaptive
 run's usage (:func:`vsvio.model.selection.matched_selections`), sharing its warm-up. Every
 run is a plain :func:`vsvio.train.train` of the tiny preset on a :class:`DemoScale`'s drives.
+
+A scale with ``after_warmup`` overrides (the shipped models': burn-in windows) trains the
+warm-up once as its own run, and every variant, full modality included, continues from it
+with those overrides: the four are then trained alike after the warm-up. Under the taught
+policy (``train.loss.policy_target=gain``) the adaptive variant is one run at
+``train.loss.target_usage``, the usage the baselines are trained at; λ plays no part.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ class DemoScale:
             and the one whose validation usage lands in :data:`USAGE_BAND` (or nearest to its
             middle) is kept. Empty: the preset's λ only.
         usage_band: the band (and, by its middle, the target) of that choice, in %.
+        after_warmup: overrides of every run after the shared warm-up run (see the module
+            docstring); empty: the warm-up is the first adaptive run's own first stage.
     """
 
     train: tuple[str, ...]
@@ -46,6 +54,7 @@ class DemoScale:
     train_seed: int = 0  # simulator seed of the training and validation drives
     test_seed: int = 1  # simulator seed of the test drives: worlds of their own
     usage_band: tuple[float, float] = USAGE_BAND  # the kept λ's validation usage (%)
+    after_warmup: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def resolution(self) -> tuple[int, int]:
@@ -134,16 +143,19 @@ def train_variants(
     progress: bool = False,
     timings: dict[str, float] | None = None,
 ) -> dict[str, Variant]:
-    """Train adaptive (one run per λ, sharing a warm-up), full, random and regular.
+    """Train adaptive (one run per λ, or one taught run), full, random and regular.
 
     Args:
         flownet: encoder initialisation for every run (``train.flownet``), or ``None`` for
             random weights.
 
     Returns:
-        ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>`` for
-        every λ tried; the ``adaptive`` entry is the one :func:`pick_adaptive` chose.
+        ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>``
+        (``adaptive-u<target usage>`` under the teacher) for every adaptive run; the
+        ``adaptive`` entry is the one :func:`pick_adaptive` chose.
     """
+    from vsvio.train.stages import inference_selection
+
     timings = {} if timings is None else timings
     init = [f"train.flownet={flownet or 'null'}"]  # null: from scratch, whatever the preset
 
@@ -154,35 +166,49 @@ def train_variants(
         timings[f"train {name}"] = time.perf_counter() - t0
         return result
 
-    base = run_config(scale, data_root, cache, device, init)
+    def config(*extra):
+        return run_config(scale, data_root, cache, device, [*init, *extra])
+
+    base = config()
     warmup_name = base.train.stages[0].name
-    lambdas = scale.lambdas or (float(base.train.loss.usage_weight),)
+    taught = base.train.loss.policy_target is not None
+    shared = bool(scale.after_warmup)
+    warmup: Path | None = None
+    if shared:  # the warm-up alone, as its own run
+        timed("warmup", config(*[f"train.stages.{s.name}.epochs=0" for s in base.train.stages[1:]]))
+        warmup = runs / "warmup" / f"{warmup_name}.pt"
+    later = scale.after_warmup
+    if taught:
+        runs_to_try = {f"adaptive-u{base.train.loss.target_usage:g}": ()}
+    else:
+        lambdas = scale.lambdas or (float(base.train.loss.usage_weight),)
+        runs_to_try = {f"adaptive-{lam:g}": (f"train.loss.usage_weight={lam}",) for lam in lambdas}
     adaptive: dict[str, Variant] = {}
-    first = None
-    for lam in lambdas:
-        name = f"adaptive-{lam:g}"
-        cfg = run_config(scale, data_root, cache, device, [*init, f"train.loss.usage_weight={lam}"])
-        warmup = None if first is None else runs / first / f"{warmup_name}.pt"
+    for name, extra in runs_to_try.items():
+        cfg = config(*later, *extra)
         result = timed(name, cfg, init_from=warmup)
-        adaptive[name] = Variant(runs / name / "last.pt", "learned", lam, _last_val_usage(result))
-        first = first or name
+        lam = None if taught else float(cfg.train.loss.usage_weight)
+        adaptive[name] = Variant(
+            runs / name / "last.pt", inference_selection(cfg.train), lam, _last_val_usage(result)
+        )
+        if warmup is None:  # the later λ runs share the first one's warm-up
+            warmup = runs / name / f"{warmup_name}.pt"
     chosen = pick_adaptive(adaptive, scale.usage_band)
-    usage = adaptive[chosen].val_usage
+    # The taught run is trained for its target share, and one validation drive's usage
+    # strays from it (29 % at a 20 % target on the shipped models' 250 frames): the
+    # baselines are trained at the target; a λ run's usage is only known from validation.
+    usage = 100.0 * base.train.loss.target_usage if taught else adaptive[chosen].val_usage
     from vsvio.model.selection import matched_selections
 
     baselines = matched_selections(usage)
-    random_sel, regular_sel = baselines["random"], baselines["regular"]
-    warmup = runs / first / f"{warmup_name}.pt"
     variants = {"adaptive": adaptive[chosen], **adaptive}
-    timed(
-        "full",
-        run_config(scale, data_root, cache, device, [*init, "train.selection_override=full"]),
-    )
+    if shared:  # trained alike: from the same warm-up, on the same windows
+        timed("full", config(*later, *fixed_after_warmup(base, "full")), init_from=warmup)
+    else:
+        timed("full", config("train.selection_override=full"))
     variants["full"] = Variant(runs / "full" / "last.pt", "full")
-    for name, selection in (("random", random_sel), ("regular", regular_sel)):
-        cfg = run_config(
-            scale, data_root, cache, device, [*init, *fixed_after_warmup(base, selection)]
-        )
-        timed(name, cfg, init_from=warmup)
+    for name in ("random", "regular"):
+        selection = baselines[name]
+        timed(name, config(*later, *fixed_after_warmup(base, selection)), init_from=warmup)
         variants[name] = Variant(runs / name / "last.pt", selection, val_usage=usage)
     return variants

@@ -187,3 +187,20 @@ class StagePlan:
                     f"{a.stage.selection})"
                 )
         return None
+
+
+def inference_selection(train_cfg: Any) -> str:
+    """How a model trained with ``train_cfg`` decides at inference: its last trained stage's
+    selection (``full``, ``random:P`` for a baseline), and for a learned policy the rule it
+    was trained to: ``learned:fire`` under the teacher's fire rule, else ``learned``.
+
+    Checkpoints record it (``meta["selection"]``); ``vsvio run`` and ``evaluate`` use it when
+    no selection is given.
+    """
+    stages = StagePlan.from_config(train_cfg).stages
+    last = [s for s in stages if s.epochs > 0][-1:] or stages[-1:]
+    last = last[0].selection
+    loss = train_cfg.loss
+    if last == "learned" and loss.policy_target and loss.teacher_decisions == "fire":
+        return "learned:fire"
+    return last

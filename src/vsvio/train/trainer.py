@@ -36,7 +36,7 @@ from vsvio.train.epoch import TrainContext
 from vsvio.train.logs import Meter, RunLog
 from vsvio.train.loop import Epoch
 from vsvio.train.runtime import amp_dtype, build_optimizer
-from vsvio.train.stages import StagePlan
+from vsvio.train.stages import StagePlan, inference_selection
 from vsvio.train.state import TrainerState
 from vsvio.train.validation import validate_model
 
@@ -161,7 +161,9 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
         loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
         log=None, started=started, progress=progress and info.is_main,
         # what run and evaluate check their data against (vsvio.evaluate.sensor_check)
-        checkpoint_meta={"sensor": measured_setup(train_set.sequences).to_dict()},
+        # and how the model decides when they give no selection
+        checkpoint_meta={"sensor": measured_setup(train_set.sequences).to_dict(),
+                         "selection": inference_selection(cfg.train)},
     )  # fmt: skip
 
 

@@ -22,10 +22,13 @@ model:
   - 64
   - 16
   policy_norm: layer
+  policy_standardize: true
+  policy_detach_inertial: true
   rotation_prior: gyro
 data:
   dataset: kitti
-  root: /work/exp/sim_models/train_data
+  root: sim_models_work/train_data
+  imu_frame: imu
   train_sequences:
   - '00'
   - '01'
@@ -71,7 +74,7 @@ data:
   - '40'
   window: 11
   stride: 10
-  cache_dir: /work/exp/sim_models/cache
+  cache_dir: sim_models_work/cache
   augment: true
   sample_weights: false
   workers: 0
@@ -103,13 +106,21 @@ train:
   loss:
     angle_weight: 100.0
     usage_weight: 0.0003
+    policy_target: gain
+    target_usage: 0.2
+    policy_weight: 1.0
+    teacher_horizon: 1
+    teacher_decisions: fire
   temperature:
     initial: 5.0
     decay: 0.5
   selection_override: full
   grad_clip: 5.0
+  burn_in: 0
   amp: 'off'
   compile: false
+  channels_last: false
+  inertial_dropout: 0.0
   seed: 0
   deterministic: true
   device: cpu

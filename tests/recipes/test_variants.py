@@ -1,0 +1,57 @@
+"""The recipes' four variants under the taught policy: one shared warm-up run, then every
+variant (full modality too) continued from it on the burn-in windows."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import yaml
+
+from vsvio.model.selection import matched_selections
+from vsvio.recipes.demo import SCALES, simulate_drives
+from vsvio.recipes.schedules import schedule_overrides
+from vsvio.recipes.variants import run_config, train_variants
+from vsvio.train.stages import inference_selection
+
+
+def test_the_taught_schedule_decides_by_fire_and_lambda_runs_by_bernoulli(tmp_path):
+    scale = SCALES["quick"]
+    taught = run_config(scale, tmp_path, tmp_path, "cpu", schedule_overrides("taught-policy"))
+    assert inference_selection(taught.train) == "learned:fire"
+    assert taught.train.loss.policy_target == "gain"
+    assert taught.model.policy_standardize and taught.model.policy_detach_inertial
+    assert inference_selection(run_config(scale, tmp_path, tmp_path, "cpu").train) == "learned"
+
+
+@pytest.mark.slow
+def test_taught_variants_continue_one_warmup_on_burn_in_windows(tmp_path):
+    quick = SCALES["quick"]
+    scale = replace(
+        quick,
+        train_overrides=(*quick.train_overrides, *schedule_overrides("taught-policy")),
+        after_warmup=("data.window=13", "train.burn_in=4"),  # the burn-in schedule, shorter
+    )
+    data, runs = tmp_path / "data", tmp_path / "runs"
+    simulate_drives(scale, data)
+    variants = train_variants(scale, data, tmp_path / "cache", runs, flownet="sim-tiny-flownet")
+
+    assert set(variants) == {"adaptive", "adaptive-u0.2", "full", "random", "regular"}
+    assert variants["adaptive"].checkpoint == runs / "adaptive-u0.2" / "last.pt"
+    assert variants["adaptive"].selection == "learned:fire"
+    assert variants["adaptive"].usage_weight is None  # λ plays no part under the teacher
+    warmup_run = yaml.safe_load((runs / "warmup" / "config.yaml").read_text())
+    assert warmup_run["data"]["window"] == 11 and warmup_run["train"]["burn_in"] == 0
+    assert [s["epochs"] for s in warmup_run["train"]["stages"][1:]] == [0, 0]
+    warmup = runs / "warmup" / "warmup.pt"
+    for name in ("adaptive-u0.2", "full", "random", "regular"):
+        run = yaml.safe_load((runs / name / "config.yaml").read_text())
+        assert (run["data"]["window"], run["train"]["burn_in"]) == (13, 4), name
+        assert f"starting from {warmup}" in (runs / name / "train.log").read_text(), name
+        later = {s["name"]: s["selection"] for s in run["train"]["stages"][1:]}
+        expected = {"adaptive-u0.2": "learned", "full": "full"}.get(name, variants[name].selection)
+        assert set(later.values()) == {expected}, name
+    # the baselines are trained at the teacher's target usage
+    usage = 20.0
+    assert variants["random"].selection == matched_selections(usage)["random"]
+    assert variants["regular"].selection == matched_selections(usage)["regular"]
