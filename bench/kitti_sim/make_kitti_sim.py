@@ -294,6 +294,10 @@ def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
         target.mkdir(parents=True, exist_ok=True)
         for file in ("config.yaml", "train.log"):
             shutil.copy(variant.checkpoint.parent / file, target / file)
+    if (work / "runs" / "warmup").is_dir():  # the shared warm-up the variants continue from
+        (HERE / "runs" / "warmup").mkdir(parents=True, exist_ok=True)
+        for file in ("config.yaml", "train.log"):
+            shutil.copy(work / "runs" / "warmup" / file, HERE / "runs" / "warmup" / file)
     text = json.dumps({"models": manifest}, indent=2) + "\n"
     (ckpt_dir / "manifest.json").write_text(text)
     for src, dst in (("eval", "results"), ("eval_new_world", "results/new_world")):
@@ -303,8 +307,9 @@ def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
         for file in ("results.json", "results.csv", "report.md", "motion.json", "headline.md"):
             if (work / src / file).is_file():
                 shutil.copy(work / src / file, HERE / dst / file)
-        if (work / src / "plots").is_dir():
-            shutil.copytree(work / src / "plots", HERE / dst / "plots", dirs_exist_ok=True)
+        if (work / src / "plots").is_dir():  # none left from an earlier run's methods
+            shutil.rmtree(HERE / dst / "plots", ignore_errors=True)
+            shutil.copytree(work / src / "plots", HERE / dst / "plots")
     shutil.copy(work / "timings.json", HERE / "results" / "timings.json")
 
 

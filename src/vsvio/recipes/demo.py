@@ -237,6 +237,13 @@ def run_demo(
     return DemoResult(out_dir, out_dir / "report.md", results, timings, usage)
 
 
+def _policy_words(variant) -> str:
+    """How the adaptive variant's policy was trained, for the report."""
+    if variant.usage_weight is not None:
+        return f"λ = {variant.usage_weight:g}"
+    return f"taught by each gap's measured gain of vision, deciding by `{variant.selection}`"
+
+
 def _notes(scale, variants, timings, flownet, methods) -> list[str]:
     train_time = sum(v for k, v in timings.items() if k.startswith("train "))
     usage = variants["adaptive"].val_usage
@@ -256,13 +263,19 @@ def _notes(scale, variants, timings, flownet, methods) -> list[str]:
         "",
         f"- every run starts from {start}.",
         f"- **adaptive**: warm-up (`random:0.5`, policy frozen), then joint and fine-tune "
-        f"with the learned policy (λ = {variants['adaptive'].usage_weight:g}). Its validation "
+        f"with the learned policy ({_policy_words(variants['adaptive'])}). Its validation "
         f"usage was {usage:.1f} %.",
-        "- **full**: vision on every frame, in every epoch.",
+        "- **full**: vision on every frame"
+        + (", after the shared warm-up." if scale.after_warmup else ", in every epoch."),
         f"- **random** (`{variants['random'].selection}`) and **regular** "
-        f"(`{variants['regular'].selection}`): set to the adaptive run's validation usage; "
-        "they share its warm-up, then train the joint and fine-tune epochs with that fixed "
-        "selection.",
+        f"(`{variants['regular'].selection}`): set to "
+        + (
+            "the adaptive run's validation usage"
+            if variants["adaptive"].usage_weight is not None
+            else "the teacher's target usage"
+        )
+        + "; they share its warm-up, then train the joint and fine-tune epochs with that "
+        "fixed selection.",
         "- **imu-only**: the adaptive checkpoint with vision only on the first frame.",
     ]
     if any(str(m[0]).startswith("shipped-") for m in methods):

@@ -136,6 +136,9 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
 
     loop.seed_run(cfg)
     model = build_model(model_config(cfg), device=info.device)
+    # the preset it was made from, as build_model("tiny", **overrides) names it: a policy
+    # switch does not make the tiny model "custom"
+    model.preset = str(cfg.get("model_preset") or model.preset)
     if cfg.train.channels_last:  # the convolutions' outputs follow their weights' layout
         model.visual_encoder.to(memory_format=torch.channels_last)
     if cfg.train.inertial_dropout:

@@ -22,10 +22,12 @@ model:
   - 64
   - 16
   policy_norm: layer
+  policy_standardize: true
+  policy_detach_inertial: true
   rotation_prior: gyro
 data:
   dataset: kitti
-  root: /work/kitti_sim_work/data
+  root: kitti_sim_work/data
   imu_frame: imu
   train_sequences:
   - '00'
@@ -35,9 +37,9 @@ data:
   - '08'
   val_sequences:
   - '90'
-  window: 11
+  window: 21
   stride: 10
-  cache_dir: /work/kitti_sim_work/cache
+  cache_dir: kitti_sim_work/cache
   augment: true
   sample_weights: false
   workers: 0
@@ -51,12 +53,12 @@ train:
   - name: joint
     epochs: 3
     lr: 0.0003
-    selection: regular:7
+    selection: regular:5
     policy_trainable: false
   - name: finetune
     epochs: 1
     lr: 1.0e-05
-    selection: regular:7
+    selection: regular:5
     policy_trainable: false
   batch_size: 8
   optimizer:
@@ -69,13 +71,21 @@ train:
   loss:
     angle_weight: 100.0
     usage_weight: 0.0003
+    policy_target: gain
+    target_usage: 0.2
+    policy_weight: 1.0
+    teacher_horizon: 1
+    teacher_decisions: fire
   temperature:
     initial: 5.0
     decay: 0.5
   selection_override: null
   grad_clip: 5.0
+  burn_in: 10
   amp: 'off'
   compile: false
+  channels_last: false
+  inertial_dropout: 0.0
   seed: 0
   deterministic: true
   device: cpu
