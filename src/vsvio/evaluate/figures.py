@@ -71,7 +71,7 @@ def make_plots(
     """
     import vsvio.report.draw as draw
     import vsvio.report.draw_drive as draw_drive
-    from vsvio.model.selection import Learned, Oracle, Random, parse_selection
+    from vsvio.model.selection import Oracle, Random, parse_selection
 
     plot_dir = out_dir / "plots"
     plane = ("x", "y") if results.get("dataset") == "euroc" else ("x", "z")
@@ -79,7 +79,9 @@ def make_plots(
     varying = [
         n
         for n, m in results["methods"].items()
-        if isinstance(parse_selection(m["selection"]), (Learned, Random, Oracle))
+        # the policy (learned, learned:fire, learned:THRESH), random and the oracle vary
+        if parse_selection(m["selection"]).uses_policy
+        or isinstance(parse_selection(m["selection"]), (Random, Oracle))
         and m.get("matched_to") is None  # Table 3's baselines only add clutter here
     ]
     motion: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {n: [] for n in varying}

@@ -7,7 +7,6 @@ A training checkpoint is the model checkpoint of :mod:`vsvio.model.checkpoint` p
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +18,6 @@ from vsvio.errors import TrainingError
 from vsvio.train.stages import StagePlan
 from vsvio.train.state import TrainerState
 
-logger = logging.getLogger(__name__)
 
 CONFIG_FILE = "config.yaml"
 LAST = "last.pt"
@@ -145,6 +143,5 @@ def init_from_checkpoint(
         raise TrainingError(
             f"{path}: its first {state.epoch} epochs differ from this run's: {problem}"
         )
-    logger.info("starting from %s at epoch %d (stage %s)", path, state.epoch, state.stage)
     state.rng, state.meters, state.best_value, state.best_epoch = [], [], None, -1
     return state

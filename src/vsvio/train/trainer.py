@@ -209,6 +209,15 @@ def train(
                 if line.startswith("visual encoder initialised") else line
                 for line in ctx.started
             ]  # fmt: skip
+        elif init_from is not None:  # the same for another run's checkpoint, and in train.log
+            ctx.started = [
+                f"starting from {init_from} at epoch {state.epoch} (stage {state.stage}): its "
+                "weights and optimiser replace the train.flownet start"
+                if line.startswith("visual encoder initialised") else line
+                for line in ctx.started
+            ]  # fmt: skip
+            if not any(line.startswith("starting from") for line in ctx.started):
+                ctx.started.insert(0, f"starting from {init_from} at epoch {state.epoch}")
         loop.write_run_config(run_dir, cfg, resume, info)
         with RunLog(run_dir, enabled=info.is_main) as log:
             ctx.log = log
