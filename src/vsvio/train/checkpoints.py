@@ -18,7 +18,6 @@ from vsvio.errors import TrainingError
 from vsvio.train.stages import StagePlan
 from vsvio.train.state import TrainerState
 
-
 CONFIG_FILE = "config.yaml"
 LAST = "last.pt"
 BEST = "best.pt"
