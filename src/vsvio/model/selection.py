@@ -388,14 +388,10 @@ def matched_selections(usage: float) -> dict[str, str]:
 
 def own_selection(meta: dict | None) -> str:
     """The selection a checkpoint's ``meta`` records (how its model was trained to decide:
-    ``learned:fire`` for the taught policy, ``full`` for a full-modality baseline), or
-    ``learned`` for a checkpoint that records none. ``vsvio run`` and ``evaluate`` use it
-    when no selection is given."""
+    ``learned:fire`` for the taught policy, ``full`` for a full-modality baseline), else
+    ``learned``; ``vsvio run`` and ``evaluate`` use it when no selection is given."""
     recorded = (meta or {}).get("selection")
-    if isinstance(recorded, str) and recorded:
-        try:
-            parse_selection(recorded)
-        except ModelError:
-            return "learned"
-        return recorded
-    return "learned"
+    try:
+        return parse_selection(recorded).spec if isinstance(recorded, str) else "learned"
+    except ModelError:
+        return "learned"
