@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vsvio.config import load_config
@@ -40,6 +40,8 @@ def test_paper_temperature_schedule():
     assert math.isclose(plan.at(99).temperature, 5 * math.exp(-0.05 * 59))
 
 
+# a pure function: on a machine busy with trainings, generating its inputs is what is slow
+@settings(suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(
     st.integers(0, 500), st.integers(0, 100), st.floats(0.1, 10), st.floats(0, 1),
 )  # fmt: skip
