@@ -21,7 +21,8 @@ def test_the_taught_schedule_decides_by_fire_and_lambda_runs_by_bernoulli(tmp_pa
     assert inference_selection(taught.train) == "learned:fire"
     assert taught.train.loss.policy_target == "gain"
     assert taught.model.policy_standardize and taught.model.policy_detach_inertial
-    assert inference_selection(run_config(scale, tmp_path, tmp_path, "cpu").train) == "learned"
+    lam = replace(scale, train_overrides=schedule_overrides("demo-quick"))  # λ, no teacher
+    assert inference_selection(run_config(lam, tmp_path, tmp_path, "cpu").train) == "learned"
 
 
 @pytest.mark.slow

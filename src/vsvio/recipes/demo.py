@@ -45,6 +45,8 @@ MARKER = "demo.json"  # written last; marks a folder as a finished (or started) 
 PRETRAINED_ENCODER = "sim-tiny-flownet"  # the shipped flow-pretrained tiny encoder
 
 
+TAUGHT = schedule_overrides("taught-policy")  # issue 21's policy, as the shipped models'
+
 SCALES: dict[str, DemoScale] = {
     # Many short drives rather than a few long ones: each drive has its own procedural
     # world, and the visual encoder generalises with the number of worlds it has seen
@@ -56,7 +58,10 @@ SCALES: dict[str, DemoScale] = {
         frames=250,
         test_frames=500,
         seeds=3,
-        train_overrides=schedule_overrides("demo-standard"),
+        # the shipped models' taught policy: one warm-up, then the four trained alike on
+        # burn-in windows (docs/policy.md P7: 14.0 minutes on this project's 2-core EPYC)
+        train_overrides=(*schedule_overrides("demo-standard"), *TAUGHT),
+        after_warmup=schedule_overrides("burn-in"),
     ),
     "quick": DemoScale(
         train=("00", "01"),
@@ -65,7 +70,8 @@ SCALES: dict[str, DemoScale] = {
         frames=130,
         test_frames=130,
         seeds=2,
-        train_overrides=schedule_overrides("demo-quick"),
+        train_overrides=(*schedule_overrides("demo-quick"), *TAUGHT),
+        after_warmup=schedule_overrides("burn-in"),
     ),
 }
 
