@@ -37,12 +37,12 @@ def _models(args) -> list[dict]:
              "calibration": f"{args.kitti_sim}:90"}  # fmt: skip
     return [
         {"name": "sim-tiny-full", "checkpoint": "sim-tiny-full", "selection": "full", **sim},
-        {"name": "sim-tiny-adaptive", "checkpoint": "sim-tiny-adaptive", "selection": "learned",
-         **sim},
+        {"name": "sim-tiny-adaptive", "checkpoint": "sim-tiny-adaptive",
+         "selection": "learned:fire", **sim},
         {"name": "kitti-sim full", "checkpoint": str(KITTI_CKPT / "full.pt"),
          "selection": "full", **kitti},
-        {"name": "kitti-sim adaptive λ 4e-3 (kept)",
-         "checkpoint": str(KITTI_CKPT / "adaptive-0.004.pt"), "selection": "learned", **kitti},
+        {"name": "kitti-sim adaptive (taught)",
+         "checkpoint": str(KITTI_CKPT / "adaptive-u0.2.pt"), "selection": "learned:fire", **kitti},
     ]  # fmt: skip
 
 
