@@ -200,24 +200,16 @@ def train(
         # fails here, before the run folder is written: a retry then finds no debris.
         ctx = build_context(cfg, info, progress, build_loaders(cfg, info))
         state = loop.start_state(ctx, run_dir, resume, lambda: _fresh_state(ctx, init_from))
-        if resume:
-            # last.pt's weights replaced the train.flownet start: say so, not that the
-            # encoder was initialised (which reads as a reset)
+        # last.pt's (or another run's) weights replaced the train.flownet start: say so in
+        # train.log, not that the encoder was initialised (which reads as a reset)
+        origin = _weights_origin(run_dir, resume, init_from, state)
+        if origin is not None:
             ctx.started = [
-                f"weights, optimiser and random state from {run_dir / loop.LAST} "
-                "(train.flownet was only the first epoch's start)"
-                if line.startswith("visual encoder initialised") else line
+                origin if line.startswith("visual encoder initialised") else line
                 for line in ctx.started
-            ]  # fmt: skip
-        elif init_from is not None:  # the same for another run's checkpoint, and in train.log
-            ctx.started = [
-                f"starting from {init_from} at epoch {state.epoch} (stage {state.stage}): its "
-                "weights and optimiser replace the train.flownet start"
-                if line.startswith("visual encoder initialised") else line
-                for line in ctx.started
-            ]  # fmt: skip
-            if not any(line.startswith("starting from") for line in ctx.started):
-                ctx.started.insert(0, f"starting from {init_from} at epoch {state.epoch}")
+            ]
+            if not resume and origin not in ctx.started:  # no encoder line to replace
+                ctx.started.insert(0, origin)
         loop.write_run_config(run_dir, cfg, resume, info)
         with RunLog(run_dir, enabled=info.is_main) as log:
             ctx.log = log
@@ -225,6 +217,20 @@ def train(
                 logger.info("%s", line)
             interrupted = loop.fit(ctx, state, run_dir)
             return TrainResult(run_dir, state, ctx.model, interrupted=interrupted)
+
+
+def _weights_origin(
+    run_dir: Path, resume: bool, init_from: str | Path | None, state: TrainerState
+) -> str | None:
+    """Where a continued run's weights came from, for its start-up lines; ``None`` when
+    they are the config's own start."""
+    if resume:
+        return (f"weights, optimiser and random state from {run_dir / loop.LAST} "
+                "(train.flownet was only the first epoch's start)")  # fmt: skip
+    if init_from is not None:
+        return (f"starting from {init_from} at epoch {state.epoch} (stage {state.stage}): its "
+                "weights and optimiser replace the train.flownet start")  # fmt: skip
+    return None
 
 
 def _fresh_state(ctx: VIOTask, init_from: str | Path | None) -> TrainerState:
