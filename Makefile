@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test test-fast demo demo-quick lint format clean
+.PHONY: setup test test-fast demo demo-quick lint format clean readme-walkthrough
 
 setup: $(STAMP)
 
@@ -29,6 +29,12 @@ demo: $(STAMP)
 
 demo-quick: $(STAMP)
 	$(BIN)/vsvio demo --quick --out demo_quick --force
+
+# Every README command, in order, in a fresh clone of HEAD (about an hour; not in `make test`).
+WALK ?= /tmp/vsvio-walkthrough
+readme-walkthrough: $(STAMP)
+	rm -rf $(WALK) && git clone -q . $(WALK)
+	$(BIN)/python tests/readme_walkthrough.py --clone $(WALK) --report walkthrough.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench

@@ -1,0 +1,153 @@
+"""Learning curves to convergence (issue 22 item 2): full modality, a window at every frame.
+
+``train`` builds one dataset root from a recipe's training worlds and its unseen test drives
+(symlinks, nothing copied), writes the curve's config next to the run and starts
+``vsvio train`` on it, or resumes it (``--resume``) when the run folder already holds a
+``last.pt``, so the same command continues the curve after an interruption or in a later
+session. The trainer's own validation streams the unseen drives after every epoch: each
+``train.log`` line with ``val t_rel`` is one point of the curve.
+
+``points`` reads those lines back into ``curve.csv`` (epoch, optimiser steps, the training
+loss and the unseen drives' t_rel, r_rel and per-gap translation RMSE) and draws
+``curve.png`` (t_rel against optimiser steps).
+
+Usage (the simulator's curve; SIM = the ``--work`` folder of bench/sim_models)::
+
+    python bench/curves/learning_curve.py train --base SIM/runs/full/config.yaml \\
+        --train-root SIM/train_data --test-root SIM/test --work curve_work/sim
+    python bench/curves/learning_curve.py points --run curve_work/sim/run \\
+        --out bench/curves/sim
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import typer
+from omegaconf import OmegaConf
+
+app = typer.Typer(add_completion=False, no_args_is_help=True)
+
+#: The parts of a dataset root that hold one entry per sequence (``NN`` or ``NN.*``).
+PARTS = ("sequences", "poses", "imus")
+
+EPOCH_LINE = re.compile(
+    r"epoch (?P<epoch>\d+)/\d+ \[(?P<stage>\w+)\] loss (?P<loss>[\d.e+-]+) .*?"
+    r"\| val t_rel (?P<t_rel>[\d.]+)% r_rel (?P<r_rel>[\d.]+) t_rmse (?P<t_rmse>[\d.]+) m"
+)
+STEPS_LINE = re.compile(r"(?P<windows>\d+) training windows, (?P<steps>\d+) steps per epoch")
+
+
+def link_root(out: Path, train_root: Path, train: list[str], test_root: Path) -> list[str]:
+    """``out`` as a dataset root: the training worlds ``train`` under their names, the test
+    drives renamed after every sequence of ``train_root``. Returns the test drives' names."""
+    first = len(list((train_root / "sequences").iterdir()))
+    test_src = sorted(p.name for p in (test_root / "sequences").iterdir())
+    test = [f"{first + i:02d}" for i in range(len(test_src))]
+    for part in PARTS:
+        (out / part).mkdir(parents=True, exist_ok=True)
+    for root, names, new_names in ((train_root, train, train), (test_root, test_src, test)):
+        for old, new in zip(names, new_names, strict=True):
+            for part in PARTS:
+                for src in (root / part).glob(f"{old}*"):
+                    if src.name != old and not src.name.startswith(f"{old}."):
+                        continue
+                    dst = out / part / (new + src.name[len(old) :])
+                    if not dst.exists():
+                        dst.symlink_to(src.resolve())
+    return test
+
+
+@app.command()
+def train(
+    base: Path = typer.Option(..., help="The recipe's full-modality config.yaml (the control)."),
+    train_root: Path = typer.Option(..., help="Dataset root of the training worlds."),
+    test_root: Path = typer.Option(..., help="Dataset root of the unseen test drives."),
+    work: Path = typer.Option(..., help="Folder for the linked root, the cache and the run."),
+    epochs: int = typer.Option(60, help="Epochs of the one full-modality stage."),
+    lr: float = typer.Option(5e-4, help="Constant learning rate of that stage."),
+    stride: int = typer.Option(1, help="A window every STRIDE frames (1: every frame)."),
+    set_: list[str] = typer.Option([], "--set", help="Further config overrides, a.b=c."),
+) -> None:
+    """Start the curve's run, or resume it where it stopped."""
+    run = work / "run"
+    if (run / "last.pt").exists():
+        sys.exit(_vsvio("train", "--resume", str(run), "--no-progress"))
+    root = work / "data"
+    cfg = OmegaConf.load(base)
+    train_names = list(cfg.data.train_sequences)
+    test_names = link_root(root, train_root, train_names, test_root)
+    stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
+             "policy_trainable": False}  # fmt: skip
+    OmegaConf.update(cfg, "train.stages", [stage], merge=False)
+    for key, value in {
+        "data.root": str(root), "data.cache_dir": str(work / "cache"), "data.stride": stride,
+        "data.train_sequences": train_names, "data.val_sequences": test_names,
+        "train.val_every": 1, "train.selection_override": "full",
+    }.items():  # fmt: skip
+        OmegaConf.update(cfg, key, value, merge=False)
+    cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(set_))
+    work.mkdir(parents=True, exist_ok=True)
+    config = work / "curve.yaml"
+    OmegaConf.save(cfg, config)
+    sys.exit(_vsvio("train", "--preset", str(config), "--out", str(run), "--no-progress"))
+
+
+def _vsvio(*args: str) -> int:
+    return subprocess.call([sys.executable, "-m", "vsvio", *args], env=os.environ.copy())
+
+
+def read_points(log: Path) -> list[dict]:
+    """One row per validated epoch of ``train.log``: epoch, steps, loss, t_rel, r_rel, t_rmse."""
+    rows, steps = {}, None
+    for line in log.read_text().splitlines():
+        if m := STEPS_LINE.search(line):
+            steps = int(m["steps"])
+        elif m := EPOCH_LINE.search(line):
+            epoch = int(m["epoch"])  # a resumed epoch's line replaces the interrupted one's
+            rows[epoch] = {"epoch": epoch, "steps": epoch * steps, "stage": m["stage"],
+                           "loss": float(m["loss"]), "t_rel": float(m["t_rel"]),
+                           "r_rel": float(m["r_rel"]), "t_rmse": float(m["t_rmse"])}  # fmt: skip
+    return [rows[k] for k in sorted(rows)]
+
+
+@app.command()
+def points(
+    run: Path = typer.Option(..., help="The curve's run folder (holds train.log)."),
+    out: Path = typer.Option(..., help="Folder for curve.csv and curve.png."),
+    title: str = typer.Option("full modality, a window at every frame", help="Plot title."),
+) -> None:
+    """``curve.csv`` and ``curve.png`` from the run's ``train.log``."""
+    rows = read_points(run / "train.log")
+    if not rows:
+        raise SystemExit(f"{run / 'train.log'}: no validated epoch yet")
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "curve.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
+    ax.plot([r["steps"] for r in rows], [r["t_rel"] for r in rows], marker="o", ms=3)
+    ax.set_xlabel("optimiser steps")
+    ax.set_ylabel("unseen drives t_rel (%)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "curve.png")
+    best = min(rows, key=lambda r: r["t_rel"])
+    print(f"{len(rows)} points; last t_rel {rows[-1]['t_rel']:.2f}% at epoch {rows[-1]['epoch']}"
+          f"; best {best['t_rel']:.2f}% at epoch {best['epoch']}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    app()
