@@ -303,7 +303,7 @@ def check_training_rules(cfg: DictConfig, source: str, betas: str) -> None:
     for key in ("batch_size", "val_every", "log_every"):
         if train[key] < 1:
             raise bad(f"train.{key}", f"must be ≥ 1, got {train[key]}")
-    for key in ("max_steps_per_epoch", "threads"):
+    for key in ("max_steps_per_epoch", "threads", "keep_every"):
         if train[key] is not None and train[key] < 1:
             raise bad(f"train.{key}", f"must be ≥ 1 or null, got {train[key]}")
     beta1, beta2 = OmegaConf.select(cfg, betas)

@@ -122,6 +122,9 @@ class TrainConfig:
     flownet: str | None = None  # FlowNet-S checkpoint for the visual encoder
     max_steps_per_epoch: int | None = None  # cap (smoke runs, benchmarks)
     val_every: int = 1  # validate every k epochs (and after the last one)
+    # keep RUN/epochNNN.pt every k epochs (learning curves, late model selection); None: only
+    # last.pt, best.pt and one checkpoint at the end of each stage
+    keep_every: int | None = None
     val_selection: str | None = None  # None: the stage's own selection
     val_seed: int = 0
     log_every: int = 10  # TensorBoard scalars every k steps

@@ -65,3 +65,19 @@ def test_a_resumed_run_does_not_say_that_the_encoder_was_initialised(sim_root, c
     log = (run / "train.log").read_text()
     assert "visual encoder initialised" not in log
     assert f"weights, optimiser and random state from {run / 'last.pt'}" in log
+
+
+def test_keep_every_keeps_an_end_of_epoch_checkpoint_every_k_epochs(sim_root, cache_dir, tmp_path):
+    """``train.keep_every=2`` over 3 epochs keeps epoch002.pt, a checkpoint of epoch 2."""
+    run = tmp_path / "run"
+    extra = ["--set", "train.stages.joint.epochs=2", "--set", "train.keep_every=2"]
+    assert _train(sim_root, cache_dir, run, *extra) == 0
+    kept = sorted(p.name for p in run.glob("epoch*.pt"))
+    assert kept == ["epoch002.pt"]
+    kept, last = (torch.load(run / name, weights_only=True) for name in ("epoch002.pt", "last.pt"))
+    assert kept["trainer"]["epoch"] == 2 and last["trainer"]["epoch"] == 3
+    assert any(not torch.equal(w, last["state_dict"][k]) for k, w in kept["state_dict"].items())
+
+
+def test_keep_every_below_one_is_refused(sim_root, cache_dir, tmp_path):
+    assert _train(sim_root, cache_dir, tmp_path / "run", "--set", "train.keep_every=0") == 2

@@ -122,11 +122,15 @@ class VIOTask(TrainContext):
     def save_products(
         self, run_dir: Path, epoch: Epoch, state: TrainerState, summary: dict, improved: bool
     ) -> None:
-        """``best.pt`` when validation improved, ``<stage>.pt`` when a stage ends."""
+        """``best.pt`` when validation improved, ``<stage>.pt`` when a stage ends, and
+        ``epochNNN.pt`` every ``train.keep_every`` epochs."""
         if improved:
             loop.save_training(self, state, run_dir / BEST)
         if epoch.plan.last_of_stage:
             loop.save_training(self, state, run_dir / f"{epoch.stage}.pt")
+        keep = self.cfg.train.keep_every
+        if keep and (epoch.index + 1) % keep == 0:
+            loop.save_training(self, state, run_dir / f"epoch{epoch.index + 1:03d}.pt")
 
 
 def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tuple) -> VIOTask:
