@@ -112,8 +112,8 @@ class TrainConfig:
     # without re-laying NCHW out on every call (bench/NOTES.md, training speed)
     channels_last: bool = False
     # share of training windows whose inertial feature is zeroed (opt-in): the pose head
-    # must then read speed from vision, which the full model's shrunk scale shows it
-    # under-uses (docs/generalization.md, E17)
+    # must then read speed from vision (docs/generalization.md E17; E19 measured that it
+    # does not fix the shrunk scale)
     inertial_dropout: float = 0.0
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)

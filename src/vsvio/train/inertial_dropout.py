@@ -4,7 +4,8 @@ Why: the full-modality models predict a speed that is pulled towards the trainin
 and zeroing their inertial feature at test time leaves a visual estimate that follows the
 true speed (docs/generalization.md, E17). Windows without the inertial feature make the
 pose head read speed from vision. The switch is ``train.inertial_dropout`` (the share of
-windows, 0 = off, the paper's training).
+windows, 0 = off, the paper's training). Measured on KITTI-sim over 3 training seeds (E19):
+it leaves the scale where it was and costs t_rel, so no recipe turns it on.
 
 It is a forward hook on the inertial encoder, so that neither the model nor the batch step
 changes: it acts only in training mode with gradients on (not in the burn-in gaps, which
