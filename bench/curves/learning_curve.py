@@ -11,11 +11,15 @@ session. The trainer's own validation streams the unseen drives after every epoc
 loss and the unseen drives' t_rel, r_rel and per-gap translation RMSE) and draws
 ``curve.png`` (t_rel against optimiser steps).
 
-Usage (the simulator's curve; SIM = the ``--work`` folder of bench/sim_models)::
+Usage (SIM = the ``--work`` folder of bench/sim_models, KSIM that of bench/kitti_sim)::
 
     python bench/curves/learning_curve.py train --base SIM/runs/full/config.yaml \\
-        --train-root SIM/train_data --test-root SIM/test --work curve_work/sim
-    python bench/curves/learning_curve.py points --run curve_work/sim/run \\
+        --train-root SIM/train_data --test-root SIM/test --work curves_work/sim \\
+        --set train.keep_every=3
+    python bench/curves/learning_curve.py train --base KSIM/runs/full/config.yaml \\
+        --train-root KSIM/data --test-root KSIM/data --test-seqs 06,09 \\
+        --work curves_work/kitti_sim --set train.keep_every=3
+    python bench/curves/learning_curve.py points --run curves_work/sim/run \\
         --out bench/curves/sim
 """
 
@@ -43,15 +47,21 @@ EPOCH_LINE = re.compile(
 STEPS_LINE = re.compile(r"(?P<windows>\d+) training windows, (?P<steps>\d+) steps per epoch")
 
 
-def link_root(out: Path, train_root: Path, train: list[str], test_root: Path) -> list[str]:
-    """``out`` as a dataset root: the training worlds ``train`` under their names, the test
-    drives renamed after every sequence of ``train_root``. Returns the test drives' names."""
-    first = len(list((train_root / "sequences").iterdir()))
-    test_src = sorted(p.name for p in (test_root / "sequences").iterdir())
-    test = [f"{first + i:02d}" for i in range(len(test_src))]
+def link_root(
+    out: Path, train_root: Path, train: list[str], test_root: Path, test: list[str]
+) -> list[str]:
+    """``out`` as a dataset root: the training worlds ``train`` under their names and the
+    test drives ``test`` (every drive of ``test_root`` when empty), renamed after every
+    sequence of ``train_root`` unless they live in it. Returns the test drives' new names."""
+    test_src = test or sorted(p.name for p in (test_root / "sequences").iterdir())
+    if test_root.resolve() == train_root.resolve():
+        new_test = list(test_src)
+    else:
+        first = len(list((train_root / "sequences").iterdir()))
+        new_test = [f"{first + i:02d}" for i in range(len(test_src))]
     for part in PARTS:
         (out / part).mkdir(parents=True, exist_ok=True)
-    for root, names, new_names in ((train_root, train, train), (test_root, test_src, test)):
+    for root, names, new_names in ((train_root, train, train), (test_root, test_src, new_test)):
         for old, new in zip(names, new_names, strict=True):
             for part in PARTS:
                 for src in (root / part).glob(f"{old}*"):
@@ -60,7 +70,7 @@ def link_root(out: Path, train_root: Path, train: list[str], test_root: Path) ->
                     dst = out / part / (new + src.name[len(old) :])
                     if not dst.exists():
                         dst.symlink_to(src.resolve())
-    return test
+    return new_test
 
 
 @app.command()
@@ -68,6 +78,7 @@ def train(
     base: Path = typer.Option(..., help="The recipe's full-modality config.yaml (the control)."),
     train_root: Path = typer.Option(..., help="Dataset root of the training worlds."),
     test_root: Path = typer.Option(..., help="Dataset root of the unseen test drives."),
+    test_seqs: str = typer.Option("", help="Comma-separated test drives (default: all)."),
     work: Path = typer.Option(..., help="Folder for the linked root, the cache and the run."),
     epochs: int = typer.Option(60, help="Epochs of the one full-modality stage."),
     lr: float = typer.Option(5e-4, help="Constant learning rate of that stage."),
@@ -81,7 +92,8 @@ def train(
     root = work / "data"
     cfg = OmegaConf.load(base)
     train_names = list(cfg.data.train_sequences)
-    test_names = link_root(root, train_root, train_names, test_root)
+    tests = [name for name in test_seqs.split(",") if name]
+    test_names = link_root(root, train_root, train_names, test_root, tests)
     stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
              "policy_trainable": False}  # fmt: skip
     OmegaConf.update(cfg, "train.stages", [stage], merge=False)

@@ -1,0 +1,60 @@
+"""bench/curves/learning_curve.py: the linked dataset root and the points read back."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _script():
+    path = REPO / "bench" / "curves" / "learning_curve.py"
+    spec = importlib.util.spec_from_file_location("learning_curve", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _root(path: Path, names: list[str]) -> Path:
+    for name in names:
+        (path / "sequences" / name / "image_2").mkdir(parents=True)
+        (path / "poses").mkdir(exist_ok=True)
+        (path / "imus").mkdir(exist_ok=True)
+        (path / "poses" / f"{name}.txt").write_text(name)
+        (path / "imus" / f"{name}.mat").write_text(name)
+    return path
+
+
+def test_the_test_drives_are_renamed_after_the_training_worlds(tmp_path):
+    train = _root(tmp_path / "train", ["00", "01", "02"])
+    test = _root(tmp_path / "test", ["00", "01"])
+    names = _script().link_root(tmp_path / "out", train, ["00", "01"], test, [])
+    assert names == ["03", "04"]  # after every training-root sequence, 02 included
+    out = tmp_path / "out"
+    assert sorted(p.name for p in (out / "sequences").iterdir()) == ["00", "01", "03", "04"]
+    assert (out / "poses" / "04.txt").read_text() == "01"  # test drive 01, renamed
+    assert (out / "sequences" / "03").resolve() == (test / "sequences" / "00").resolve()
+
+
+def test_test_drives_in_the_training_root_keep_their_names(tmp_path):
+    root = _root(tmp_path / "ksim", ["00", "01", "06", "09"])
+    names = _script().link_root(tmp_path / "out", root, ["00", "01"], root, ["06", "09"])
+    assert names == ["06", "09"]
+    assert (tmp_path / "out" / "imus" / "09.mat").read_text() == "09"
+
+
+def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first_try(tmp_path):
+    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
+    log = tmp_path / "train.log"
+    log.write_text("\n".join(prefix + line for line in [
+        "9200 training windows, 1150 steps per epoch, 1 process(es), device cpu, amp None",
+        "epoch 1/60 [joint] loss 0.00537 (t 0.00462, angle 4.43e-06) usage 100.0% T 5.000 "
+        "lr 0.0005 | val t_rel 9.59% r_rel 6.81 t_rmse 0.0688 m usage 100.0% | 480 s, 19 windows/s",
+        "epoch 2/60 [joint] loss 0.00138 (t 0.00097, angle 1.1e-06) usage 100.0% T 5.000 "
+        "lr 0.0005 | val t_rel 9.09% r_rel 4.70 t_rmse 0.0624 m usage 100.0% | 462 s, 19 windows/s",
+        "epoch 2/60 [joint] loss 0.00130 (t 0.00090, angle 1.1e-06) usage 100.0% T 5.000 "
+        "lr 0.0005 | val t_rel 8.50% r_rel 4.70 t_rmse 0.0600 m usage 100.0% | 462 s, 19 windows/s",
+    ]))  # fmt: skip
+    rows = _script().read_points(log)
+    assert [(r["epoch"], r["steps"], r["t_rel"]) for r in rows] == [(1, 1150, 9.59), (2, 2300, 8.5)]
