@@ -303,7 +303,7 @@ def check_training_rules(cfg: DictConfig, source: str, betas: str) -> None:
     for key in ("batch_size", "val_every", "log_every"):
         if train[key] < 1:
             raise bad(f"train.{key}", f"must be ≥ 1, got {train[key]}")
-    for key in ("max_steps_per_epoch", "threads", "keep_every"):
+    for key in ("max_steps_per_epoch", "threads"):
         if train[key] is not None and train[key] < 1:
             raise bad(f"train.{key}", f"must be ≥ 1 or null, got {train[key]}")
     beta1, beta2 = OmegaConf.select(cfg, betas)
@@ -375,6 +375,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.temperature", "initial must be > 0 and decay ≥ 0")
     if data.window < 2:
         raise bad("data.window", f"a window needs at least 2 frames, got {data.window}")
+    if train.keep_every is not None and train.keep_every < 1:
+        raise bad("train.keep_every", f"must be ≥ 1 or null, got {train.keep_every}")
     if not 0 <= train.inertial_dropout < 1:
         raise bad("train.inertial_dropout", f"must be in [0, 1), got {train.inertial_dropout}")
     if not 0 <= train.burn_in <= data.window - 2:
