@@ -26,7 +26,6 @@ Usage (SIM = the ``--work`` folder of bench/sim_models, KSIM that of bench/kitti
 from __future__ import annotations
 
 import csv
-import os
 import re
 import subprocess
 import sys
@@ -111,7 +110,7 @@ def train(
 
 
 def _vsvio(*args: str) -> int:
-    return subprocess.call([sys.executable, "-m", "vsvio", *args], env=os.environ.copy())
+    return subprocess.call([sys.executable, "-m", "vsvio", *args])
 
 
 def read_points(log: Path) -> list[dict]:

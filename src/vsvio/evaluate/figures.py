@@ -76,14 +76,16 @@ def make_plots(
     plot_dir = out_dir / "plots"
     plane = ("x", "y") if results.get("dataset") == "euroc" else ("x", "z")
     out: dict = {"trajectory": {}, "speed": {}, "usage_heatmap": {}, "decisions": {}}
-    varying = [
-        n
-        for n, m in results["methods"].items()
-        # the policy (learned, learned:fire, learned:THRESH), random and the oracle vary
-        if parse_selection(m["selection"]).uses_policy
-        or isinstance(parse_selection(m["selection"]), (Random, Oracle))
-        and m.get("matched_to") is None  # Table 3's baselines only add clutter here
-    ]
+
+    def varies(method: dict) -> bool:
+        """The policy (learned, learned:fire, learned:THRESH), random and the oracle vary;
+        Table 3's matched baselines only add clutter here."""
+        if method.get("matched_to") is not None:
+            return False
+        selection = parse_selection(method["selection"])
+        return selection.uses_policy or isinstance(selection, (Random, Oracle))
+
+    varying = [n for n, m in results["methods"].items() if varies(m)]
     motion: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {n: [] for n in varying}
 
     def rel(path: Path) -> str:
