@@ -30,7 +30,7 @@ demo: $(STAMP)
 demo-quick: $(STAMP)
 	$(BIN)/vsvio demo --quick --out demo_quick --force
 
-# Every README command, in order, in a fresh clone of HEAD (about 90 minutes; not in `make test`).
+# Every README command, in order, in a fresh clone of HEAD (hours; not in `make test`).
 WALK ?= /tmp/vsvio-walkthrough
 readme-walkthrough: $(STAMP)
 	rm -rf $(WALK) && git clone -q . $(WALK)

@@ -3,7 +3,7 @@
 The suite's ``test_readme.py`` parses every ``vsvio`` line against the CLI and runs the cheap
 ones; this script runs them all for real, from ``make demo`` on, in the order the README
 gives them, so that each command finds what the commands before it made. It is too slow for
-the suite (about 90 minutes on a quiet 2-core machine, 3 hours under load): run it by hand,
+the suite (3¼ hours of command time on a loaded 2-core EPYC): run it by hand,
 or with ``make readme-walkthrough``::
 
     git clone . /tmp/vsvio-clone
