@@ -369,6 +369,19 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     if train.loss.teacher_decisions not in ("sample", "fire"):
         raise bad("train.loss.teacher_decisions",
                   f"expected sample or fire, got {train.loss.teacher_decisions!r}")  # fmt: skip
+    if train.loss.branches not in ("taken", "both"):
+        raise bad("train.loss.branches", f"expected taken or both, got {train.loss.branches!r}")
+    learned = any(
+        (train.selection_override or s.selection).startswith("learned")
+        for s in train.stages
+        if s.epochs > 0
+    )
+    if train.loss.branches == "both" and learned and train.loss.policy_target != "gain":
+        raise bad(
+            "train.loss.branches",
+            "both branches in a learned stage need the teacher "
+            "(train.loss.policy_target=gain): λ's Gumbel estimate runs one branch",
+        )
     if train.loss.teacher_horizon < 1:
         raise bad("train.loss.teacher_horizon", f"must be ≥ 1, got {train.loss.teacher_horizon}")
     if not train.temperature.initial > 0 or train.temperature.decay < 0:

@@ -78,6 +78,10 @@ class LossConfig:
     # how training decides under the teacher: "sample" (Bernoulli of p, the paper's
     # inference) or "fire" (integrate-and-fire on p, vsvio.train.policy_teacher.fire)
     teacher_decisions: str = "sample"
+    # what the pose network learns from where a stage skips: "taken" (the branch each
+    # decision took, as the paper) or "both" (every gap also run and supervised the other
+    # way, one step from the same state; under the teacher or a fixed skipping schedule)
+    branches: str = "taken"
 
 
 @dataclass

@@ -8,7 +8,7 @@ import torch
 from vsvio.config import load_config
 from vsvio.errors import ConfigError
 from vsvio.model import build_model
-from vsvio.model.selection import Full, ImuOnly
+from vsvio.model.selection import Full, ImuOnly, Regular
 from vsvio.train.policy_teacher import (
     gap_error,
     policy_loss,
@@ -72,6 +72,10 @@ def test_both_branches_and_the_taken_one_match_vio_step(model):
         torch.testing.assert_close(
             taught.out.poses[:, t], torch.where(d[:, None] > 0, pose_v, pose_b)
         )
+        # and keeps the other branch's pose of the same state, for train.loss.branches=both
+        torch.testing.assert_close(
+            taught.untaken[:, t], torch.where(d[:, None] > 0, pose_b, pose_v)
+        )
         pick = d[None, :, None] > 0
         h, c = (
             torch.where(pick, v, b) for v, b in ((state_v.h, state_b.h), (state_v.c, state_b.c))
@@ -110,12 +114,31 @@ def test_the_policy_loss_moves_p_toward_the_labels(model):
     )  # fmt: skip
 
 
+def test_a_fixed_schedule_decides_both_branch_windows(model):
+    images, imu, target = _window(model, 7)
+    with torch.no_grad():
+        taught = taught_forward(model, images, imu, target, None, 100.0, 0.5,
+                                schedule=Regular(3))  # fmt: skip
+        plain = model(images, imu, selection="regular:3")
+    assert taught.out.decisions[0].tolist() == [1, 0, 0, 1, 0, 0, 1]
+    # the taken branch is the ordinary forward of that schedule
+    torch.testing.assert_close(taught.out.poses, plain.poses, rtol=1e-4, atol=1e-6)
+
+
+def test_both_branches_in_a_learned_stage_need_the_teacher():
+    with pytest.raises(ConfigError, match="branches"):
+        load_config("tiny", ["train.loss.branches=both"])
+    load_config("tiny", ["train.loss.branches=both", "train.selection_override=regular:5"])
+    load_config("tiny", ["train.loss.branches=both", "train.loss.policy_target=gain"])
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [
         ("train.loss.policy_target=oracle", "policy_target"),
         ("train.loss.target_usage=1.0", "target_usage"),
         ("train.loss.policy_weight=-1", "policy_weight"),
+        ("train.loss.branches=all", "branches"),
     ],
 )
 def test_config_refuses_a_bad_teacher(override, message):

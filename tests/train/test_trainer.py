@@ -144,6 +144,32 @@ def test_the_gain_teacher_takes_usage_to_its_target(tiny_run, sim_root, cache_di
     assert joint[-1]["usage"] < 25.0, joint
 
 
+def test_both_branches_add_the_untaken_pose_loss(tiny_run, sim_root, cache_dir, tmp_path):
+    sets = [
+        f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+        "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1", "data.window=8",
+        "train.loss.policy_target=gain", "train.loss.teacher_decisions=fire",
+        "train.loss.usage_weight=0",
+    ]  # fmt: skip
+    both = train(load_config("tiny", [*sets, "train.loss.branches=both"]),
+                 tmp_path / "both", init_from=tiny_run / "warmup.pt")  # fmt: skip
+    taken = train(load_config("tiny", sets), tmp_path / "taken", init_from=tiny_run / "warmup.pt")
+    joint_both = [h for h in both.state.history if h["stage"] == "joint"][-1]
+    joint_taken = [h for h in taken.state.history if h["stage"] == "joint"][-1]
+    assert joint_both["untaken_pose"] > 0 and "untaken_pose" not in joint_taken
+    # the total is the taken branch's pose loss, the teacher's and the untaken pose loss
+    assert joint_both["loss"] > joint_both["pose"] + 0.5 * joint_both["untaken_pose"]
+    # a fixed schedule trains on both branches too (a baseline trained alike)
+    regular = train(load_config("tiny", [*sets[:4], "data.window=8",
+                                         "train.stages.joint.selection=regular:3",
+                                         "train.stages.joint.policy_trainable=false",
+                                         "train.loss.branches=both"]),
+                    tmp_path / "regular", init_from=tiny_run / "warmup.pt")  # fmt: skip
+    joint = [h for h in regular.state.history if h["stage"] == "joint"][-1]
+    assert joint["untaken_pose"] > 0 and "teacher_bce" not in joint
+    assert joint["usage"] == pytest.approx(100 * 3 / 7, abs=1.0)  # decisions at 0, 3, 6
+
+
 def test_init_from_a_warmup_may_switch_on_policy_standardisation(
     tiny_run, sim_root, cache_dir, tmp_path
 ):

@@ -21,6 +21,7 @@ from omegaconf import DictConfig
 import vsvio.train.distributed as ddp
 from vsvio.conventions import IMU_PER_FRAME
 from vsvio.errors import TrainingError
+from vsvio.model.selection import parse_selection
 from vsvio.train.logs import RunLog
 from vsvio.train.loop import Epoch
 from vsvio.train.losses import vio_loss
@@ -112,8 +113,13 @@ def train_step(
     )
     burn = int(ctx.cfg.train.burn_in)
     teach = lc.policy_target == "gain" and selection == "learned"
-    if teach and ctx.info.distributed:  # the teacher runs the bare model, outside DDP's sync
-        raise TrainingError("train.loss.policy_target=gain trains in one process only")
+    # both branches of every gap where a fixed schedule skips (a baseline trained alike)
+    both_fixed = (lc.branches == "both" and not teach
+                  and selection.split(":")[0] in ("random", "regular"))  # fmt: skip
+    if (teach or both_fixed) and ctx.info.distributed:  # the bare model, outside DDP's sync
+        raise TrainingError(
+            "train.loss.policy_target=gain and train.loss.branches=both train in one process only"
+        )
     # under the teacher's fire rule each window starts at a random phase of the charge
     charge = (torch.rand(target.shape[0], device=device)
               if teach and lc.teacher_decisions == "fire" else None)  # fmt: skip
@@ -141,21 +147,30 @@ def train_step(
                     state = ctx.forward(*head, selection=selection, temperature=temperature).state
             images, imu, target = images[:, burn:], imu[:, IMU_PER_FRAME * burn :], target[:, burn:]
         taught = None
-        if teach:
+        if teach or both_fixed:
+            schedule = parse_selection(selection) if both_fixed else None
             taught = taught_forward(ctx.model, images, imu, target, state, lc.angle_weight,
-                                    lc.target_usage, lc.teacher_horizon, charge=charge)  # fmt: skip
+                                    lc.target_usage, lc.teacher_horizon, charge=charge,
+                                    schedule=schedule)  # fmt: skip
             out = taught.out
         else:
             out = ctx.forward(images, imu, selection=selection, temperature=temperature,
                               state=state)  # fmt: skip
     # under the teacher the policy learns its labels, not λ's straight-through penalty
-    usage_weight = 0.0 if taught is not None else lc.usage_weight
+    usage_weight = 0.0 if teach else lc.usage_weight
     parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, usage_weight)
     extra = {}
-    if taught is not None:
+    if teach:
         teacher = policy_loss(taught)
         parts.total = parts.total + lc.policy_weight * teacher
         extra = {"teacher_bce": float(teacher.detach())}
+    if taught is not None and lc.branches == "both":
+        # the untaken branch of every gap is supervised too: the pose network learns to use
+        # vision after blind runs of any length, and to go blind from any state, not only
+        # where the decisions went (docs/policy.md P8)
+        other = vio_loss(taught.untaken, target, out.decisions, lc.angle_weight, 0.0).pose
+        parts.total = parts.total + other
+        extra["untaken_pose"] = float(other.detach())
     ctx.optimizer.zero_grad(set_to_none=True)
     ctx.scaler.scale(parts.total).backward()
     if ctx.cfg.train.grad_clip is not None:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from vsvio.model.selection import Learned, fire
+from vsvio.model.selection import Learned, Selection, fire
 from vsvio.model.vio import VIOOutput, VIOState
 
 
@@ -35,12 +35,16 @@ class TaughtOutput:
         labels: ``(B, T)`` float {0, 1}, the teacher's decision of each gap.
         gains: ``(B, T)`` how much vision lowered each gap's error (could be < 0).
         taught: ``(B, T)`` bool, the gaps the policy decided (not a sequence's forced first).
+        untaken: ``(B, T, 6)`` each gap's pose from the branch the decision did not take
+            (from the same state; its state is dropped), for ``teacher_branches=both``.
+        charge: the fire rule's charge after the window (``None`` under Bernoulli decisions).
     """
 
     out: VIOOutput
     labels: torch.Tensor
     gains: torch.Tensor
     taught: torch.Tensor
+    untaken: torch.Tensor
     charge: torch.Tensor | None = None
 
 
@@ -74,6 +78,7 @@ def taught_forward(
     horizon: int = 1,
     generator: torch.Generator | None = None,
     charge: torch.Tensor | None = None,
+    schedule: Selection | None = None,
 ) -> TaughtOutput:
     """Run a training window with both branches of every gap (see the module's docstring).
 
@@ -92,6 +97,8 @@ def taught_forward(
         generator: random source of the policy's Bernoulli decisions.
         charge: ``(B,)`` decide by :func:`fire` from this charge instead of sampling
             (``None``: Bernoulli samples of p, the paper's inference).
+        schedule: decide by this fixed selection (``regular:N``, ``random:P``) instead of the
+            policy, for a baseline trained on both branches; its labels are then unused.
     """
     _, steps = model._check_inputs(images, imu)
     start = 0 if state is None else state.step
@@ -101,18 +108,21 @@ def taught_forward(
     fv_all = model.encode(images[:, :-1], images[:, 1:])
     blind = torch.zeros_like(fv_all[:, :1])
     selection = Learned()
-    poses, decisions, probs, gains, taught = [], [], [], [], []
+    poses, untaken, decisions, probs, gains, taught = [], [], [], [], [], []
     for t in range(steps):
-        # the policy's probability (with its gradient); the decision is its own sample, so
-        # that the states the teacher labels are those the policy reaches when streaming
-        _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator)
         forced = start + t == 0
-        if forced:
-            d = torch.ones_like(p)
-        elif charge is not None:
-            d, charge = fire(charge, p.detach())
+        if schedule is not None:  # a fixed schedule decides (and forces the first gap)
+            d, p = model.decide(schedule, start + t, fi[:, t], hc, 1.0, generator)
         else:
-            d = torch.bernoulli(p.detach(), generator=generator)
+            # the policy's probability (with its gradient); the decision is its own sample,
+            # so that the states the teacher labels are those the policy reaches streaming
+            _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator)
+            if forced:
+                d = torch.ones_like(p)
+            elif charge is not None:
+                d, charge = fire(charge, p.detach())
+            else:
+                d = torch.bernoulli(p.detach(), generator=generator)
         branches = []
         for fv in (fv_all[:, t : t + 1], blind):
             pose, branch_hc = model.update(fv, fi[:, t : t + 1], windows[:, t : t + 1], hc)
@@ -123,6 +133,7 @@ def taught_forward(
                                (pose_v, hc_v), (pose_b, hc_b)))  # fmt: skip
         use = d[:, None]
         poses.append(use * pose_v + (1 - use) * pose_b)
+        untaken.append((1 - use) * pose_v + use * pose_b)
         hc = tuple(use[None] * v + (1 - use[None]) * b for v, b in zip(hc_v, hc_b, strict=True))
         decisions.append(d)
         probs.append(p)
@@ -131,7 +142,8 @@ def taught_forward(
     taught_mask = torch.stack(taught, 1)
     out = VIOOutput(torch.stack(poses, 1), torch.stack(decisions, 1), torch.stack(probs, 1),
                     VIOState(hc[0], hc[1], start + steps))  # fmt: skip
-    return TaughtOutput(out, teacher_labels(gain, taught_mask, usage), gain, taught_mask, charge)
+    labels = teacher_labels(gain, taught_mask, usage)
+    return TaughtOutput(out, labels, gain, taught_mask, torch.stack(untaken, 1), charge)
 
 
 def _gain(model, fi, windows, target, t, horizon, angle_weight, vision, blind) -> torch.Tensor:

@@ -63,6 +63,17 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
         "base",
         (*STD, *BURN_IN, "train.loss.policy_target=gain", "train.loss.teacher_decisions=fire"),
     ),  # fmt: skip
+    # the same, the pose network also learning from the untaken branch of every gap (P8)
+    "teach-fire-both": (
+        "base",
+        (
+            *STD,
+            *BURN_IN,
+            "train.loss.policy_target=gain",
+            "train.loss.teacher_decisions=fire",
+            "train.loss.branches=both",
+        ),
+    ),  # fmt: skip
     "teach-fire-h5": (
         "base",
         (
@@ -88,6 +99,9 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     "random-burn": ("base", (*STD, *BURN_IN)),
     "regular-burn": ("base", (*STD, *BURN_IN)),
     "full-burn": ("base", (*STD, *BURN_IN)),
+    # the same, trained on both branches of every gap as teach-fire-both is (P8)
+    "regular-both": ("base", (*STD, *BURN_IN, "train.loss.branches=both")),
+    "random-both": ("base", (*STD, *BURN_IN, "train.loss.branches=both")),
     # the group's warm-up stage alone, for a new training seed
     "warmup": ("base", (*STD, "train.stages.joint.epochs=0", "train.stages.finetune.epochs=0")),
 }
