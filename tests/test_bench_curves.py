@@ -44,6 +44,17 @@ def test_test_drives_in_the_training_root_keep_their_names(tmp_path):
     assert (tmp_path / "out" / "imus" / "09.mat").read_text() == "09"
 
 
+def test_extra_training_worlds_are_numbered_after_every_drive_linked(tmp_path):
+    train = _root(tmp_path / "train", ["00", "01", "02"])
+    test = _root(tmp_path / "test", ["00"])
+    extra = _root(tmp_path / "extra", ["00", "01"])
+    script, out = _script(), tmp_path / "out"
+    taken = ["00", "01", *script.link_root(out, train, ["00", "01"], test, [])]
+    assert script.link_extra(out, extra, taken) == ["04", "05"]  # after test drive 03
+    assert (out / "poses" / "05.txt").read_text() == "01"
+    assert (out / "sequences" / "04").resolve() == (extra / "sequences" / "00").resolve()
+
+
 def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first_try(tmp_path):
     prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
     log = tmp_path / "train.log"

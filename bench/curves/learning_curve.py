@@ -21,6 +21,10 @@ Usage (SIM = the ``--work`` folder of bench/sim_models, KSIM that of bench/kitti
         --work curves_work/kitti_sim --set train.keep_every=3
     python bench/curves/learning_curve.py points --run curves_work/sim/run \\
         --out bench/curves/sim
+
+``--extra-train-root R`` adds every drive of ``R`` to the training worlds (more worlds for
+the same recipe: the simulator's 40 worlds are the limit of its curve, docs/generalization.md
+E18).
 """
 
 from __future__ import annotations
@@ -62,14 +66,30 @@ def link_root(
         (out / part).mkdir(parents=True, exist_ok=True)
     for root, names, new_names in ((train_root, train, train), (test_root, test_src, new_test)):
         for old, new in zip(names, new_names, strict=True):
-            for part in PARTS:
-                for src in (root / part).glob(f"{old}*"):
-                    if src.name != old and not src.name.startswith(f"{old}."):
-                        continue
-                    dst = out / part / (new + src.name[len(old) :])
-                    if not dst.exists():
-                        dst.symlink_to(src.resolve())
+            _link(out, root, old, new)
     return new_test
+
+
+def _link(out: Path, root: Path, old: str, new: str) -> None:
+    """Drive ``old`` of ``root`` (its frames, poses and IMU) as drive ``new`` of ``out``."""
+    for part in PARTS:
+        for src in (root / part).glob(f"{old}*"):
+            if src.name != old and not src.name.startswith(f"{old}."):
+                continue
+            dst = out / part / (new + src.name[len(old) :])
+            if not dst.exists():
+                dst.symlink_to(src.resolve())
+
+
+def link_extra(out: Path, extra_root: Path, taken: list[str]) -> list[str]:
+    """Every drive of ``extra_root`` linked into ``out`` under a new number after the highest
+    of ``taken``; returns the new names."""
+    first = 1 + max(int(name) for name in taken)
+    sources = sorted(p.name for p in (extra_root / "sequences").iterdir())
+    names = [f"{first + i:02d}" for i in range(len(sources))]
+    for old, new in zip(sources, names, strict=True):
+        _link(out, extra_root, old, new)
+    return names
 
 
 @app.command()
@@ -83,6 +103,9 @@ def train(
     lr: float = typer.Option(5e-4, help="Constant learning rate of that stage."),
     stride: int = typer.Option(1, help="A window every STRIDE frames (1: every frame)."),
     set_: list[str] = typer.Option([], "--set", help="Further config overrides, a.b=c."),
+    extra_train_root: Path | None = typer.Option(
+        None, help="More training worlds: every drive of this root, renamed after the base's."
+    ),
 ) -> None:
     """Start the curve's run, or resume it where it stopped."""
     run = work / "run"
@@ -93,6 +116,8 @@ def train(
     train_names = list(cfg.data.train_sequences)
     tests = [name for name in test_seqs.split(",") if name]
     test_names = link_root(root, train_root, train_names, test_root, tests)
+    if extra_train_root is not None:
+        train_names += link_extra(root, extra_train_root, [*train_names, *test_names])
     stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
              "policy_trainable": False}  # fmt: skip
     OmegaConf.update(cfg, "train.stages", [stage], merge=False)
