@@ -24,7 +24,8 @@ Usage (SIM = the ``--work`` folder of bench/sim_models, KSIM that of bench/kitti
 
 ``--extra-train-root R`` adds every drive of ``R`` to the training worlds (more worlds for
 the same recipe: the simulator's 40 worlds are the limit of its curve, docs/generalization.md
-E18).
+E18). ``--init-from CKPT`` starts from the recipe's warm-up checkpoint, keeping its first
+stage in the config (KITTI-sim's full modality needs the warm-up's blind frames, E21).
 """
 
 from __future__ import annotations
@@ -106,6 +107,9 @@ def train(
     extra_train_root: Path | None = typer.Option(
         None, help="More training worlds: every drive of this root, renamed after the base's."
     ),
+    init_from: Path | None = typer.Option(
+        None, help="Start from the base recipe's warm-up checkpoint: its first stage is kept."
+    ),
 ) -> None:
     """Start the curve's run, or resume it where it stopped."""
     run = work / "run"
@@ -120,18 +124,22 @@ def train(
         train_names += link_extra(root, extra_train_root, [*train_names, *test_names])
     stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
              "policy_trainable": False}  # fmt: skip
-    OmegaConf.update(cfg, "train.stages", [stage], merge=False)
+    # from a warm-up checkpoint the run keeps that stage as it was trained (the trainer
+    # checks that history), and full modality is the curve's stage's own selection
+    warmup = [OmegaConf.to_container(cfg.train.stages[0])] if init_from else []
+    OmegaConf.update(cfg, "train.stages", [*warmup, stage], merge=False)
     for key, value in {
         "data.root": str(root), "data.cache_dir": str(work / "cache"), "data.stride": stride,
         "data.train_sequences": train_names, "data.val_sequences": test_names,
-        "train.val_every": 1, "train.selection_override": "full",
+        "train.val_every": 1, "train.selection_override": None if init_from else "full",
     }.items():  # fmt: skip
         OmegaConf.update(cfg, key, value, merge=False)
     cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(set_))
     work.mkdir(parents=True, exist_ok=True)
     config = work / "curve.yaml"
     OmegaConf.save(cfg, config)
-    sys.exit(_vsvio("train", "--preset", str(config), "--out", str(run), "--no-progress"))
+    start = ["--init-from", str(init_from)] if init_from else []
+    sys.exit(_vsvio("train", "--preset", str(config), "--out", str(run), "--no-progress", *start))
 
 
 def _vsvio(*args: str) -> int:
