@@ -55,6 +55,31 @@ def test_extra_training_worlds_are_numbered_after_every_drive_linked(tmp_path):
     assert (out / "sequences" / "04").resolve() == (extra / "sequences" / "00").resolve()
 
 
+def test_a_curve_from_a_warmup_keeps_that_stage_and_overrides_nothing(tmp_path):
+    from omegaconf import OmegaConf
+
+    from vsvio.config import load_config
+
+    base = OmegaConf.create(OmegaConf.to_container(load_config("tiny", [])))
+    script = _script()
+    plain = script.curve_stages(base.copy(), 60, 5e-4, False, {"data.stride": 1})
+    assert [s.name for s in plain.train.stages] == ["joint"]
+    assert plain.train.selection_override == "full" and plain.data.stride == 1
+    warm = script.curve_stages(base.copy(), 60, 5e-4, True, {})
+    assert [s.name for s in warm.train.stages] == ["warmup", "joint"]
+    assert warm.train.stages[0].selection == base.train.stages[0].selection  # as trained
+    assert warm.train.stages[1].selection == "full" and warm.train.selection_override is None
+    # the config the curve writes is one the trainer accepts
+    load_config(_save(warm, tmp_path / "curve.yaml"), [])
+
+
+def _save(cfg, path: Path) -> str:
+    from omegaconf import OmegaConf
+
+    OmegaConf.save(cfg, path)
+    return str(path)
+
+
 def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first_try(tmp_path):
     prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
     log = tmp_path / "train.log"

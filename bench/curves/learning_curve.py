@@ -122,24 +122,33 @@ def train(
     test_names = link_root(root, train_root, train_names, test_root, tests)
     if extra_train_root is not None:
         train_names += link_extra(root, extra_train_root, [*train_names, *test_names])
-    stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
-             "policy_trainable": False}  # fmt: skip
-    # from a warm-up checkpoint the run keeps that stage as it was trained (the trainer
-    # checks that history), and full modality is the curve's stage's own selection
-    warmup = [OmegaConf.to_container(cfg.train.stages[0])] if init_from else []
-    OmegaConf.update(cfg, "train.stages", [*warmup, stage], merge=False)
-    for key, value in {
-        "data.root": str(root), "data.cache_dir": str(work / "cache"), "data.stride": stride,
-        "data.train_sequences": train_names, "data.val_sequences": test_names,
-        "train.val_every": 1, "train.selection_override": None if init_from else "full",
-    }.items():  # fmt: skip
-        OmegaConf.update(cfg, key, value, merge=False)
+    settings = {"data.root": str(root), "data.cache_dir": str(work / "cache"),
+                "data.stride": stride, "data.train_sequences": train_names,
+                "data.val_sequences": test_names}  # fmt: skip
+    cfg = curve_stages(cfg, epochs, lr, keep_warmup=init_from is not None, settings=settings)
     cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(set_))
     work.mkdir(parents=True, exist_ok=True)
     config = work / "curve.yaml"
     OmegaConf.save(cfg, config)
     start = ["--init-from", str(init_from)] if init_from else []
     sys.exit(_vsvio("train", "--preset", str(config), "--out", str(run), "--no-progress", *start))
+
+
+def curve_stages(cfg, epochs: int, lr: float, keep_warmup: bool, settings: dict):
+    """The base config as the curve trains it: one full-modality stage of ``epochs`` at
+    ``lr``, validated every epoch, with ``settings`` (dotted keys) applied. ``keep_warmup``
+    keeps the base's first stage before it, as trained (a run started from that warm-up's
+    checkpoint must repeat its history, which the trainer checks); full modality is then
+    the curve stage's own selection instead of an override of every stage."""
+    stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
+             "policy_trainable": False}  # fmt: skip
+    warmup = [OmegaConf.to_container(cfg.train.stages[0])] if keep_warmup else []
+    OmegaConf.update(cfg, "train.stages", [*warmup, stage], merge=False)
+    settings = {**settings, "train.val_every": 1,
+                "train.selection_override": None if keep_warmup else "full"}  # fmt: skip
+    for key, value in settings.items():
+        OmegaConf.update(cfg, key, value, merge=False)
+    return cfg
 
 
 def _vsvio(*args: str) -> int:
