@@ -11,7 +11,9 @@ labels from the teacher, as in DAgger). The pose network trains on the branch th
 as in the paper.
 
 This costs the LSTM, the regressor and the visual encoder on every gap, as the paper's own
-training does.
+training does. With ``train.loss.branches=both`` the pose network also learns from each gap's
+untaken branch, and a fixed schedule (``regular:N``, ``random:P``) may take the policy's place
+as the decider, so that a baseline is trained on both branches alike (docs/policy.md P8).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ class TaughtOutput:
         gains: ``(B, T)`` how much vision lowered each gap's error (could be < 0).
         taught: ``(B, T)`` bool, the gaps the policy decided (not a sequence's forced first).
         untaken: ``(B, T, 6)`` each gap's pose from the branch the decision did not take
-            (from the same state; its state is dropped), for ``teacher_branches=both``.
+            (from the same state; its state is dropped), for ``train.loss.branches=both``.
         charge: the fire rule's charge after the window (``None`` under Bernoulli decisions).
     """
 

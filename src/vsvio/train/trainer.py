@@ -63,8 +63,9 @@ class TrainResult:
 
 
 _LOSS_KEYS = ("loss", "pose", "angle", "translation", "penalty", "usage")
-#: parts only some runs have (the policy teacher's, one process only): summarised when present
-_TEACHER_KEYS = ("teacher_bce", "untaken_pose")
+#: parts only some runs have (the teacher's cross-entropy, the untaken branch's pose loss;
+#: both train in one process only, so no cross-process sum): summarised when present
+_BRANCH_KEYS = ("teacher_bce", "untaken_pose")
 
 
 class VIOTask(TrainContext):
@@ -77,7 +78,7 @@ class VIOTask(TrainContext):
         sums = [meter.sums.get(k, 0.0) for k in _LOSS_KEYS] + [meter.count]
         sums = ddp.sum_across(torch.tensor(sums, dtype=torch.float64), self.info)
         count = max(1.0, float(sums[-1]))
-        teacher = {k: meter.sums[k] / max(1.0, meter.count) for k in _TEACHER_KEYS
+        teacher = {k: meter.sums[k] / max(1.0, meter.count) for k in _BRANCH_KEYS
                    if k in meter.sums}  # fmt: skip
         return {
             "epoch": epoch.index + 1,
@@ -116,7 +117,7 @@ class VIOTask(TrainContext):
             r_rel = "n/a" if s.get("val_r_rel") is None else f"{s['val_r_rel']:.2f}"
             val = (f" | val t_rel {t_rel} r_rel {r_rel} t_rmse {s['val_t_rmse']:.4f} m "
                    f"usage {s['val_usage']:.1f}%")  # fmt: skip
-        teacher = "".join(f", {k} {s[k]:.4g}" for k in _TEACHER_KEYS if k in s)
+        teacher = "".join(f", {k} {s[k]:.4g}" for k in _BRANCH_KEYS if k in s)
         logger.info(
             "epoch %d/%d [%s] loss %.5f (t %.5f, angle %.3g%s) usage %.1f%% T %.3f lr %.2g%s | "
             "%.1f s, %.1f windows/s",
