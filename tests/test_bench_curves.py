@@ -94,3 +94,18 @@ def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first
     ]))  # fmt: skip
     rows = _script().read_points(log)
     assert [(r["epoch"], r["steps"], r["t_rel"]) for r in rows] == [(1, 1150, 9.59), (2, 2300, 8.5)]
+
+
+def test_a_curve_from_a_warmup_counts_only_its_own_steps(tmp_path):
+    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
+    log = tmp_path / "train.log"
+    log.write_text("\n".join(prefix + line for line in [
+        "starting from W/warmup.pt at epoch 4 (stage warmup): its weights and optimiser "
+        "replace the train.flownet start",
+        "14545 training windows, 1818 steps per epoch, 1 process(es), device cpu, amp None",
+        "epoch 5/64 [joint] loss 0.00511 (t 0.00447, angle 3.36e-06) usage 100.0% T 5.000 "
+        "lr 0.0005 | val t_rel 17.15% r_rel 6.49 t_rmse 0.1717 m usage 100.0% | 731 s",
+    ]))  # fmt: skip
+    rows = _script().read_points(log)
+    assert [(r["epoch"], r["steps"]) for r in rows] == [(5, 1818)]
+

@@ -49,6 +49,8 @@ EPOCH_LINE = re.compile(
     r"\| val t_rel (?P<t_rel>[\d.]+)% r_rel (?P<r_rel>[\d.]+) t_rmse (?P<t_rmse>[\d.]+) m"
 )
 STEPS_LINE = re.compile(r"(?P<windows>\d+) training windows, (?P<steps>\d+) steps per epoch")
+#: a run started from another's checkpoint (``--init-from``): its epochs before are not the curve's
+START_LINE = re.compile(r"starting from .* at epoch (?P<epoch>\d+) ")
 
 
 def link_root(
@@ -156,14 +158,19 @@ def _vsvio(*args: str) -> int:
 
 
 def read_points(log: Path) -> list[dict]:
-    """One row per validated epoch of ``train.log``: epoch, steps, loss, t_rel, r_rel, t_rmse."""
-    rows, steps = {}, None
+    """One row per validated epoch of ``train.log``: epoch, steps, loss, t_rel, r_rel, t_rmse.
+
+    ``steps`` counts the curve's own optimiser steps: those of a warm-up the run started
+    from (``--init-from``, other windows and batches) are not in them."""
+    rows, steps, start = {}, None, 0
     for line in log.read_text().splitlines():
-        if m := STEPS_LINE.search(line):
+        if m := START_LINE.search(line):
+            start = int(m["epoch"])
+        elif m := STEPS_LINE.search(line):
             steps = int(m["steps"])
         elif m := EPOCH_LINE.search(line):
             epoch = int(m["epoch"])  # a resumed epoch's line replaces the interrupted one's
-            rows[epoch] = {"epoch": epoch, "steps": epoch * steps, "stage": m["stage"],
+            rows[epoch] = {"epoch": epoch, "steps": (epoch - start) * steps, "stage": m["stage"],
                            "loss": float(m["loss"]), "t_rel": float(m["t_rel"]),
                            "r_rel": float(m["r_rel"]), "t_rmse": float(m["t_rmse"])}  # fmt: skip
     return [rows[k] for k in sorted(rows)]
