@@ -108,4 +108,3 @@ def test_a_curve_from_a_warmup_counts_only_its_own_steps(tmp_path):
     ]))  # fmt: skip
     rows = _script().read_points(log)
     assert [(r["epoch"], r["steps"]) for r in rows] == [(5, 1818)]
-
