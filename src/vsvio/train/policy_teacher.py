@@ -100,7 +100,8 @@ def taught_forward(
         charge: ``(B,)`` decide by :func:`fire` from this charge instead of sampling
             (``None``: Bernoulli samples of p, the paper's inference).
         schedule: decide by this fixed selection (``regular:N``, ``random:P``) instead of the
-            policy, for a baseline trained on both branches; its labels are then unused.
+            policy, for a baseline trained on both branches; its gains (and labels) are then
+            not measured: zeros.
     """
     _, steps = model._check_inputs(images, imu)
     start = 0 if state is None else state.step
@@ -130,9 +131,12 @@ def taught_forward(
             pose, branch_hc = model.update(fv, fi[:, t : t + 1], windows[:, t : t + 1], hc)
             branches.append((pose[:, 0], branch_hc))
         (pose_v, hc_v), (pose_b, hc_b) = branches
-        with torch.no_grad():
-            gains.append(_gain(model, fi, windows, target, t, horizon, angle_weight,
-                               (pose_v, hc_v), (pose_b, hc_b)))  # fmt: skip
+        if schedule is None:  # a fixed schedule learns nothing from the gains
+            with torch.no_grad():
+                gains.append(_gain(model, fi, windows, target, t, horizon, angle_weight,
+                                   (pose_v, hc_v), (pose_b, hc_b)))  # fmt: skip
+        else:
+            gains.append(torch.zeros_like(d))
         use = d[:, None]
         poses.append(use * pose_v + (1 - use) * pose_b)
         untaken.append((1 - use) * pose_v + use * pose_b)
