@@ -108,3 +108,16 @@ def test_a_curve_from_a_warmup_counts_only_its_own_steps(tmp_path):
     ]))  # fmt: skip
     rows = _script().read_points(log)
     assert [(r["epoch"], r["steps"]) for r in rows] == [(5, 1818)]
+
+
+def test_a_curve_of_averaged_weights_keeps_the_raw_weights_beside(tmp_path):
+    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
+    log = tmp_path / "train.log"
+    log.write_text("\n".join(prefix + line for line in [
+        "9200 training windows, 1150 steps per epoch, 1 process(es), device cpu, amp None",
+        "epoch 1/60 [joint] loss 0.00537 (t 0.00462, angle 4.43e-06) usage 100.0% T 5.000 "
+        "lr 0.0005 | val t_rel 7.10% r_rel 6.81 t_rmse 0.0588 m usage 100.0% (raw weights: "
+        "t_rel 9.59% t_rmse 0.0688 m) | 480 s, 19 windows/s",
+    ]))  # fmt: skip
+    (row,) = _script().read_points(log)
+    assert (row["t_rel"], row["raw_t_rel"], row["raw_t_rmse"]) == (7.10, 9.59, 0.0688)

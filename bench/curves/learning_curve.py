@@ -49,6 +49,10 @@ EPOCH_LINE = re.compile(
     r"\| val t_rel (?P<t_rel>[\d.]+)% r_rel (?P<r_rel>[\d.]+) t_rmse (?P<t_rmse>[\d.]+) m"
 )
 STEPS_LINE = re.compile(r"(?P<windows>\d+) training windows, (?P<steps>\d+) steps per epoch")
+#: a run that averages its weights (train.ema_decay) also scores the raw ones
+RAW_PART = re.compile(
+    r"\(raw weights: t_rel (?P<raw_t_rel>[\d.]+)% t_rmse (?P<raw_t_rmse>[\d.]+) m\)"
+)
 #: a run started from another's checkpoint (``--init-from``): its epochs before are not the curve's
 START_LINE = re.compile(r"starting from .* at epoch (?P<epoch>\d+) ")
 
@@ -158,7 +162,9 @@ def _vsvio(*args: str) -> int:
 
 
 def read_points(log: Path) -> list[dict]:
-    """One row per validated epoch of ``train.log``: epoch, steps, loss, t_rel, r_rel, t_rmse.
+    """One row per validated epoch of ``train.log``: epoch, steps, loss, t_rel, r_rel, t_rmse
+    (those of the weight average where the run keeps one, with ``raw_t_rel`` and
+    ``raw_t_rmse`` for its raw weights).
 
     ``steps`` counts the curve's own optimiser steps: those of a warm-up the run started
     from (``--init-from``, other windows and batches) are not in them."""
@@ -173,6 +179,8 @@ def read_points(log: Path) -> list[dict]:
             rows[epoch] = {"epoch": epoch, "steps": (epoch - start) * steps, "stage": m["stage"],
                            "loss": float(m["loss"]), "t_rel": float(m["t_rel"]),
                            "r_rel": float(m["r_rel"]), "t_rmse": float(m["t_rmse"])}  # fmt: skip
+            if raw := RAW_PART.search(line):
+                rows[epoch].update({k: float(v) for k, v in raw.groupdict().items()})
     return [rows[k] for k in sorted(rows)]
 
 
@@ -188,7 +196,7 @@ def points(
         raise SystemExit(f"{run / 'train.log'}: no validated epoch yet")
     out.mkdir(parents=True, exist_ok=True)
     with (out / "curve.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         writer.writeheader()
         writer.writerows(rows)
     import matplotlib
@@ -197,7 +205,14 @@ def points(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
-    ax.plot([r["steps"] for r in rows], [r["t_rel"] for r in rows], marker="o", ms=3)
+    averaged = "raw_t_rel" in rows[-1]
+    ax.plot([r["steps"] for r in rows], [r["t_rel"] for r in rows], marker="o", ms=3,
+            label="weight average" if averaged else None)  # fmt: skip
+    if averaged:
+        raw = [r for r in rows if "raw_t_rel" in r]
+        ax.plot([r["steps"] for r in raw], [r["raw_t_rel"] for r in raw], marker="x", ms=3,
+                alpha=0.6, label="raw weights")  # fmt: skip
+        ax.legend(fontsize=8)
     ax.set_xlabel("optimiser steps")
     ax.set_ylabel("unseen drives t_rel (%)")
     ax.set_title(title, fontsize=10)

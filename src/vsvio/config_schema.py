@@ -119,6 +119,9 @@ class TrainConfig:
     # must then read speed from vision (docs/generalization.md E17; E19 measured that it
     # does not fix the shrunk scale)
     inertial_dropout: float = 0.0
+    # exponential moving average of the weights, decay per optimiser step (None: off); the
+    # average is what validation scores and the checkpoints publish (vsvio.train.averaging)
+    ema_decay: float | None = None
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

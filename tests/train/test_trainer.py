@@ -170,6 +170,60 @@ def test_both_branches_add_the_untaken_pose_loss(tiny_run, sim_root, cache_dir, 
     assert joint["usage"] == pytest.approx(100 * 3 / 7, abs=1.0)  # decisions at 0, 3, 6
 
 
+def ema_sets(root: Path, cache: Path) -> list[str]:
+    return [f"data.root={root}", f"data.cache_dir={cache}", "data.train_sequences=[00,01]",
+            "data.val_sequences=[02]", "train.stages.finetune.epochs=0",
+            "train.stages.joint.epochs=2", "train.ema_decay=0.9"]  # fmt: skip
+
+
+def test_the_weight_average_is_validated_and_published(tiny_run, sim_root, cache_dir, tmp_path):
+    cfg = load_config("tiny", ema_sets(sim_root, cache_dir))
+    result = train(cfg, tmp_path / "ema", init_from=tiny_run / "warmup.pt")
+    joint = [h for h in result.state.history if h["stage"] == "joint"]
+    # validation scores the average and, beside it, the raw weights
+    assert all(h["val_t_rmse"] != h["val_raw_t_rmse"] for h in joint), joint
+    assert "raw weights: t_rel" in (tmp_path / "ema" / "train.log").read_text()
+    last = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
+    assert last["meta"]["ema_decay"] == 0.9
+    assert last["averaged_steps"] == result.state.global_step - trainer_state(
+        tiny_run / "warmup.pt")["global_step"]  # fmt: skip
+    published, trained = last["state_dict"], last["training_state_dict"]
+    assert published.keys() == trained.keys()
+    assert any(not torch.equal(published[k], trained[k]) for k in published)
+    for key, value in result.model.state_dict().items():  # what train() returns is the average
+        torch.testing.assert_close(value.cpu(), published[key], msg=key)
+
+
+def test_a_stopped_run_resumes_its_weight_average_exactly(
+    tiny_run, sim_root, cache_dir, tmp_path, monkeypatch
+):
+    import vsvio.train.epoch as epoch_module
+
+    cfg = load_config("tiny", ema_sets(sim_root, cache_dir))
+    reference = train(cfg, tmp_path / "ref", init_from=tiny_run / "warmup.pt")
+    per_epoch = reference.state.history[-1]["windows"] // cfg.train.batch_size
+    real_step, done = epoch_module.train_step, []
+
+    def step_then_sigterm(*args, **kwargs):
+        out = real_step(*args, **kwargs)
+        done.append(1)
+        if len(done) == per_epoch + 1:  # one step into the second joint epoch
+            os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    monkeypatch.setattr(epoch_module, "train_step", step_then_sigterm)
+    stopped = train(cfg, tmp_path / "run", init_from=tiny_run / "warmup.pt")
+    monkeypatch.undo()
+    assert stopped.interrupted
+    train(cfg, tmp_path / "run", resume=True)
+    ours = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    theirs = torch.load(tmp_path / "ref" / "last.pt", weights_only=True)
+    assert ours["averaged_steps"] == theirs["averaged_steps"]
+    for part in ("state_dict", "training_state_dict"):
+        for key, value in theirs[part].items():
+            torch.testing.assert_close(ours[part][key], value, rtol=1e-6, atol=1e-7, msg=key)
+
+
 def test_init_from_a_warmup_may_switch_on_policy_standardisation(
     tiny_run, sim_root, cache_dir, tmp_path
 ):

@@ -99,6 +99,7 @@ class FlowTask:
     log: RunLog | None = None  # set once the run folder exists
     generator: torch.Generator | None = None  # the loader's workers are seeded by torch
     checkpoint_meta: dict[str, Any] = field(default_factory=lambda: {"kind": CHECKPOINT_KIND})
+    average: None = None  # flow pretraining publishes its raw weights
     step_scalars: tuple[str, ...] = ("loss",)
 
     def epochs(self, start: int) -> Iterator[Epoch]:

@@ -3,6 +3,9 @@
 A training checkpoint is the model checkpoint of :mod:`vsvio.model.checkpoint` plus
 ``"optimizer"``, ``"scaler"``, ``"trainer"`` (:class:`~vsvio.train.state.TrainerState`) and
 ``"run_config"``; every value is plain data, so ``torch.load(weights_only=True)`` reads it.
+A run that averages its weights (``train.ema_decay``, :mod:`vsvio.train.averaging`) stores
+the average as the ``state_dict`` that inference reads, and the raw weights the optimiser
+trains as ``"training_state_dict"``, with ``"averaged_steps"``.
 """
 
 from __future__ import annotations
@@ -12,9 +15,10 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from vsvio.config import to_dict, to_yaml
+from vsvio.config import load_run_config, to_dict, to_yaml
 from vsvio.config_schema import RunConfig
 from vsvio.errors import TrainingError
+from vsvio.train.averaging import WeightAverage
 from vsvio.train.stages import StagePlan
 from vsvio.train.state import TrainerState
 
@@ -38,7 +42,9 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
     if resume:
         if not config_file.is_file():
             return f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
-        if config_file.read_text(encoding="utf-8") != to_yaml(cfg):
+        # compared through the schema, so that a run saved before a new option (which then
+        # takes its default) still resumes
+        if to_yaml(load_run_config(config_file)) != to_yaml(cfg):
             return f"{config_file}: differs from the config given to resume; resume as saved"
         return None
     # hidden names are atomic writes a kill interrupted (``.config.yaml.*.tmp``), not a run
@@ -50,8 +56,6 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
 
 def load_resume_config(run_dir: str | Path) -> DictConfig:
     """The config of the run in ``run_dir`` (its ``config.yaml``), for ``--resume``."""
-    from vsvio.config import load_run_config
-
     config_file = Path(run_dir) / CONFIG_FILE
     if not config_file.is_file():
         raise TrainingError(
@@ -68,11 +72,13 @@ def save_training_checkpoint(
     state: TrainerState,
     cfg: DictConfig,
     meta: dict[str, Any] | None = None,
+    average: WeightAverage | None = None,
 ) -> None:
     """Write the model, optimiser, scaler, trainer state and run config to ``path``.
 
     ``meta`` is merged into the checkpoint's ``meta`` (e.g. ``kind`` for a model that is not
-    a VIO, such as flow pretraining's FlowNet-S).
+    a VIO, such as flow pretraining's FlowNet-S). With ``average``, the averaged weights are
+    the checkpoint's model and ``model``'s own go beside them.
     """
     from vsvio.model import save_checkpoint
 
@@ -83,17 +89,35 @@ def save_training_checkpoint(
         "run_config": to_dict(cfg),
     }
     meta = {"epoch": state.epoch, "stage": state.stage, **(meta or {})}
-    save_checkpoint(path, model, extra=extra, meta=meta)
+    published = model
+    if average is not None:
+        extra["training_state_dict"] = {
+            k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()
+        }
+        extra["averaged_steps"] = average.updates
+        meta["ema_decay"] = average.decay
+        published = average.module
+    save_checkpoint(path, published, extra=extra, meta=meta)
 
 
 def load_training_checkpoint(
-    path: Path, model: Any, optimizer: Any, scaler: Any, may_differ: tuple[str, ...] = ()
+    path: Path,
+    model: Any,
+    optimizer: Any,
+    scaler: Any,
+    may_differ: tuple[str, ...] = (),
+    average: WeightAverage | None = None,
 ) -> TrainerState:
     """Load ``path`` into ``model``/``optimizer``/``scaler``; return its trainer state.
+
+    The model gets the weights the optimiser trained (a run that averaged stored them as
+    ``training_state_dict``); ``average`` gets the checkpoint's average when it has one,
+    and otherwise starts from the model at its first update.
 
     Args:
         may_differ: model config fields allowed to differ between the checkpoint and
             ``model`` (the weights must still load).
+        average: this run's weight average, if it keeps one.
     """
     from vsvio.model.checkpoint import read_checkpoint
 
@@ -107,7 +131,10 @@ def load_training_checkpoint(
         )
     if "trainer" not in ckpt or "optimizer" not in ckpt:
         raise TrainingError(f"{path}: not a training checkpoint (no trainer/optimizer state)")
-    model.load_state_dict(ckpt["state_dict"])
+    trained = ckpt.get("training_state_dict")
+    model.load_state_dict(ckpt["state_dict"] if trained is None else trained)
+    if average is not None and trained is not None:
+        average.load(ckpt["state_dict"], int(ckpt.get("averaged_steps", 0)))
     # The moments come from the checkpoint, the hyper-parameters from this run's config
     # (they are equal on --resume; --init-from may change e.g. policy_lr_scale).
     hyper = [{k: v for k, v in g.items() if k != "params"} for g in optimizer.param_groups]
@@ -125,15 +152,23 @@ def load_training_checkpoint(
 
 
 def init_from_checkpoint(
-    path: Path, model: Any, optimizer: Any, scaler: Any, plan: StagePlan
+    path: Path,
+    model: Any,
+    optimizer: Any,
+    scaler: Any,
+    plan: StagePlan,
+    average: WeightAverage | None = None,
 ) -> TrainerState:
-    """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up)."""
+    """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up): its
+    raw weights, moments and (when both runs average) its weight average."""
     from omegaconf import OmegaConf
 
     from vsvio.model.config import POLICY_TRAINING_FIELDS
 
     # A warm-up never runs the policy, so the policy's training switches may change here.
-    state = load_training_checkpoint(path, model, optimizer, scaler, POLICY_TRAINING_FIELDS)
+    state = load_training_checkpoint(
+        path, model, optimizer, scaler, POLICY_TRAINING_FIELDS, average=average
+    )
     if state.step_in_epoch:
         raise TrainingError(f"{path}: stopped mid-epoch; --init-from needs an epoch-end checkpoint")
     theirs = OmegaConf.merge(OmegaConf.structured(RunConfig().train), state.run_config["train"])

@@ -22,6 +22,7 @@ import vsvio.train.distributed as ddp
 from vsvio.conventions import IMU_PER_FRAME
 from vsvio.errors import TrainingError
 from vsvio.model.selection import parse_selection
+from vsvio.train.averaging import WeightAverage
 from vsvio.train.logs import RunLog
 from vsvio.train.loop import Epoch
 from vsvio.train.losses import vio_loss
@@ -52,6 +53,7 @@ class TrainContext:
     started: list[str]  # start-up facts, logged into train.log once it exists
     progress: bool  # show a progress bar (rank 0 only)
     checkpoint_meta: dict[str, Any] | None = None
+    average: WeightAverage | None = None  # train.ema_decay's average of the weights
     step_scalars: tuple[str, ...] | None = None  # every loss part
     wrapped_stage: int | None = field(default=None, repr=False)
 
@@ -178,6 +180,8 @@ def train_step(
         torch.nn.utils.clip_grad_norm_(ctx.trainable(), float(ctx.cfg.train.grad_clip))
     ctx.scaler.step(ctx.optimizer)
     ctx.scaler.update()
+    if ctx.average is not None:
+        ctx.average.update(ctx.model)
     values = parts.detached()
     loss = values.pop("total")
     if not math.isfinite(loss):

@@ -84,6 +84,8 @@ class Task(Protocol):
     log: RunLog | None  # set once the run folder exists
     progress: bool
     checkpoint_meta: dict[str, Any] | None  # merged into every checkpoint's meta
+    # the weight average the checkpoints publish (vsvio.train.averaging), or None
+    average: Any
     step_scalars: tuple[str, ...] | None  # step values logged every log_every (None: all)
 
     def epochs(self, start: int) -> Iterator[Epoch]:
@@ -186,7 +188,9 @@ def start_state(
     """The position to continue from: ``last.pt`` when resuming one, else ``fresh()``."""
     last = run_dir / LAST
     if resume and last.is_file():
-        state = load_training_checkpoint(last, task.model, task.optimizer, task.scaler)
+        state = load_training_checkpoint(
+            last, task.model, task.optimizer, task.scaler, average=task.average
+        )
         logger.info("resuming %s at epoch %d step %d", run_dir, state.epoch, state.step_in_epoch)
         return state
     return fresh()
@@ -194,9 +198,8 @@ def start_state(
 
 def save_training(task: Task, state: TrainerState, path: Path) -> None:
     """The training checkpoint (model, optimiser, scaler, position, config) at ``path``."""
-    save_training_checkpoint(
-        path, task.model, task.optimizer, task.scaler, state, task.cfg, meta=task.checkpoint_meta
-    )
+    save_training_checkpoint(path, task.model, task.optimizer, task.scaler, state, task.cfg,
+                             meta=task.checkpoint_meta, average=task.average)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------

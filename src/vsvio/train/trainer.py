@@ -30,6 +30,7 @@ from omegaconf import DictConfig
 import vsvio.train.distributed as ddp
 import vsvio.train.loop as loop
 from vsvio.config import model_config
+from vsvio.train.averaging import WeightAverage
 from vsvio.train.checkpoints import BEST, CONFIG_FILE, init_from_checkpoint
 from vsvio.train.data import build_loaders
 from vsvio.train.epoch import TrainContext
@@ -52,7 +53,8 @@ class TrainResult:
     Attributes:
         run_dir: the run folder.
         state: the final :class:`TrainerState` (history, best, position).
-        model: the trained :class:`~vsvio.model.VIO` (unwrapped, on the training device).
+        model: the trained :class:`~vsvio.model.VIO` (unwrapped, on the training device;
+            the weight average where the run keeps one).
         interrupted: stopped by SIGINT/SIGTERM; ``last.pt`` holds the mid-epoch position.
     """
 
@@ -66,6 +68,8 @@ _LOSS_KEYS = ("loss", "pose", "angle", "translation", "penalty", "usage")
 #: parts only some runs have (the teacher's cross-entropy, the untaken branch's pose loss;
 #: both train in one process only, so no cross-process sum): summarised when present
 _BRANCH_KEYS = ("teacher_bce", "untaken_pose")
+#: validation figures also reported for the raw weights of a run that averages them
+_RAW_KEYS = ("t_rel", "r_rel", "t_rmse")
 
 
 class VIOTask(TrainContext):
@@ -94,11 +98,19 @@ class VIOTask(TrainContext):
         }
 
     def validate(self, epoch: Epoch, state: TrainerState) -> dict[str, Any]:
-        """Stream the validation sequences every ``val_every`` epochs and at the end."""
+        """Stream the validation sequences every ``val_every`` epochs and at the end.
+
+        A run that averages its weights scores the average (what its checkpoints publish,
+        and what ``best.pt`` is ranked by) and, as ``val_raw_*``, the raw weights.
+        """
         due = (epoch.index + 1) % self.cfg.train.val_every == 0 or epoch.last
         if not (self.val_sequences and due):
             return {}
-        val = validate_model(self.model, self.val_sequences, self.cfg, epoch.plan, self.info)
+        scored = self.model if self.average is None else self.average.module
+        val = validate_model(scored, self.val_sequences, self.cfg, epoch.plan, self.info)
+        if self.average is not None:  # the raw weights too: what the average gained
+            raw = validate_model(self.model, self.val_sequences, self.cfg, epoch.plan, self.info)
+            val.update({f"val_raw_{k}": raw[f"val_{k}"] for k in _RAW_KEYS})
         if val.get("val_t_rel") is None and state.best_metric == "t_rel" and "val_t_rmse" in val:
             if state.best_value is None:  # no 100 m segment fits: rank by relative-pose RMSE
                 state.best_metric = "t_rmse"
@@ -110,6 +122,8 @@ class VIOTask(TrainContext):
         values = {f"train/{k}": s[k] for k in tags}
         values.update({f"val/{k[4:]}": s.get(k) for k in ("val_t_rel", "val_r_rel", "val_usage",
                                                             "val_t_rmse")})  # fmt: skip
+        values.update({f"val_raw/{k}": s[f"val_raw_{k}"] for k in _RAW_KEYS
+                       if f"val_raw_{k}" in s})  # fmt: skip
         self.log.scalars(values, s["epoch"])
         val = ""
         if "val_usage" in s:
@@ -117,6 +131,9 @@ class VIOTask(TrainContext):
             r_rel = "n/a" if s.get("val_r_rel") is None else f"{s['val_r_rel']:.2f}"
             val = (f" | val t_rel {t_rel} r_rel {r_rel} t_rmse {s['val_t_rmse']:.4f} m "
                    f"usage {s['val_usage']:.1f}%")  # fmt: skip
+            if "val_raw_t_rmse" in s:
+                raw = "n/a" if s.get("val_raw_t_rel") is None else f"{s['val_raw_t_rel']:.2f}%"
+                val += f" (raw weights: t_rel {raw} t_rmse {s['val_raw_t_rmse']:.4f} m)"
         teacher = "".join(f", {k} {s[k]:.4g}" for k in _BRANCH_KEYS if k in s)
         logger.info(
             "epoch %d/%d [%s] loss %.5f (t %.5f, angle %.3g%s) usage %.1f%% T %.3f lr %.2g%s | "
@@ -160,6 +177,11 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
     if cfg.train.flownet:
         report = load_flownet(cfg.train.flownet, model)
         started.append(f"visual encoder initialised from {cfg.train.flownet}: {report}")
+    # after every change to the model, so that the averaged copy has them too
+    average = None if cfg.train.ema_decay is None else WeightAverage(model, cfg.train.ema_decay)
+    if average is not None:
+        started.append(f"weights averaged (EMA decay {cfg.train.ema_decay} per step): "
+                       "validation and checkpoints use the average")  # fmt: skip
     optimizer = build_optimizer(model, cfg)
     amp = amp_dtype(cfg.train.amp, info.device)
     scaler = torch.amp.GradScaler(info.device.type, enabled=amp == torch.float16)
@@ -173,7 +195,7 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
         cfg=cfg, info=info, plan=StagePlan.from_config(cfg.train), model=model, forward=model,
         optimizer=optimizer, scaler=scaler, amp=amp, train_set=train_set, sampler=sampler,
         loader=loader, generator=generator, steps_per_epoch=steps, val_sequences=val_sequences,
-        log=None, started=started, progress=progress and info.is_main,
+        log=None, started=started, progress=progress and info.is_main, average=average,
         # what run and evaluate check their data against (vsvio.evaluate.sensor_check)
         # and how the model decides when they give no selection
         checkpoint_meta={"sensor": measured_setup(train_set.sequences).to_dict(),
@@ -227,7 +249,8 @@ def train(
             for line in ctx.started:
                 logger.info("%s", line)
             interrupted = loop.fit(ctx, state, run_dir)
-            return TrainResult(run_dir, state, ctx.model, interrupted=interrupted)
+            published = ctx.model if ctx.average is None else ctx.average.module
+            return TrainResult(run_dir, state, published, interrupted=interrupted)
 
 
 def _weights_origin(
@@ -246,5 +269,6 @@ def _weights_origin(
 
 def _fresh_state(ctx: VIOTask, init_from: str | Path | None) -> TrainerState:
     if init_from is not None:
-        return init_from_checkpoint(Path(init_from), ctx.model, ctx.optimizer, ctx.scaler, ctx.plan)
+        return init_from_checkpoint(Path(init_from), ctx.model, ctx.optimizer, ctx.scaler,
+                                    ctx.plan, average=ctx.average)  # fmt: skip
     return TrainerState(world_size=ctx.info.world_size)
