@@ -98,6 +98,7 @@ def test_overrides_by_index_name_and_section():
         ("train.burn_in=10", "train.burn_in: must be in [0, data.window - 2] = [0, 9]"),
         ("train.burn_in=-1", "train.burn_in"),
         ("train.ema_decay=1.0", "train.ema_decay: must be in (0, 1) or null"),
+        ("train.ema_start=-1", "train.ema_start: must be ≥ 0"),
         ("train.batch_size", "expected KEY=VALUE"),
     ],
 )

@@ -394,6 +394,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.inertial_dropout", f"must be in [0, 1), got {train.inertial_dropout}")
     if train.ema_decay is not None and not 0 < train.ema_decay < 1:
         raise bad("train.ema_decay", f"must be in (0, 1) or null, got {train.ema_decay}")
+    if train.ema_start < 0:
+        raise bad("train.ema_start", f"must be ≥ 0, got {train.ema_start}")
     if not 0 <= train.burn_in <= data.window - 2:
         raise bad("train.burn_in", f"must be in [0, data.window - 2] = [0, {data.window - 2}] "
                   f"(at least one gap left to train), got {train.burn_in}")  # fmt: skip

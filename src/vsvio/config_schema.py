@@ -122,6 +122,7 @@ class TrainConfig:
     # exponential moving average of the weights, decay per optimiser step (None: off); the
     # average is what validation scores and the checkpoints publish (vsvio.train.averaging)
     ema_decay: float | None = None
+    ema_start: int = 0  # epochs (of the whole run) before the average starts; it copies till then
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

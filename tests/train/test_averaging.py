@@ -59,6 +59,17 @@ def test_the_average_reloads_with_its_update_count():
         torch.testing.assert_close(a, b)
 
 
+def test_a_restart_makes_the_average_a_copy_of_the_weights():
+    model = small_model()
+    average = WeightAverage(model, decay=0.9)
+    average.update(model)
+    with torch.no_grad():
+        model[0].weight.add_(1.0)
+    average.update(model, restart=True)
+    assert average.updates == 1
+    torch.testing.assert_close(average.module[0].weight, model[0].weight)
+
+
 @pytest.mark.parametrize("decay", [0.0, 1.0, 1.5])
 def test_a_decay_outside_the_unit_interval_is_refused(decay):
     with pytest.raises(TrainingError, match="ema_decay"):

@@ -194,6 +194,18 @@ def test_the_weight_average_is_validated_and_published(tiny_run, sim_root, cache
         torch.testing.assert_close(value.cpu(), published[key], msg=key)
 
 
+def test_before_ema_start_the_average_is_the_weights(tiny_run, sim_root, cache_dir, tmp_path):
+    # the warm-up has 4 epochs; the average starts after the first joint one (epoch 5)
+    sets = [*ema_sets(sim_root, cache_dir), "train.ema_start=5", "train.keep_every=1"]
+    train(load_config("tiny", sets), tmp_path / "late", init_from=tiny_run / "warmup.pt")
+    first, second = (torch.load(tmp_path / "late" / f"epoch00{k}.pt", weights_only=True)
+                     for k in (5, 6))  # fmt: skip
+    for key, value in first["state_dict"].items():
+        torch.testing.assert_close(value, first["training_state_dict"][key], msg=key)
+    assert any(not torch.equal(v, second["training_state_dict"][k])
+               for k, v in second["state_dict"].items())  # fmt: skip
+
+
 def test_a_stopped_run_resumes_its_weight_average_exactly(
     tiny_run, sim_root, cache_dir, tmp_path, monkeypatch
 ):

@@ -14,7 +14,10 @@ The average is :class:`torch.optim.swa_utils.AveragedModel` over parameters and 
 over the data). Its decay after ``n`` updates is ``min(decay, n / (n + 1))``: the plain mean
 of every step so far until there are ``1 / (1 - decay)`` of them, an EMA over about that
 many from then on. The starting weights thus weigh ``1 / n``, instead of dominating the
-average for ``1 / (1 - decay)`` steps as a bare EMA's would.
+average for ``1 / (1 - decay)`` steps as a bare EMA's would. Before epoch
+``train.ema_start`` the average is a copy of the weights: a mean over the first epochs'
+large moves scored worse than either end (E22: the 160-world curve's average at epochs 1–2,
+and the mean of E18's checkpoints 3–15).
 """
 
 from __future__ import annotations
@@ -74,8 +77,11 @@ class WeightAverage:
         """Optimiser steps averaged so far."""
         return int(self._averaged.n_averaged)
 
-    def update(self, model: torch.nn.Module) -> None:
-        """Fold ``model``'s current weights and buffers into the average."""
+    def update(self, model: torch.nn.Module, restart: bool = False) -> None:
+        """Fold ``model``'s current weights and buffers into the average, or, with
+        ``restart``, make the average a copy of them (the next update averages from there)."""
+        if restart:
+            self._averaged.n_averaged.zero_()
         self._averaged.update_parameters(model)
 
     def load(self, state_dict: dict[str, torch.Tensor], updates: int) -> None:

@@ -97,6 +97,10 @@ class TrainContext:
     def step(self, batch: dict, epoch: Epoch) -> tuple[dict[str, float], int]:
         """:func:`train_step` under the epoch's selection and temperature."""
         parts = train_step(self, batch, epoch.plan.stage.selection, epoch.plan.temperature)
+        if self.average is not None:
+            # before train.ema_start the average follows the weights: averaging across the
+            # first epochs' large moves gives a worse model than either end (E22)
+            self.average.update(self.model, restart=epoch.index < self.cfg.train.ema_start)
         return parts, int(batch["poses"].shape[0])
 
 
@@ -180,8 +184,6 @@ def train_step(
         torch.nn.utils.clip_grad_norm_(ctx.trainable(), float(ctx.cfg.train.grad_clip))
     ctx.scaler.step(ctx.optimizer)
     ctx.scaler.update()
-    if ctx.average is not None:
-        ctx.average.update(ctx.model)
     values = parts.detached()
     loss = values.pop("total")
     if not math.isfinite(loss):
