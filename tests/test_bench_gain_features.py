@@ -66,21 +66,12 @@ def test_each_gain_is_the_blind_step_against_the_visual_one_from_the_same_state(
 
 
 def test_the_regular_rule_looks_every_fifth_gap(drive, model):
-    from vsvio.data.preprocess import resize_uint8
-    from vsvio.inference import StreamingVIO
-    from vsvio.model.selection import parse_selection
-
-    engine = _script().RuleFire(model, "regular", charge=0.0)
-    vio = StreamingVIO(model, selection=parse_selection("full"), engine=engine)
-    size = tuple(model.config.image_size)
-    frames = list(drive.frames())
-    used = []
+    script = _script()
     with torch.no_grad():
-        vio.push_resized(resize_uint8(frames[0].image, size), None)
-        for frame in frames[1:]:
-            used.append(vio.push_resized(resize_uint8(frame.image, size), frame.imu).used_visual)
+        poses, used = script.stream(model, drive, script.RuleFire(model, "regular", charge=0.0))
     # gap 0 is forced; the charge then reaches 1 every fifth gap
-    assert [k for k, u in enumerate(used) if u] == list(range(0, len(used), 5))
+    assert np.flatnonzero(used).tolist() == list(range(0, len(drive) - 1, 5))
+    assert poses.shape == (len(drive), 4, 4)
 
 
 def test_auc_of_a_perfect_and_a_reversed_score():

@@ -80,17 +80,27 @@ class BothBranches(ReferenceEngine):
         return (with_vision if used else without), used, float(prob[0])
 
 
-def drive_table(model, sequence, selection: str, seed: int) -> dict[str, np.ndarray]:
-    """Every gap of one drive (the forced first one left out): gain and features."""
-    engine = BothBranches(model)
+def stream(model, sequence, engine, selection: str = "full", seed: int = 0):
+    """Push every frame of ``sequence`` through ``engine``: the poses ``(N, 4, 4)`` (the
+    first is the ground truth's) and each gap's decision."""
     vio = StreamingVIO(model, selection=parse_selection(selection), device="cpu", engine=engine,
                        seed=seed)  # fmt: skip
     vio.reset(initial_pose=sequence.poses[0])
-    frames = list(sequence.frames())
     size = tuple(model.config.image_size)
+    frames = list(sequence.frames())
     vio.push_resized(resize_uint8(frames[0].image, size), None)
+    poses, used = [sequence.poses[0]], []
     for frame in frames[1:]:
-        vio.push_resized(resize_uint8(frame.image, size), frame.imu)
+        result = vio.push_resized(resize_uint8(frame.image, size), frame.imu)
+        poses.append(result.pose)
+        used.append(result.used_visual)
+    return np.asarray(poses), np.asarray(used, dtype=bool)
+
+
+def drive_table(model, sequence, selection: str, seed: int) -> dict[str, np.ndarray]:
+    """Every gap of one drive (the forced first one left out): gain and features."""
+    engine = BothBranches(model)
+    stream(model, sequence, engine, selection, seed)
     gt = relative_poses(sequence.poses)
     rows = engine.records
     dt = float(np.median(np.diff(sequence.timestamps)))
@@ -261,7 +271,6 @@ def probe(
     model, _ = load_checkpoint(checkpoint)
     model.eval()
     drives = [load_kitti_sequence(data, n, require_poses=True) for n in sequences.split(",")]
-    size = tuple(model.config.image_size)
     results: dict[str, dict] = {}
     with torch.no_grad():
         for rule in rules.split(","):
@@ -269,18 +278,8 @@ def probe(
             for seed in range(seeds):
                 charge = float(np.random.default_rng(seed).random())
                 for drive in drives:
-                    engine = RuleFire(model, rule, charge)
-                    vio = StreamingVIO(model, selection=parse_selection("full"), device="cpu",
-                                       engine=engine)  # fmt: skip
-                    vio.reset(initial_pose=drive.poses[0])
-                    poses, used = [drive.poses[0]], []
-                    frames = list(drive.frames())
-                    vio.push_resized(resize_uint8(frames[0].image, size), None)
-                    for frame in frames[1:]:
-                        r = vio.push_resized(resize_uint8(frame.image, size), frame.imu)
-                        poses.append(r.pose)
-                        used.append(r.used_visual)
-                    t_rel.append(trajectory_metrics(drive.poses, np.asarray(poses))["t_rel"])
+                    poses, used = stream(model, drive, RuleFire(model, rule, charge))
+                    t_rel.append(trajectory_metrics(drive.poses, poses)["t_rel"])
                     usage.append(float(np.mean(used)))
             results[rule] = {"t_rel": float(np.mean(t_rel)), "t_rel_runs": t_rel,
                              "usage": float(np.mean(usage))}  # fmt: skip
