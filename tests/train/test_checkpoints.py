@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import yaml
+
 from vsvio.config import load_config, to_yaml
 from vsvio.train.checkpoints import CONFIG_FILE, check_run_dir
 
@@ -16,3 +18,15 @@ def test_a_run_saved_before_a_new_option_still_resumes(tmp_path):
     assert check_run_dir(tmp_path, cfg, resume=True) is None
     changed = load_config("tiny", ["train.seed=5"])
     assert "differs" in check_run_dir(tmp_path, changed, resume=True)
+
+
+def test_a_flow_pretraining_run_compares_through_its_own_schema(tmp_path):
+    from vsvio.flow.config import load_flow_config
+
+    cfg = load_flow_config("tiny")
+    (tmp_path / CONFIG_FILE).write_text(to_yaml(cfg), encoding="utf-8")
+    assert check_run_dir(tmp_path, cfg, resume=True) is None
+    saved = yaml.safe_load(to_yaml(cfg))
+    saved["train"]["no_such_key"] = 1  # written by a version with an option this one lacks
+    (tmp_path / CONFIG_FILE).write_text(yaml.safe_dump(saved), encoding="utf-8")
+    assert "no_such_key" in check_run_dir(tmp_path, cfg, resume=True)

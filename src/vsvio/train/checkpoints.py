@@ -13,11 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from vsvio.config import load_run_config, to_dict, to_yaml
+from vsvio.config import load_run_config, read_yaml_mapping, structured_config, to_dict, to_yaml
 from vsvio.config_schema import RunConfig
-from vsvio.errors import TrainingError
+from vsvio.errors import ConfigError, TrainingError
 from vsvio.train.averaging import WeightAverage
 from vsvio.train.stages import StagePlan
 from vsvio.train.state import TrainerState
@@ -42,9 +42,11 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
     if resume:
         if not config_file.is_file():
             return f"{run_dir}: not a vsvio run folder (no {CONFIG_FILE}); nothing to resume"
-        # compared through the schema, so that a run saved before a new option (which then
-        # takes its default) still resumes
-        if to_yaml(load_run_config(config_file)) != to_yaml(cfg):
+        try:
+            saved = _through_schema(config_file, cfg)
+        except ConfigError as exc:  # a key this version no longer has, a wrong type
+            return str(exc)
+        if saved != to_yaml(cfg):
             return f"{config_file}: differs from the config given to resume; resume as saved"
         return None
     # hidden names are atomic writes a kill interrupted (``.config.yaml.*.tmp``), not a run
@@ -52,6 +54,13 @@ def check_run_dir(run_dir: Path, cfg: DictConfig, resume: bool) -> str | None:
         hint = " (use --resume to continue it)" if config_file.is_file() else ""
         return f"{run_dir}: folder is not empty; refusing to write a new run into it{hint}"
     return None
+
+
+def _through_schema(config_file: Path, cfg: DictConfig) -> str:
+    """``config_file`` read into the schema of ``cfg`` (a VIO or a flow run), as YAML: a run
+    saved before a new option, which then takes its default, compares equal and resumes."""
+    schema = OmegaConf.get_type(cfg)
+    return to_yaml(structured_config(schema, read_yaml_mapping(config_file), str(config_file)))
 
 
 def load_resume_config(run_dir: str | Path) -> DictConfig:
@@ -161,8 +170,6 @@ def init_from_checkpoint(
 ) -> TrainerState:
     """Continue from another run's end-of-epoch checkpoint (e.g. a shared warm-up): its
     raw weights, moments and (when both runs average) its weight average."""
-    from omegaconf import OmegaConf
-
     from vsvio.model.config import POLICY_TRAINING_FIELDS
 
     # A warm-up never runs the policy, so the policy's training switches may change here.
