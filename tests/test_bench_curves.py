@@ -16,6 +16,14 @@ def _script():
     return module
 
 
+def _points(tmp_path: Path, lines: list[str]) -> list[dict]:
+    """``read_points`` of a ``train.log`` holding ``lines`` as the trainer logs them."""
+    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
+    log = tmp_path / "train.log"
+    log.write_text("\n".join(prefix + line for line in lines))
+    return _script().read_points(log)
+
+
 def _root(path: Path, names: list[str]) -> Path:
     for name in names:
         (path / "sequences" / name / "image_2").mkdir(parents=True)
@@ -81,9 +89,7 @@ def _save(cfg, path: Path) -> str:
 
 
 def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first_try(tmp_path):
-    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
-    log = tmp_path / "train.log"
-    log.write_text("\n".join(prefix + line for line in [
+    rows = _points(tmp_path, [
         "9200 training windows, 1150 steps per epoch, 1 process(es), device cpu, amp None",
         "epoch 1/60 [joint] loss 0.00537 (t 0.00462, angle 4.43e-06) usage 100.0% T 5.000 "
         "lr 0.0005 | val t_rel 9.59% r_rel 6.81 t_rmse 0.0688 m usage 100.0% | 480 s, 19 windows/s",
@@ -91,33 +97,27 @@ def test_points_come_from_the_validated_epochs_a_resumed_one_replacing_its_first
         "lr 0.0005 | val t_rel 9.09% r_rel 4.70 t_rmse 0.0624 m usage 100.0% | 462 s, 19 windows/s",
         "epoch 2/60 [joint] loss 0.00130 (t 0.00090, angle 1.1e-06) usage 100.0% T 5.000 "
         "lr 0.0005 | val t_rel 8.50% r_rel 4.70 t_rmse 0.0600 m usage 100.0% | 462 s, 19 windows/s",
-    ]))  # fmt: skip
-    rows = _script().read_points(log)
+    ])  # fmt: skip
     assert [(r["epoch"], r["steps"], r["t_rel"]) for r in rows] == [(1, 1150, 9.59), (2, 2300, 8.5)]
 
 
 def test_a_curve_from_a_warmup_counts_only_its_own_steps(tmp_path):
-    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
-    log = tmp_path / "train.log"
-    log.write_text("\n".join(prefix + line for line in [
+    rows = _points(tmp_path, [
         "starting from W/warmup.pt at epoch 4 (stage warmup): its weights and optimiser "
         "replace the train.flownet start",
         "14545 training windows, 1818 steps per epoch, 1 process(es), device cpu, amp None",
         "epoch 5/64 [joint] loss 0.00511 (t 0.00447, angle 3.36e-06) usage 100.0% T 5.000 "
         "lr 0.0005 | val t_rel 17.15% r_rel 6.49 t_rmse 0.1717 m usage 100.0% | 731 s",
-    ]))  # fmt: skip
-    rows = _script().read_points(log)
+    ])  # fmt: skip
     assert [(r["epoch"], r["steps"]) for r in rows] == [(5, 1818)]
 
 
 def test_a_curve_of_averaged_weights_keeps_the_raw_weights_beside(tmp_path):
-    prefix = "2026-12-18 00:00:00,000 INFO vsvio.train.trainer: "
-    log = tmp_path / "train.log"
-    log.write_text("\n".join(prefix + line for line in [
+    rows = _points(tmp_path, [
         "9200 training windows, 1150 steps per epoch, 1 process(es), device cpu, amp None",
         "epoch 1/60 [joint] loss 0.00537 (t 0.00462, angle 4.43e-06) usage 100.0% T 5.000 "
         "lr 0.0005 | val t_rel 7.10% r_rel 6.81 t_rmse 0.0588 m usage 100.0% (raw weights: "
         "t_rel 9.59% t_rmse 0.0688 m) | 480 s, 19 windows/s",
-    ]))  # fmt: skip
-    (row,) = _script().read_points(log)
+    ])  # fmt: skip
+    (row,) = rows
     assert (row["t_rel"], row["raw_t_rel"], row["raw_t_rmse"]) == (7.10, 9.59, 0.0688)

@@ -152,6 +152,23 @@ def linear_rank_score(train: list[dict], test: dict, names: tuple[str, ...]) -> 
     return design(test) @ coef
 
 
+def held_out_aucs(tables: list[dict], names: tuple[str, ...], usage: float) -> list[float]:
+    """Each drive's AUC of the linear rank score fitted on the other drives."""
+    return [
+        auc(linear_rank_score(tables[:i] + tables[i + 1 :], t, names), top_share(t["gain"], usage))
+        for i, t in enumerate(tables)
+    ]
+
+
+def load_model_and_drives(checkpoint: Path, data: Path, sequences: str):
+    """The checkpoint's model in eval mode (one thread) and the drives, with their poses."""
+    torch.set_num_threads(1)
+    model, _ = load_checkpoint(checkpoint)
+    model.eval()
+    names = [s for s in sequences.split(",") if s]
+    return model, [load_kitti_sequence(data, n, require_poses=True) for n in names]
+
+
 @app.command()
 def features(
     data: Path = typer.Option(..., help="KITTI-layout root of the drives."),
@@ -163,15 +180,10 @@ def features(
     out: Path = typer.Option(..., help="JSON file for the figures."),
 ) -> None:
     """Gain of vision per gap against the features a policy has, and the privileged ones."""
-    torch.set_num_threads(1)
-    model, _ = load_checkpoint(checkpoint)
-    model.eval()
-    names = [s for s in sequences.split(",") if s]
-    tables = []
+    model, drives = load_model_and_drives(checkpoint, data, sequences)
+    names = [d.name for d in drives]
     with torch.no_grad():
-        for name in names:
-            sequence = load_kitti_sequence(data, name, require_poses=True)
-            tables.append(drive_table(model, sequence, selection, seed))
+        tables = [drive_table(model, drive, selection, seed) for drive in drives]
     pooled = {k: np.concatenate([t[k] for t in tables]) for k in tables[0]}
     positive = np.concatenate([top_share(t["gain"], usage) for t in tables])
     figures = {"checkpoint": str(checkpoint), "data": str(data), "sequences": names,
@@ -185,19 +197,11 @@ def features(
             "spearman_with_gain": float(spearmanr(values, pooled["gain"]).statistic),
             "auc_top": auc(values, positive),
         }
-    held_out = []
-    for i, table in enumerate(tables):
-        score = linear_rank_score(tables[:i] + tables[i + 1 :], table, OBSERVABLE)
-        held_out.append(auc(score, top_share(table["gain"], usage)))
+    held_out = held_out_aucs(tables, OBSERVABLE, usage)
     figures["observable_linear_auc_held_out"] = held_out
     # the policy's own p on each drive, to set beside the held-out linear scores
     figures["p_auc_by_drive"] = [auc(t["p"], top_share(t["gain"], usage)) for t in tables]
-    everything = (*OBSERVABLE, *PRIVILEGED)
-    figures["all_linear_auc_held_out"] = [
-        auc(linear_rank_score(tables[:i] + tables[i + 1 :], t, everything),
-            top_share(t["gain"], usage))
-        for i, t in enumerate(tables)
-    ]  # fmt: skip
+    figures["all_linear_auc_held_out"] = held_out_aucs(tables, (*OBSERVABLE, *PRIVILEGED), usage)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=1) + "\n")
     print(f"{figures['gaps']} gaps, vision on {100 * figures['visual_share']:.1f} %")
@@ -267,10 +271,7 @@ def probe(
     """t_rel and usage of fire rules on one model's weights: does the correction help?"""
     from vsvio.metrics import trajectory_metrics
 
-    torch.set_num_threads(1)
-    model, _ = load_checkpoint(checkpoint)
-    model.eval()
-    drives = [load_kitti_sequence(data, n, require_poses=True) for n in sequences.split(",")]
+    model, drives = load_model_and_drives(checkpoint, data, sequences)
     results: dict[str, dict] = {}
     with torch.no_grad():
         for rule in rules.split(","):
