@@ -280,7 +280,11 @@ def probe(
                 charge = float(np.random.default_rng(seed).random())
                 for drive in drives:
                     poses, used = stream(model, drive, RuleFire(model, rule, charge))
-                    t_rel.append(trajectory_metrics(drive.poses, poses)["t_rel"])
+                    error = trajectory_metrics(drive.poses, poses)["t_rel"]
+                    if error is None:
+                        raise SystemExit(f"{data}: drive {drive.name} is too short for t_rel "
+                                         "(no 100 m segment)")  # fmt: skip
+                    t_rel.append(error)
                     usage.append(float(np.mean(used)))
             results[rule] = {"t_rel": float(np.mean(t_rel)), "t_rel_runs": t_rel,
                              "usage": float(np.mean(usage))}  # fmt: skip
