@@ -81,6 +81,20 @@ def test_a_curve_from_a_warmup_keeps_that_stage_and_overrides_nothing(tmp_path):
     load_config(_save(warm, tmp_path / "curve.yaml"), [])
 
 
+def test_a_curve_continues_a_warmup_or_another_curve_as_each_was_trained(tmp_path):
+    import torch
+
+    from vsvio.model.checkpoint import checkpoint_dict
+    from vsvio.model.vio import build_model
+
+    script, model = _script(), build_model("tiny")
+    for first, expected in (("warmup", True), ("joint", False)):
+        run_config = {"train": {"stages": [{"name": first}, {"name": "joint"}]}}
+        path = tmp_path / f"{first}.pt"
+        torch.save(checkpoint_dict(model, {"run_config": run_config}), path)
+        assert script.began_with_warmup(path) is expected
+
+
 def _save(cfg, path: Path) -> str:
     from omegaconf import OmegaConf
 

@@ -53,6 +53,8 @@ STEPS_LINE = re.compile(r"(?P<windows>\d+) training windows, (?P<steps>\d+) step
 RAW_PART = re.compile(
     r"\(raw weights: t_rel (?P<raw_t_rel>[\d.]+)% t_rmse (?P<raw_t_rmse>[\d.]+) m\)"
 )
+#: the one stage a curve trains (its epochs and lr come from the command line)
+CURVE_STAGE = {"name": "joint", "selection": "full", "policy_trainable": False}
 #: a run started from another's checkpoint (``--init-from``): its epochs before are not the curve's
 START_LINE = re.compile(r"starting from .* at epoch (?P<epoch>\d+) ")
 
@@ -114,7 +116,9 @@ def train(
         None, help="More training worlds: every drive of this root, renamed after the base's."
     ),
     init_from: Path | None = typer.Option(
-        None, help="Start from the base recipe's warm-up checkpoint: its first stage is kept."
+        None,
+        help="Start from a checkpoint: the recipe's warm-up (its first stage is kept) "
+        "or an epoch of another curve (its history is the curve stage's).",
     ),
 ) -> None:
     """Start the curve's run, or resume it where it stopped."""
@@ -131,7 +135,8 @@ def train(
     settings = {"data.root": str(root), "data.cache_dir": str(work / "cache"),
                 "data.stride": stride, "data.train_sequences": train_names,
                 "data.val_sequences": test_names}  # fmt: skip
-    cfg = curve_stages(cfg, epochs, lr, keep_warmup=init_from is not None, settings=settings)
+    keep_warmup = init_from is not None and began_with_warmup(init_from)
+    cfg = curve_stages(cfg, epochs, lr, keep_warmup=keep_warmup, settings=settings)
     cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(set_))
     work.mkdir(parents=True, exist_ok=True)
     config = work / "curve.yaml"
@@ -146,8 +151,7 @@ def curve_stages(cfg, epochs: int, lr: float, keep_warmup: bool, settings: dict)
     keeps the base's first stage before it, as trained (a run started from that warm-up's
     checkpoint must repeat its history, which the trainer checks); full modality is then
     the curve stage's own selection instead of an override of every stage."""
-    stage = {"name": "joint", "epochs": epochs, "lr": lr, "selection": "full",
-             "policy_trainable": False}  # fmt: skip
+    stage = {**CURVE_STAGE, "epochs": epochs, "lr": lr}
     warmup = [OmegaConf.to_container(cfg.train.stages[0])] if keep_warmup else []
     OmegaConf.update(cfg, "train.stages", [*warmup, stage], merge=False)
     settings = {**settings, "train.val_every": 1,
@@ -155,6 +159,16 @@ def curve_stages(cfg, epochs: int, lr: float, keep_warmup: bool, settings: dict)
     for key, value in settings.items():
         OmegaConf.update(cfg, key, value, merge=False)
     return cfg
+
+
+def began_with_warmup(checkpoint: Path) -> bool:
+    """Whether the run that saved ``checkpoint`` began with a stage other than the curve's
+    own (a recipe's warm-up), so that a curve started from it repeats that stage (the
+    trainer checks the history); an epoch of another curve began with the curve stage."""
+    from vsvio.model.checkpoint import read_checkpoint
+
+    stages = read_checkpoint(checkpoint).get("run_config", {}).get("train", {}).get("stages", [])
+    return bool(stages) and stages[0].get("name") != CURVE_STAGE["name"]
 
 
 def _vsvio(*args: str) -> int:
