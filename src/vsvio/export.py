@@ -14,6 +14,10 @@ file                     graph (batch 1, fp32 unless stated)
 ``policy.onnx``          ``imu``, ``h`` → ``logits (1, 2)``: the decision *before* the
                          encoder, for learned selections (fixed schedules need only the
                          two graphs above)
+(correction)             under ``model.policy_correction`` both graphs above also take
+                         ``correction (1, 6)``, the last visual gap's pose with vision minus
+                         without (the runtime gets it from a second ``step.onnx`` run with
+                         zeros at each visual gap)
 ``vsvio_onnx.json``      what the folder is (``"format": "vsvio-onnx"``): the model config,
                          the preset, the checkpoint's ``meta`` (its sensor setup), the
                          opset and the graphs' I/O names
@@ -54,7 +58,7 @@ from vsvio.data.preprocess import normalize
 from vsvio.errors import VSVIOError
 from vsvio.model.config import ModelConfig
 from vsvio.model.policy import vision_probability
-from vsvio.model.vio import VIO
+from vsvio.model.vio import CORRECTION_DIM, VIO
 from vsvio.model.zoo import EXPORT_MANIFEST
 
 logger = logging.getLogger(__name__)
@@ -102,24 +106,25 @@ class StepGraph(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, imu, feature, h, c):
+    def forward(self, imu, feature, h, c, correction=None):
         windows = imu[:, None]  # (1, 1, 11, 6): one gap
         inertial = self.model.inertial_feature(windows)
-        p_visual = vision_probability(self.model.policy_logits(inertial[:, 0], h))
+        p_visual = vision_probability(self.model.policy_logits(inertial[:, 0], h, correction))
         pose, (h_out, c_out) = self.model.update(feature[:, None], inertial, windows, (h, c))
         return pose[:, 0], p_visual, h_out, c_out
 
 
 class PolicyGraph(nn.Module):
-    """``imu (B, 11, 6)``, ``h (layers, B, hidden)`` → policy ``logits (B, 2)``."""
+    """``imu (B, 11, 6)``, ``h (layers, B, hidden)`` (and ``correction (B, 6)`` under
+    ``policy_correction``) → policy ``logits (B, 2)``."""
 
     def __init__(self, model: VIO) -> None:
         super().__init__()
         self.model = model
 
-    def forward(self, imu, h):
+    def forward(self, imu, h, correction=None):
         inertial = self.model.inertial_feature(imu[:, None])[:, 0]
-        return self.model.policy_logits(inertial, h)
+        return self.model.policy_logits(inertial, h, correction)
 
 
 def _example_inputs(model: VIO) -> dict[str, tuple[torch.Tensor, ...]]:
@@ -130,10 +135,13 @@ def _example_inputs(model: VIO) -> dict[str, tuple[torch.Tensor, ...]]:
     imu = torch.randn(1, IMU_WINDOW, 6, generator=gen)
     state = torch.randn(2, cfg.lstm_layers, 1, cfg.lstm_hidden, generator=gen) * 0.1
     feature = torch.randn(1, cfg.v_dim, generator=gen) * 0.1
+    extra = ()
+    if cfg.policy_correction:
+        extra = (torch.randn(1, CORRECTION_DIM, generator=gen) * 0.01,)
     return {
         "encoder": (frames[0], frames[1]),
-        "step": (imu, feature, state[0], state[1]),
-        "policy": (imu.clone(), state[0].clone()),
+        "step": (imu, feature, state[0], state[1], *extra),
+        "policy": (imu.clone(), state[0].clone(), *(e.clone() for e in extra)),
     }
 
 
@@ -143,6 +151,16 @@ GRAPHS: dict[str, tuple[type[nn.Module], str, list[str], list[str]]] = {
              ["pose", "p_visual", "h_out", "c_out"]),
     "policy": (PolicyGraph, POLICY_FILE, ["imu", "h"], ["logits"]),
 }  # fmt: skip
+#: The graphs that take the last correction as a further input under ``policy_correction``.
+CORRECTION_INPUT, CORRECTION_GRAPHS = "correction", ("step", "policy")
+
+
+def graph_inputs(key: str, config: ModelConfig) -> list[str]:
+    """The input names of graph ``key`` for a model of ``config``."""
+    inputs = GRAPHS[key][2]
+    if config.policy_correction and key in CORRECTION_GRAPHS:
+        return [*inputs, CORRECTION_INPUT]
+    return list(inputs)
 
 
 def export_graphs(model: VIO) -> dict[str, bytes]:
@@ -166,7 +184,8 @@ def export_graphs(model: VIO) -> dict[str, bytes]:
     try:
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the exporter's own deprecation chatter
-            for key, (graph_cls, _, inputs, outputs) in GRAPHS.items():
+            for key, (graph_cls, _, _, outputs) in GRAPHS.items():
+                inputs = graph_inputs(key, model.config)
                 program = torch.onnx.export(
                     graph_cls(model), examples[key], input_names=inputs, output_names=outputs,
                     opset_version=OPSET, dynamo=True, verbose=False,
@@ -236,7 +255,8 @@ def manifest(model: VIO, meta: dict | None = None, source: str | None = None) ->
         "model_config": model.config.to_dict(),
         "opset": OPSET,
         "graphs": {
-            key: {"file": f, "inputs": i, "outputs": o} for key, (_, f, i, o) in GRAPHS.items()
+            key: {"file": f, "inputs": graph_inputs(key, model.config), "outputs": o}
+            for key, (_, f, _, o) in GRAPHS.items()
         },  # fmt: skip
     }
 

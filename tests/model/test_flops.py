@@ -56,3 +56,14 @@ def test_paper_saving_at_20_percent_usage_matches_the_paper():
     cfg = MODEL_PRESETS["paper"]
     full, part = gflops_per_frame(cfg, 1.0), gflops_per_frame(cfg, 0.2)
     assert 1 - part / full == pytest.approx(0.8 * 15.527 / 15.564, rel=1e-3)
+
+
+def test_a_policy_reading_the_correction_pays_one_blind_step_per_visual_gap():
+    cfg = MODEL_PRESETS["tiny"].replace(policy_correction=True)
+    on, off = flops_per_step(cfg, True), flops_per_step(cfg, False)
+    blind = on["fusion"] + on["pose_lstm"] + on["regressor"]
+    assert on["blind_branch"] == blind > 0 and off["blind_branch"] == 0
+    assert on["total"] - off["total"] == TINY_ENCODER_FLOPS + blind
+    assert flops_per_step(cfg, True, policy=False)["blind_branch"] == 0  # no policy, no need
+    full, none = gflops_per_frame(cfg, 1.0), gflops_per_frame(cfg, 0.0)
+    assert full - none == pytest.approx((TINY_ENCODER_FLOPS + blind) / 1e9, rel=1e-12)

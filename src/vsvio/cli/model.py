@@ -15,7 +15,7 @@ _USAGES = (1.0, 0.5, 0.2)
 
 def model_summary(model) -> dict:
     """Parameters and FLOPs of a :class:`~vsvio.model.VIO` as a plain dict."""
-    from vsvio.model.flops import PARTS, flops_per_step, gflops_per_frame
+    from vsvio.model.flops import BLIND_BRANCH, PARTS, flops_per_step, gflops_per_frame
 
     cfg = model.config
     params = model.parameter_counts()
@@ -25,7 +25,11 @@ def model_summary(model) -> dict:
         "model_config": cfg.to_dict(),
         "parameters": params,
         "flops_convention": "FLOPs = 2 x MAC (torch.utils.flop_counter); LSTM counted by hand",
-        "gflops_per_step": {part: flops[part] / 1e9 for part in (*PARTS, "total")},
+        "gflops_per_step": {
+            part: flops[part] / 1e9
+            for part in (*PARTS, BLIND_BRANCH, "total")
+            if part != BLIND_BRANCH or flops[part]
+        },  # fmt: skip
         "gflops_per_frame": {
             f"usage={u:g}": gflops_per_frame(cfg, u, policy=True) for u in _USAGES
         },

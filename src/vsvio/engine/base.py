@@ -10,6 +10,11 @@ is written:
 2. ``logits()``: the policy's logits from it and the previous LSTM state (learned only);
 3. ``encode()``: the visual feature of the previous and current frames (only when chosen);
 4. ``update(visual)``: fusion, the LSTM step and the pose regressor; the new state.
+
+A policy that reads the last visual gap's correction (``model.policy_correction``) also
+needs, at every visual gap, ``blind()``: the gap's pose without vision from the same state
+(the state unchanged); ``correct(delta)`` hands the engine the difference for the next
+``logits()``.
 """
 
 from __future__ import annotations
@@ -90,7 +95,14 @@ class StepEngine(ABC):
 
 
 class DecideFirstEngine(StepEngine):
-    """An engine made of the four parts, run in the decision-first order."""
+    """An engine made of the four parts, run in the decision-first order.
+
+    Attributes:
+        tracks_correction: the policy reads the last visual gap's correction (set by the
+            engine from the model's config).
+    """
+
+    tracks_correction: bool = False
 
     @abstractmethod
     def begin(self, imu: torch.Tensor) -> None:
@@ -108,6 +120,15 @@ class DecideFirstEngine(StepEngine):
     def update(self, visual: bool) -> np.ndarray:
         """Fuse (the kept visual feature, or zeros), step the LSTM, regress; ``(6,)``."""
 
+    def blind(self) -> np.ndarray:
+        """The gap's pose ``(6,)`` without vision, from the current state, which stays as it
+        is (``tracks_correction`` only)."""
+        raise ModelError(f"the {self.name} engine cannot run a policy that reads the correction")
+
+    def correct(self, delta: np.ndarray) -> None:
+        """Keep ``delta`` ``(6,)``, the last visual gap's correction, for the next logits."""
+        raise ModelError(f"the {self.name} engine cannot run a policy that reads the correction")
+
     def encoder_only(self) -> None:
         self.encode()
 
@@ -119,6 +140,12 @@ class DecideFirstEngine(StepEngine):
             step, 1, logits=logits, training=False, generator=generator, device=self.device
         )
         used = bool(decision[0] > 0.5)
+        blind = None
         if used:
             self.encode()
-        return self.update(used), used, float(prob[0])
+            if self.tracks_correction:
+                blind = self.blind()
+        pose = self.update(used)
+        if blind is not None:
+            self.correct(pose - blind)
+        return pose, used, float(prob[0])

@@ -34,7 +34,7 @@ from vsvio.engine.fast_parts import PACK_MIN_WEIGHTS, FastEncoder, FastLSTM
 from vsvio.engine.fast_small import folded_ops, gyro_euler_numpy, run_ops
 from vsvio.errors import ModelError
 from vsvio.model.step_layers import step_layers
-from vsvio.model.vio import VIO
+from vsvio.model.vio import CORRECTION_DIM, VIO
 
 logger = logging.getLogger(__name__)
 
@@ -85,6 +85,7 @@ class FastEngine(DecideFirstEngine):
         # concatenation fusion: the LSTM's visual columns are a matrix a skipped frame skips
         self.split_visual = model.visual_columns > 0
         self.gyro_prior = cfg.rotation_prior == "gyro"
+        self.tracks_correction = model.tracks_correction
         with torch.no_grad():
             layers = step_layers(model)
             self._inertial_ops = _frozen_ops(layers.inertial_conv, device)
@@ -113,6 +114,11 @@ class FastEngine(DecideFirstEngine):
         self._pose = torch.zeros(1, 6, device=device)
         self._h = torch.zeros(layers, 1, hidden, device=device)
         self._c = torch.zeros(layers, 1, hidden, device=device)
+        # under policy_correction: the last visual gap's correction, and the blind branch's
+        # state and pose (a scratch copy: the blind step must not move the real state)
+        self._correction = torch.zeros(1, CORRECTION_DIM, device=device)
+        self._h_blind, self._c_blind = torch.zeros_like(self._h), torch.zeros_like(self._c)
+        self._pose_blind = torch.zeros(1, 6, device=device)
         self._graphs: dict[str, Callable[[], None]] = {}
         if device.type == "cuda" and cuda_graphs:
             self._capture_graphs()
@@ -123,6 +129,7 @@ class FastEngine(DecideFirstEngine):
     def reset(self) -> None:
         self._h.zero_()
         self._c.zero_()
+        self._correction.zero_()
 
     def push_frame(self, frame: torch.Tensor) -> None:
         self._current = 1 - self._current
@@ -145,21 +152,32 @@ class FastEngine(DecideFirstEngine):
         self._fi.copy_(run_ops(self._inertial_proj, x.flatten(1)))
 
     def _logits_static(self) -> None:
-        x = torch.cat([self._fi, self._h[-1]], dim=-1)
-        self._logits.copy_(run_ops(self._policy_ops, x))
+        parts = [self._fi, self._h[-1]]
+        if self.tracks_correction:
+            parts.append(self._correction)
+        self._logits.copy_(run_ops(self._policy_ops, torch.cat(parts, dim=-1)))
 
     def _encode_static(self) -> None:
         self._fv.copy_(self.encoder(self._pair))
 
     def _update_static(self, visual: bool) -> None:
+        self._pose.copy_(self._lstm_and_regress(visual, self._h, self._c))
+
+    def _blind_static(self) -> None:
+        self._h_blind.copy_(self._h)
+        self._c_blind.copy_(self._c)
+        self._pose_blind.copy_(self._lstm_and_regress(False, self._h_blind, self._c_blind))
+
+    def _lstm_and_regress(self, visual: bool, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """The LSTM step from ``h, c`` (overwritten) and the regressor: ``(1, 6)``."""
         fv = self._fv if visual else None
         if self.split_visual:
-            top = self.lstm.step(self._fi, self._h, self._c, visual=fv)
+            top = self.lstm.step(self._fi, h, c, visual=fv)
         else:
             fv3 = self._fv[:, None] if visual else self._zero_fv
             fused = self.fusion(fv3, self._fi[:, None])[:, 0]
-            top = self.lstm.step(fused, self._h, self._c)
-        self._pose.copy_(run_ops(self._regressor_ops, top))
+            top = self.lstm.step(fused, h, c)
+        return run_ops(self._regressor_ops, top)
 
     def _run(self, name: str, fn: Callable[[], None]) -> None:
         graph = self._graphs.get(name)
@@ -188,10 +206,23 @@ class FastEngine(DecideFirstEngine):
     def update(self, visual: bool) -> np.ndarray:
         self._run("update_visual" if visual else "update_skip",
                   lambda: self._update_static(visual))  # fmt: skip
-        pose = self._pose[0].to("cpu", torch.float64).numpy()
+        return self._with_prior(self._pose)
+
+    @torch.inference_mode()
+    def blind(self) -> np.ndarray:
+        self._run("blind", self._blind_static)
+        return self._with_prior(self._pose_blind)
+
+    @torch.inference_mode()
+    def correct(self, delta: np.ndarray) -> None:
+        self._correction.copy_(torch.from_numpy(delta).to(torch.float32)[None],
+                               non_blocking=True)  # fmt: skip
+
+    def _with_prior(self, pose: torch.Tensor) -> np.ndarray:
+        out = pose[0].to("cpu", torch.float64).numpy()
         if self.gyro_prior:  # as VIO.regress: the gyro's angles plus the regressed ones
-            pose[:3] += self._prior
-        return pose
+            out[:3] += self._prior
+        return out
 
     # ------------------------------------------------------------------- CUDA graphs
 
@@ -203,6 +234,8 @@ class FastEngine(DecideFirstEngine):
             "update_visual": lambda: self._update_static(True),
             "update_skip": lambda: self._update_static(False),
         }
+        if self.tracks_correction:
+            parts["blind"] = self._blind_static
         try:
             with torch.inference_mode():
                 # warm-up on a side stream (cuDNN picks its algorithms), as torch's docs ask

@@ -15,6 +15,7 @@ from vsvio.conventions import IMU_WINDOW
 from vsvio.engine.base import DecideFirstEngine
 from vsvio.errors import ModelError
 from vsvio.model.config import ModelConfig
+from vsvio.model.vio import CORRECTION_DIM
 
 
 class OnnxEngine(DecideFirstEngine):
@@ -77,6 +78,9 @@ class OnnxEngine(DecideFirstEngine):
         self._feature = self._zeros
         state = (config.lstm_layers, 1, config.lstm_hidden)
         self._h, self._c = np.zeros(state, np.float32), np.zeros(state, np.float32)
+        # under policy_correction the policy and step graphs take the last correction too
+        self.tracks_correction = config.policy_correction
+        self._correction = np.zeros((1, CORRECTION_DIM), np.float32)
 
     @classmethod
     def from_model(
@@ -102,6 +106,7 @@ class OnnxEngine(DecideFirstEngine):
     def reset(self) -> None:
         self._h[:] = 0.0
         self._c[:] = 0.0
+        self._correction = np.zeros((1, CORRECTION_DIM), np.float32)
 
     def push_frame(self, frame: torch.Tensor) -> None:
         self._current = 1 - self._current
@@ -111,7 +116,8 @@ class OnnxEngine(DecideFirstEngine):
         self._imu[0] = imu.numpy()
 
     def logits(self) -> torch.Tensor:
-        (logits,) = self.sessions["policy"].run(None, {"imu": self._imu, "h": self._h})
+        inputs = {"imu": self._imu, "h": self._h, **self._correction_input()}
+        (logits,) = self.sessions["policy"].run(None, inputs)
         return torch.from_numpy(logits).to(self.device)
 
     def encode(self) -> None:
@@ -121,8 +127,21 @@ class OnnxEngine(DecideFirstEngine):
         )
 
     def update(self, visual: bool) -> np.ndarray:
-        feature = self._feature if visual else self._zeros
-        pose, _, self._h, self._c = self.sessions["step"].run(
-            None, {"imu": self._imu, "feature": feature, "h": self._h, "c": self._c}
-        )
-        return pose[0].astype(np.float64)
+        pose, self._h, self._c = self._step(self._feature if visual else self._zeros)
+        return pose
+
+    def blind(self) -> np.ndarray:
+        return self._step(self._zeros)[0]
+
+    def correct(self, delta: np.ndarray) -> None:
+        self._correction = np.asarray(delta, np.float32)[None]
+
+    def _step(self, feature: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The step graph from the kept state: the pose ``(6,)`` and the new ``h``, ``c``."""
+        inputs = {"imu": self._imu, "feature": feature, "h": self._h, "c": self._c,
+                  **self._correction_input()}  # fmt: skip
+        pose, _, h, c = self.sessions["step"].run(None, inputs)
+        return pose[0].astype(np.float64), h, c
+
+    def _correction_input(self) -> dict[str, np.ndarray]:
+        return {"correction": self._correction} if self.tracks_correction else {}

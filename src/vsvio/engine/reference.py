@@ -35,6 +35,7 @@ class ReferenceEngine(DecideFirstEngine):
                              "engine for bf16")  # fmt: skip
         super().__init__(dtype, torch.device(device))
         self.model = model
+        self.tracks_correction = model.tracks_correction
         self._zero_visual = torch.zeros(1, 1, model.config.v_dim, device=self.device)
         self.reset()
 
@@ -42,6 +43,7 @@ class ReferenceEngine(DecideFirstEngine):
         self._prev: torch.Tensor | None = None
         self._current: torch.Tensor | None = None
         self._hc: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._correction: torch.Tensor | None = None
 
     def push_frame(self, frame: torch.Tensor) -> None:
         self._prev = self._current
@@ -55,7 +57,7 @@ class ReferenceEngine(DecideFirstEngine):
 
     def logits(self) -> torch.Tensor:
         return self.model.policy_logits(self._inertial[:, 0], None if self._hc is None
-                                        else self._hc[0])  # fmt: skip
+                                        else self._hc[0], self._correction)  # fmt: skip
 
     def encode(self) -> None:
         self._visual = self.model.encode(self._prev, self._current)[:, None]
@@ -63,6 +65,12 @@ class ReferenceEngine(DecideFirstEngine):
     def update(self, visual: bool) -> np.ndarray:
         pose, self._hc = self.advance(visual)
         return pose
+
+    def blind(self) -> np.ndarray:
+        return self.advance(False)[0]
+
+    def correct(self, delta: np.ndarray) -> None:
+        self._correction = torch.as_tensor(delta, dtype=torch.float32, device=self.device)[None]
 
     def advance(self, visual: bool) -> tuple[np.ndarray, tuple[torch.Tensor, torch.Tensor]]:
         """:meth:`update` without keeping the new state: the pose ``(6,)`` and ``(h, c)``."""

@@ -50,6 +50,10 @@ class ModelConfig:
             the raw ``[x_imu, h_prev]``.
         policy_detach_inertial: the policy's gradient stops at the inertial feature, as in
             the paper (``false``: the usage penalty also trains the inertial encoder).
+        policy_correction: the policy also reads the last visual gap's correction: the
+            pose of that gap with vision minus its pose without (``(6,)``, zeros before the
+            first). Every visual gap then runs one blind LSTM step and regressor more (no
+            encoder); docs/policy.md P10.
         rotation_prior: ``none`` (the paper: the regressor outputs the whole rotation) or
             ``gyro`` (it outputs a correction to the gyro's integrated rotation of the gap;
             :mod:`vsvio.model.gyro_prior`).
@@ -71,6 +75,7 @@ class ModelConfig:
     policy_norm: PolicyNorm = "batch"
     policy_standardize: bool = False
     policy_detach_inertial: bool = True
+    policy_correction: bool = False
     rotation_prior: RotationPrior = "none"
 
     def __post_init__(self) -> None:
@@ -138,9 +143,11 @@ class ModelConfig:
 
 #: Fields that change how the policy trains but not the weights a run starts from: a run
 #: may start from another's checkpoint (``--init-from``, e.g. a shared warm-up) across them.
-#: The standardisation statistics load either way only while unused
-#: (:class:`vsvio.model.policy.Policy` refuses trained ones).
-POLICY_TRAINING_FIELDS: tuple[str, ...] = ("policy_standardize", "policy_detach_inertial")
+#: The standardisation statistics, and the correction's input columns, load either way only
+#: while the policy is untrained (:class:`vsvio.model.policy.Policy` refuses trained ones).
+POLICY_TRAINING_FIELDS: tuple[str, ...] = (
+    "policy_standardize", "policy_detach_inertial", "policy_correction",
+)  # fmt: skip
 
 #: Named configs. ``tiny`` was sized so that one training step of 16 windows of 11 frames
 #: takes well under 0.5 s on two CPU cores (``vsvio bench --train`` measures it).

@@ -23,6 +23,9 @@ from vsvio.model.config import ModelConfig
 
 #: Parts in the order a step runs them.
 PARTS = ("inertial_encoder", "policy", "visual_encoder", "fusion", "pose_lstm", "regressor")
+#: Under ``model.policy_correction`` a visual gap also runs its blind branch: the fusion, the
+#: LSTM and the regressor once more, on a zero visual feature.
+BLIND_BRANCH = "blind_branch"
 
 
 def lstm_flops(in_dim: int, hidden: int, layers: int) -> float:
@@ -72,7 +75,7 @@ def part_flops(config: ModelConfig) -> dict[str, float]:
 
 
 def flops_per_step(config: ModelConfig, used_visual: bool, policy: bool = True) -> dict[str, float]:
-    """FLOPs of one frame gap per part, and ``"total"``.
+    """FLOPs of one frame gap per part, :data:`BLIND_BRANCH`, and ``"total"``.
 
     Args:
         config: the model sizes.
@@ -80,17 +83,22 @@ def flops_per_step(config: ModelConfig, used_visual: bool, policy: bool = True) 
         policy: whether the policy ran (``learned`` strategies; fixed schedules skip it).
     """
     parts = part_flops(config)
+    blind = config.policy_correction and policy and used_visual
+    parts[BLIND_BRANCH] = (
+        parts["fusion"] + parts["pose_lstm"] + parts["regressor"] if blind else 0.0
+    )
     if not used_visual:
         parts["visual_encoder"] = 0.0
     if not policy:
         parts["policy"] = 0.0
-    parts["total"] = sum(parts[name] for name in PARTS)
+    parts["total"] = sum(parts[name] for name in (*PARTS, BLIND_BRANCH))
     return parts
 
 
 def gflops_per_frame(config: ModelConfig, usage: float, policy: bool = True) -> float:
-    """Mean GFLOPs per frame gap at a visual usage rate: ``usage·encoder + rest``."""
+    """Mean GFLOPs per frame gap at a visual usage rate: ``usage·(encoder + blind branch)
+    + rest``."""
     with_vision = flops_per_step(config, used_visual=True, policy=policy)
-    encoder = with_vision["visual_encoder"]
-    rest = with_vision["total"] - encoder
-    return (usage * encoder + rest) / 1e9
+    visual = with_vision["visual_encoder"] + with_vision[BLIND_BRANCH]
+    rest = with_vision["total"] - visual
+    return (usage * visual + rest) / 1e9

@@ -59,7 +59,7 @@ class RunningStandardize(nn.Module):
 
 
 class Policy(nn.Module):
-    """3-layer MLP over ``[x_imu, h_prev]`` → 2 logits.
+    """3-layer MLP over ``[x_imu, h_prev]`` (and optionally the last correction) → 2 logits.
 
     Layout ``net = Sequential(Linear, LeakyReLU, BN, Linear, LeakyReLU, BN, Linear)``,
     indices 0/2/3/5/6 as in the original ``Policy_net.net``; with ``standardize`` the input
@@ -74,6 +74,8 @@ class Policy(nn.Module):
         standardize: standardise each input feature first (see :class:`RunningStandardize`).
         detach_inertial: cut the policy's gradient from the inertial feature too, as the
             original does, so the usage penalty cannot reshape the inertial encoder.
+        extra_dim: length of a further input after ``[x_imu, h_prev]`` (the last visual
+            gap's correction, 6; 0: none, the paper's policy).
     """
 
     def __init__(
@@ -84,14 +86,16 @@ class Policy(nn.Module):
         norm: str = "batch",
         standardize: bool = False,
         detach_inertial: bool = True,
+        extra_dim: int = 0,
     ) -> None:
         super().__init__()
         w1, w2 = widths
         norm_layer = nn.BatchNorm1d if norm == "batch" else nn.LayerNorm
-        self.detach_inertial = detach_inertial
-        self.input_norm = RunningStandardize(i_dim + hidden) if standardize else None
+        self.detach_inertial, self.extra_dim = detach_inertial, extra_dim
+        width = i_dim + hidden + extra_dim
+        self.input_norm = RunningStandardize(width) if standardize else None
         self.net = nn.Sequential(
-            nn.Linear(i_dim + hidden, w1),
+            nn.Linear(width, w1),
             nn.LeakyReLU(0.1, inplace=True),
             norm_layer(w1),
             nn.Linear(w1, w2),
@@ -107,6 +111,9 @@ class Policy(nn.Module):
         # without them starts a standardised fine-tuning with fresh ones.
         norm = f"{prefix}input_norm."
         seen = state_dict.get(norm + "batches_seen")
+        untrained = seen is None or int(seen) == 0
+        if untrained:
+            self._widen_for_extra_input(state_dict, prefix)
         if self.input_norm is None and seen is not None and int(seen) == 0:
             for key in [k for k in state_dict if k.startswith(norm)]:
                 del state_dict[key]
@@ -115,20 +122,45 @@ class Policy(nn.Module):
                 state_dict[norm + name] = buffer.detach().clone()
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
-    def forward(self, fi: torch.Tensor, h_prev: torch.Tensor) -> torch.Tensor:
+    def _widen_for_extra_input(self, state_dict: dict, prefix: str) -> None:
+        """A policy without the extra input loads into one with it (a shared warm-up, which
+        never trains the policy): the common columns are the checkpoint's, the extra ones
+        this module's fresh ones (and fresh statistics for them)."""
+        key = f"{prefix}net.0.weight"
+        weight = state_dict.get(key)
+        mine = self.net[0].weight
+        if not self.extra_dim or weight is None or weight.shape[1] == mine.shape[1]:
+            return
+        state_dict[key] = torch.cat([weight, mine.detach()[:, weight.shape[1] :]], dim=1)
+        if self.input_norm is not None:
+            for name in ("running_mean", "running_var"):
+                old = state_dict.get(f"{prefix}input_norm.{name}")
+                if old is not None:
+                    fresh = getattr(self.input_norm, name).detach()[old.shape[0] :]
+                    state_dict[f"{prefix}input_norm.{name}"] = torch.cat([old, fresh])
+
+    def forward(
+        self, fi: torch.Tensor, h_prev: torch.Tensor, extra: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Logits for one step.
 
         Args:
             fi: ``(B, i_dim)`` inertial feature of the current gap.
             h_prev: ``(B, hidden)`` previous last-layer LSTM hidden state; detached here so
                 the policy cannot steer the pose network's memory.
+            extra: ``(B, extra_dim)`` the further input (detached; ``None``: zeros).
 
         Returns:
             ``(B, 2)`` logits, index :data:`VISION` = use vision.
         """
         if self.detach_inertial:
             fi = fi.detach()
-        x = torch.cat([fi, h_prev.detach()], dim=-1)
+        parts = [fi, h_prev.detach()]
+        if self.extra_dim:
+            if extra is None:
+                extra = fi.new_zeros(fi.shape[0], self.extra_dim)
+            parts.append(extra.detach().to(fi.dtype))
+        x = torch.cat(parts, dim=-1)
         if self.input_norm is not None:
             x = self.input_norm(x)
         for layer in self.net:

@@ -49,6 +49,9 @@ from vsvio.model.visual import VisualEncoder
 
 logger = logging.getLogger(__name__)
 
+#: Length of the last visual gap's correction (a relative pose) under ``policy_correction``.
+CORRECTION_DIM = 6
+
 
 @dataclass
 class VIOState:
@@ -58,15 +61,19 @@ class VIOState:
         h: ``(layers, B, hidden)`` LSTM hidden states.
         c: ``(layers, B, hidden)`` LSTM cell states.
         step: frame gaps already processed (selection schedules continue from it).
+        correction: ``(B, 6)`` the last visual gap's pose with vision minus without, for a
+            policy that reads it (``model.policy_correction``; ``None``: none yet, zeros).
     """
 
     h: torch.Tensor
     c: torch.Tensor
     step: int
+    correction: torch.Tensor | None = None
 
     def detach(self) -> VIOState:
         """The same state cut from the autograd graph (truncated BPTT)."""
-        return VIOState(self.h.detach(), self.c.detach(), self.step)
+        correction = None if self.correction is None else self.correction.detach()
+        return VIOState(self.h.detach(), self.c.detach(), self.step, correction)
 
 
 @dataclass
@@ -117,6 +124,7 @@ class VIO(nn.Module):
         self.policy = Policy(
             config.i_dim, config.lstm_hidden, config.policy_hidden, norm=config.policy_norm,
             standardize=config.policy_standardize, detach_inertial=config.policy_detach_inertial,
+            extra_dim=CORRECTION_DIM if config.policy_correction else 0,
         )  # fmt: skip
 
     # -------------------------------------------------- the step's parts (Figure 2)
@@ -130,15 +138,52 @@ class VIO(nn.Module):
         """The inertial encoder: ``(B, T, 11, 6)`` IMU windows → ``(B, T, i_dim)``."""
         return self.inertial_encoder(windows)
 
-    def policy_logits(self, inertial: torch.Tensor, h: torch.Tensor | None) -> torch.Tensor:
+    def policy_logits(
+        self,
+        inertial: torch.Tensor,
+        h: torch.Tensor | None,
+        correction: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """The policy: ``(B, 2)`` logits (index 0 = use vision) from this gap's inertial
         feature ``(B, i_dim)`` and the LSTM hidden state ``(layers, B, hidden)`` after the
-        previous gap (``None``: zeros, before the first)."""
+        previous gap (``None``: zeros, before the first), and under ``policy_correction``
+        the last visual gap's correction ``(B, 6)`` (``None``: zeros; ignored otherwise)."""
         if h is None:
             h_prev = inertial.new_zeros(inertial.shape[0], self.config.lstm_hidden)
         else:
             h_prev = h[-1]  # last layer, as in the original
-        return self.policy(inertial, h_prev)
+        return self.policy(inertial, h_prev, correction if self.tracks_correction else None)
+
+    @property
+    def tracks_correction(self) -> bool:
+        """Whether the policy reads the last visual gap's correction, so that every visual
+        gap also runs its blind branch (one LSTM step and the regressor, no encoder)."""
+        return self.config.policy_correction
+
+    @staticmethod
+    def next_correction(
+        decision: torch.Tensor,
+        visual_pose: torch.Tensor,
+        blind_pose: torch.Tensor,
+        previous: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """``(B, 6)``: this gap's pose with vision minus without where ``decision`` ``(B,)``
+        is 1 (the correction vision made), ``previous`` (zeros at first) elsewhere."""
+        delta = (visual_pose - blind_pose).detach().float()
+        if previous is None:
+            previous = torch.zeros_like(delta)
+        return torch.where(decision.detach()[:, None] > 0.5, delta, previous)
+
+    def _blind_correction(self, decision, visual_out, inertial, windows, hc, previous):
+        """:meth:`next_correction` after one gap whose LSTM output with the decided visual
+        feature is ``visual_out`` ``(B, 1, hidden)``: its blind branch is run from ``hc``."""
+        with torch.no_grad():
+            zeros = inertial.new_zeros(inertial.shape[0], 1, self.config.v_dim)
+            blind_out, _ = self.recur(zeros, inertial, hc)
+            visual_pose = self.regress(visual_out.detach(), windows)[:, 0]
+            return self.next_correction(
+                decision, visual_pose, self.regress(blind_out, windows)[:, 0], previous
+            )
 
     def encode(self, first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:
         """The visual encoder on frame pairs: ``(..., 3, h, w)`` normalised frames
@@ -207,16 +252,18 @@ class VIO(nn.Module):
         hc: tuple[torch.Tensor, torch.Tensor] | None,
         temperature: float,
         generator: torch.Generator | None,
+        correction: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Decisions ``(B,)`` and probabilities ``(B,)`` for one step, before any vision.
 
         Args:
             fi: ``(B, i_dim)`` inertial feature of this gap.
             hc: LSTM state after the previous gap (``None`` before the first).
+            correction: the last visual gap's correction (``policy_correction`` only).
         """
         logits = None
         if selection.uses_policy and step > 0:
-            logits = self.policy_logits(fi, None if hc is None else hc[0])
+            logits = self.policy_logits(fi, None if hc is None else hc[0], correction)
         return selection.decide(
             step, fi.shape[0], logits=logits, training=self.training, temperature=temperature,
             generator=generator, device=fi.device,
@@ -286,20 +333,27 @@ class VIO(nn.Module):
         dense = self.training and torch.is_grad_enabled()
         if dense:  # the straight-through gradient needs every feature
             fv_all = self.encode(first, second)
+        correction = None if state is None else state.correction
         outs, dec_list, prob_list = [], [], []
         for t in range(steps):
-            d, p = self.decide(sel, start + t, fi[:, t], hc, temperature, generator)
+            d, p = self.decide(sel, start + t, fi[:, t], hc, temperature, generator, correction)
             if dense:
                 fv = fv_all[:, t] * d[:, None]
             else:
                 fv = self.encode_pairs(first[:, t], second[:, t], d)
-            o, hc = self.recur(fv[:, None], fi[:, t : t + 1], hc)
+            o, hc_next = self.recur(fv[:, None], fi[:, t : t + 1], hc)
+            if self.tracks_correction:
+                gap = slice(t, t + 1)
+                correction = self._blind_correction(d, o, fi[:, gap], windows[:, gap], hc,
+                                                    correction)  # fmt: skip
+            hc = hc_next
             outs.append(o)
             dec_list.append(d)
             prob_list.append(p)
         poses = self.regress(torch.cat(outs, dim=1), windows)
         decisions, probs = torch.stack(dec_list, 1), torch.stack(prob_list, 1)
-        return VIOOutput(poses, decisions, probs, VIOState(hc[0], hc[1], start + steps))
+        state = VIOState(hc[0], hc[1], start + steps, correction)
+        return VIOOutput(poses, decisions, probs, state)
 
     def step(
         self,
@@ -322,12 +376,16 @@ class VIO(nn.Module):
         """
         start = 0 if state is None else state.step
         hc = None if state is None else (state.h, state.c)
+        correction = None if state is None else state.correction
         windows = imu_window[:, None]
         fi = self.inertial_feature(windows)
-        d, p = self.decide(selection, start, fi[:, 0], hc, temperature, generator)
+        d, p = self.decide(selection, start, fi[:, 0], hc, temperature, generator, correction)
         fv = self.encode_pairs(first, second, d)
-        poses, hc = self.update(fv[:, None], fi, windows, hc)
-        return poses[:, 0], d, p, VIOState(hc[0], hc[1], start + 1)
+        out, hc_next = self.recur(fv[:, None], fi, hc)
+        if self.tracks_correction:
+            correction = self._blind_correction(d, out, fi, windows, hc, correction)
+        poses = self.regress(out, windows)
+        return poses[:, 0], d, p, VIOState(hc_next[0], hc_next[1], start + 1, correction)
 
     def _check_inputs(self, images: torch.Tensor, imu: torch.Tensor) -> tuple[int, int]:
         h, w = self.config.image_size

@@ -106,6 +106,8 @@ def taught_forward(
     _, steps = model._check_inputs(images, imu)
     start = 0 if state is None else state.step
     hc = None if state is None else (state.h, state.c)
+    # the last visual gap's correction, for a policy that reads it: both branches are here
+    correction = None if state is None else state.correction
     windows = model.imu_windows(imu)
     fi = model.inertial_feature(windows)
     fv_all = model.encode(images[:, :-1], images[:, 1:])
@@ -119,7 +121,7 @@ def taught_forward(
         else:
             # the policy's probability (with its gradient); the decision is its own sample,
             # so that the states the teacher labels are those the policy reaches streaming
-            _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator)
+            _, p = model.decide(selection, start + t, fi[:, t], hc, 1.0, generator, correction)
             if forced:
                 d = torch.ones_like(p)
             elif charge is not None:
@@ -131,6 +133,8 @@ def taught_forward(
             pose, branch_hc = model.update(fv, fi[:, t : t + 1], windows[:, t : t + 1], hc)
             branches.append((pose[:, 0], branch_hc))
         (pose_v, hc_v), (pose_b, hc_b) = branches
+        if model.tracks_correction:
+            correction = model.next_correction(d, pose_v, pose_b, correction)
         if schedule is None:  # a fixed schedule learns nothing from the gains
             with torch.no_grad():
                 gains.append(_gain(model, fi, windows, target, t, horizon, angle_weight,
@@ -147,7 +151,7 @@ def taught_forward(
     gain = torch.stack(gains, 1)
     taught_mask = torch.stack(taught, 1)
     out = VIOOutput(torch.stack(poses, 1), torch.stack(decisions, 1), torch.stack(probs, 1),
-                    VIOState(hc[0], hc[1], start + steps))  # fmt: skip
+                    VIOState(hc[0], hc[1], start + steps, correction))  # fmt: skip
     labels = teacher_labels(gain, taught_mask, usage)
     return TaughtOutput(out, labels, gain, taught_mask, torch.stack(untaken, 1), charge)
 

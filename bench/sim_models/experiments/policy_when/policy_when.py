@@ -74,6 +74,17 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
             "train.loss.branches=both",
         ),
     ),  # fmt: skip
+    # the same, the policy also reading the last visual gap's correction (P10)
+    "teach-fire-corr": (
+        "base",
+        (
+            *STD,
+            *BURN_IN,
+            "train.loss.policy_target=gain",
+            "train.loss.teacher_decisions=fire",
+            "model.policy_correction=true",
+        ),
+    ),  # fmt: skip
     "teach-fire-h5": (
         "base",
         (
