@@ -30,3 +30,27 @@ def test_a_flow_pretraining_run_compares_through_its_own_schema(tmp_path):
     saved["train"]["no_such_key"] = 1  # written by a version with an option this one lacks
     (tmp_path / CONFIG_FILE).write_text(yaml.safe_dump(saved), encoding="utf-8")
     assert "no_such_key" in check_run_dir(tmp_path, cfg, resume=True)
+
+
+def test_a_checkpoint_saved_before_a_new_model_field_still_loads(tmp_path):
+    import pytest
+    import torch
+
+    from vsvio.errors import TrainingError
+    from vsvio.model import build_model
+    from vsvio.model.checkpoint import checkpoint_dict
+    from vsvio.train.checkpoints import load_training_checkpoint
+
+    model = build_model("tiny")
+    optimizer = torch.optim.Adam(model.parameters())
+    scaler = torch.amp.GradScaler("cpu", enabled=False)
+    ckpt = checkpoint_dict(model, {"optimizer": optimizer.state_dict(),
+                                   "trainer": {"epoch": 1}})  # fmt: skip
+    del ckpt["model_config"]["policy_correction"]  # as written before the field existed
+    torch.save(ckpt, tmp_path / "old.pt")
+    state = load_training_checkpoint(tmp_path / "old.pt", model, optimizer, scaler)
+    assert state.epoch == 1
+    ckpt["model_config"]["lstm_hidden"] = 8  # a real difference still refuses
+    torch.save(ckpt, tmp_path / "other.pt")
+    with pytest.raises(TrainingError, match="other.pt: its model config differs"):
+        load_training_checkpoint(tmp_path / "other.pt", model, optimizer, scaler)

@@ -130,8 +130,15 @@ def load_training_checkpoint(
     """
     from vsvio.model.checkpoint import read_checkpoint
 
+    from vsvio.errors import ModelError
+    from vsvio.model.config import ModelConfig
+
     ckpt = read_checkpoint(path)
-    theirs, ours = ckpt["model_config"], model.config.to_dict()
+    try:  # through the dataclass: a field added since the checkpoint reads as its default
+        theirs = ModelConfig.from_dict(ckpt["model_config"]).to_dict()
+    except (ModelError, TypeError) as exc:
+        raise TrainingError(f"{path}: its model config does not load here ({exc})") from None
+    ours = model.config.to_dict()
     differ = sorted(k for k in set(theirs) | set(ours)
                     if k not in may_differ and theirs.get(k) != ours.get(k))  # fmt: skip
     if differ:
