@@ -128,9 +128,8 @@ def load_training_checkpoint(
             ``model`` (the weights must still load).
         average: this run's weight average, if it keeps one.
     """
-    from vsvio.model.checkpoint import read_checkpoint
-
     from vsvio.errors import ModelError
+    from vsvio.model.checkpoint import read_checkpoint
     from vsvio.model.config import ModelConfig
 
     ckpt = read_checkpoint(path)
