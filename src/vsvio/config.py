@@ -396,6 +396,10 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
         raise bad("train.ema_decay", f"must be in (0, 1) or null, got {train.ema_decay}")
     if train.ema_start < 0:
         raise bad("train.ema_start", f"must be ≥ 0, got {train.ema_start}")
+    from vsvio.model.init import INITS
+
+    if train.init not in INITS:
+        raise bad("train.init", f"must be one of {', '.join(INITS)}, got {train.init!r}")
     if not 0 <= train.burn_in <= data.window - 2:
         raise bad("train.burn_in", f"must be in [0, data.window - 2] = [0, {data.window - 2}] "
                   f"(at least one gap left to train), got {train.burn_in}")  # fmt: skip

@@ -123,6 +123,10 @@ class TrainConfig:
     # average is what validation scores and the checkpoints publish (vsvio.train.averaging)
     ema_decay: float | None = None
     ema_start: int = 0  # epochs (of the whole run) before the average starts; it copies till then
+    # the fresh weights: "torch" (PyTorch's defaults) or "paper" (Kaiming-normal, zero
+    # biases, LSTM forget-gate bias 1; vsvio.model.init); a train.flownet encoder replaces
+    # its part either way
+    init: str = "torch"
     seed: int = 0
     deterministic: bool = True  # torch.use_deterministic_algorithms (exact on CPU)
     device: str = "cpu"

@@ -254,6 +254,35 @@ def test_init_from_a_warmup_may_switch_on_policy_standardisation(
         train(wide, tmp_path / "wide", init_from=tiny_run / "warmup.pt")
 
 
+def test_init_from_a_warmup_may_switch_on_the_correction_input(
+    tiny_run, sim_root, cache_dir, tmp_path
+):
+    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
+            "model.policy_correction=true"]  # fmt: skip
+    train(load_config("tiny", sets), tmp_path / "corr", init_from=tiny_run / "warmup.pt")
+    from vsvio.model import load_checkpoint
+
+    model, _ = load_checkpoint(tmp_path / "corr" / "last.pt")
+    warm, _ = load_checkpoint(tiny_run / "warmup.pt")
+    assert model.policy.net[0].weight.shape[1] == warm.policy.net[0].weight.shape[1] + 6
+
+
+def test_the_paper_initialisation_starts_the_forget_gate_at_one(sim_root, cache_dir, tmp_path):
+    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+            "data.train_sequences=[00]", "train.stages.joint.epochs=0",
+            "train.stages.finetune.epochs=0", "train.stages.warmup.epochs=1"]  # fmt: skip
+    forget = {}
+    for init in ("torch", "paper"):
+        train(load_config("tiny", [*sets, f"train.init={init}"]), tmp_path / init)
+        rnn = weights(tmp_path / init / "last.pt")
+        hidden = rnn["pose_net.rnn.weight_hh_l0"].shape[1]
+        total = rnn["pose_net.rnn.bias_ih_l0"] + rnn["pose_net.rnn.bias_hh_l0"]
+        forget[init] = float(total[hidden : 2 * hidden].mean())
+    # one short epoch moves the biases by far less than the initialisations differ
+    assert forget["paper"] > 0.9 and abs(forget["torch"]) < 0.1
+
+
 def test_init_from_refuses_a_different_history(tiny_run, sim_root, tmp_path):
     cfg = load_config("tiny", [f"data.root={sim_root}", "train.selection_override=full"])
     with pytest.raises(TrainingError, match="differ"):

@@ -161,9 +161,12 @@ def build_context(cfg: DictConfig, info: ddp.DistInfo, progress: bool, data: tup
     """The model, optimiser and loaders of a run, with its stage plan, on this process."""
     from vsvio.evaluate.sensor_check import measured_setup
     from vsvio.model import build_model, load_flownet
+    from vsvio.model.init import paper_init
 
     loop.seed_run(cfg)
     model = build_model(model_config(cfg), device=info.device)
+    if cfg.train.init == "paper":
+        paper_init(model)
     # the preset it was made from, as build_model("tiny", **overrides) names it: a policy
     # switch does not make the tiny model "custom"
     model.preset = str(cfg.get("model_preset") or model.preset)

@@ -39,6 +39,7 @@ DETACH = ("model.policy_detach_inertial=true",)
 STD = ("model.policy_standardize=true", *DETACH)
 BN = ("model.policy_norm=batch", *DETACH)
 BURN_IN = ("data.window=21", "train.burn_in=10")
+PAPER_INIT = ("train.init=paper",)
 #: Candidate → (warm-up group, overrides). Candidates of one group share a warm-up: their
 #: warm-up stage is the same (it never runs the policy, and unused standardisation
 #: statistics load either way), and so are the warm-up's weights.
@@ -115,6 +116,24 @@ CANDIDATES: dict[str, tuple[str, tuple[str, ...]]] = {
     "random-both": ("base", (*STD, *BURN_IN, "train.loss.branches=both")),
     # the group's warm-up stage alone, for a new training seed
     "warmup": ("base", (*STD, "train.stages.joint.epochs=0", "train.stages.finetune.epochs=0")),
+    # the paper's initialisation (Kaiming-normal, LSTM forget-gate bias 1; P11): its own
+    # warm-up, then the taught policy and the baselines trained alike from it
+    "warmup-pinit": (
+        "pinit",
+        (*STD, *PAPER_INIT, "train.stages.joint.epochs=0", "train.stages.finetune.epochs=0"),
+    ),
+    "teach-fire-pinit": (
+        "pinit",
+        (
+            *STD,
+            *BURN_IN,
+            *PAPER_INIT,
+            "train.loss.policy_target=gain",
+            "train.loss.teacher_decisions=fire",
+        ),
+    ),  # fmt: skip
+    "regular-burn-pinit": ("pinit", (*STD, *BURN_IN, *PAPER_INIT)),
+    "full-burn-pinit": ("pinit", (*STD, *BURN_IN, *PAPER_INIT)),
 }
 
 
