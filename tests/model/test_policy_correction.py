@@ -152,3 +152,14 @@ def test_a_warmup_without_the_input_loads_and_a_trained_policy_does_not(make_mod
         make_model(policy_standardize=True, policy_correction=True).load_state_dict(
             plain.state_dict()
         )
+
+
+def test_a_fixed_schedule_runs_no_blind_branch(correction_model):
+    model = correction_model(seed=3)
+    frames, imu = _frames(model, 8, seed=4)
+    vio = StreamingVIO(model, "regular:2", seed=5)
+    calls = []
+    blind = vio.engine.blind
+    vio.engine.blind = lambda: calls.append(1) or blind()
+    vio.run(torch.stack(frames), imu)
+    assert calls == []  # nothing reads the correction, so nothing computes it

@@ -143,7 +143,7 @@ class DecideFirstEngine(StepEngine):
         blind = None
         if used:
             self.encode()
-            if self.tracks_correction:
+            if self.tracks_correction and selection.uses_policy:  # only the policy reads it
                 blind = self.blind()
         pose = self.update(used)
         if blind is not None:

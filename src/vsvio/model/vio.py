@@ -382,7 +382,7 @@ class VIO(nn.Module):
         d, p = self.decide(selection, start, fi[:, 0], hc, temperature, generator, correction)
         fv = self.encode_pairs(first, second, d)
         out, hc_next = self.recur(fv[:, None], fi, hc)
-        if self.tracks_correction:
+        if self.tracks_correction and selection.uses_policy:  # only the policy reads it
             correction = self._blind_correction(d, out, fi, windows, hc, correction)
         poses = self.regress(out, windows)
         return poses[:, 0], d, p, VIOState(hc_next[0], hc_next[1], start + 1, correction)
