@@ -85,6 +85,7 @@ class FastEngine(DecideFirstEngine):
         # concatenation fusion: the LSTM's visual columns are a matrix a skipped frame skips
         self.split_visual = model.visual_columns > 0
         self.gyro_prior = cfg.rotation_prior == "gyro"
+        self.residual_scale = float(cfg.rotation_residual_scale)
         self.tracks_correction = model.tracks_correction
         with torch.no_grad():
             layers = step_layers(model)
@@ -220,8 +221,8 @@ class FastEngine(DecideFirstEngine):
 
     def _with_prior(self, pose: torch.Tensor) -> np.ndarray:
         out = pose[0].to("cpu", torch.float64).numpy()
-        if self.gyro_prior:  # as VIO.regress: the gyro's angles plus the regressed ones
-            out[:3] += self._prior
+        if self.gyro_prior:  # as VIO.regress: the gyro's angles plus the scaled regressed ones
+            out[:3] = out[:3] * self.residual_scale + self._prior
         return out
 
     # ------------------------------------------------------------------- CUDA graphs

@@ -57,6 +57,13 @@ class ModelConfig:
         rotation_prior: ``none`` (the paper: the regressor outputs the whole rotation) or
             ``gyro`` (it outputs a correction to the gyro's integrated rotation of the gap;
             :mod:`vsvio.model.gyro_prior`).
+        rotation_residual_scale: under ``rotation_prior=gyro``, the regressor's three angle
+            outputs are multiplied by this before the gyro's angles are added. The correction
+            a gyro needs is ~1e-4 rad a gap, while Adam moves every weight by about its
+            learning rate a step, whatever the gradient's size: at scale 1 the regressed
+            correction jitters by ~1e-3 rad a gap and its drift dominates t_rel
+            (docs/generalization.md, E24). A small scale shrinks that jitter and the untrained
+            correction by the same factor; 1.0 keeps older checkpoints' behaviour.
     """
 
     image_size: tuple[int, int] = (256, 512)
@@ -77,6 +84,7 @@ class ModelConfig:
     policy_detach_inertial: bool = True
     policy_correction: bool = False
     rotation_prior: RotationPrior = "none"
+    rotation_residual_scale: float = 1.0
 
     def __post_init__(self) -> None:
         # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.
@@ -113,6 +121,11 @@ class ModelConfig:
             raise ModelError(
                 f"model.rotation_prior must be one of {', '.join(ROTATION_PRIORS)}, "
                 f"got {self.rotation_prior!r}"
+            )
+        if not 0.0 < float(self.rotation_residual_scale) <= 1.0:
+            raise ModelError(
+                "model.rotation_residual_scale must be in (0, 1], "
+                f"got {self.rotation_residual_scale}"
             )
         if self.fusion not in FUSIONS:
             raise ModelError(

@@ -226,12 +226,14 @@ class VIO(nn.Module):
     def regress(self, out: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
         """The second half of :meth:`update`: LSTM outputs ``(B, T, hidden)`` → poses
         ``(B, T, 6)``; under ``rotation_prior=gyro`` the gyro's rotation of each window
-        ``(B, T, 11, 6)`` is added to the regressed angles."""
+        ``(B, T, 11, 6)`` is added to the regressed angles, scaled by
+        ``rotation_residual_scale``."""
         poses = self.pose_net.regress(out)
         if self.config.rotation_prior != "gyro":
             return poses
         prior = gyro_euler(windows).to(poses.dtype)
-        return torch.cat([poses[..., :3] + prior, poses[..., 3:]], dim=-1)
+        correction = poses[..., :3] * self.config.rotation_residual_scale
+        return torch.cat([correction + prior, poses[..., 3:]], dim=-1)
 
     # ------------------------------------------------- for engines that compile a copy
 
