@@ -156,6 +156,17 @@ def test_bad_engine_choices_are_refused(model):
             build_engine(model, "fast", device="cuda")
 
 
+def test_fp32_fast_stream_scales_the_rotation_correction_as_the_reference(make_model, make_stream):
+    model = make_model(rotation_residual_scale=0.05)
+    frames, imu = make_stream(model, 14)
+    ref = StreamingVIO(model, "full").run(frames, imu)
+    fast = StreamingVIO(model, "full", engine="fast", dtype="fp32").run(frames, imu)
+    unscaled = StreamingVIO(make_model(), "full").run(frames, imu)  # the same weights at 1
+    assert np.abs(unscaled["rel_poses"][:, :3] - ref["rel_poses"][:, :3]).max() > 1e-3
+    scale = np.abs(ref["rel_poses"]).max()
+    assert np.abs(fast["rel_poses"] - ref["rel_poses"]).max() <= 1e-5 * scale
+
+
 def test_fp32_fast_stream_matches_the_reference_with_a_standardized_policy(make_model, make_stream):
     model = make_model(policy_standardize=True)
     with torch.no_grad():  # statistics far from the identity, so a folding slip shows

@@ -78,6 +78,37 @@ def test_the_prior_is_added_only_when_configured():
     torch.testing.assert_close(a[..., 3:], b[..., 3:])
 
 
+def test_the_correction_is_scaled_before_the_prior_is_added():
+    torch.manual_seed(0)
+    images = torch.zeros(1, 3, 3, 64, 208)
+    imu = torch.randn(1, 21, 6)
+    scaled = build_model("tiny", rotation_residual_scale=0.01).eval()
+    without = build_model("tiny", rotation_prior="none").eval()
+    without.load_state_dict(scaled.state_dict())
+    with torch.no_grad():
+        a = scaled(images, imu, selection="full").poses
+        raw = without(images, imu, selection="full").poses  # the regressor's own outputs
+    prior = torch.stack([gyro_euler(imu[0, :11]), gyro_euler(imu[0, 10:])]).float()
+    torch.testing.assert_close(a[0, :, :3], prior + 0.01 * raw[0, :, :3], atol=1e-6, rtol=0)
+    torch.testing.assert_close(a[..., 3:], raw[..., 3:])
+
+
+@pytest.mark.parametrize("scale", [0.0, -0.1, 1.5])
+def test_a_scale_outside_0_1_is_refused(scale):
+    from vsvio.errors import ModelError
+
+    with pytest.raises(ModelError, match="rotation_residual_scale"):
+        build_model("tiny", rotation_residual_scale=scale)
+
+
+def test_checkpoints_without_the_scale_load_at_1():
+    from vsvio.model.config import ModelConfig, preset_config
+
+    old = preset_config("tiny").to_dict()
+    del old["rotation_residual_scale"]
+    assert ModelConfig.from_dict(old).rotation_residual_scale == 1.0
+
+
 @pytest.mark.parametrize("preset, prior", [("paper", "none"), ("tiny", "gyro")])
 def test_presets(preset, prior):
     from vsvio.model.config import preset_config
