@@ -67,7 +67,7 @@ def test_the_prior_is_added_only_when_configured():
     images = torch.zeros(1, 3, 3, 64, 208)
     imu = torch.zeros(1, 21, 6)
     imu[..., 5] = 0.5
-    with_prior = build_model("tiny", rotation_prior="gyro").eval()
+    with_prior = build_model("tiny", rotation_prior="gyro", rotation_residual_scale=1.0).eval()
     without = build_model("tiny", rotation_prior="none").eval()
     without.load_state_dict(with_prior.state_dict())
     with torch.no_grad():
@@ -114,3 +114,4 @@ def test_presets(preset, prior):
     from vsvio.model.config import preset_config
 
     assert preset_config(preset).rotation_prior == prior
+    assert preset_config(preset).rotation_residual_scale == {"none": 1.0, "gyro": 0.01}[prior]

@@ -20,7 +20,8 @@ def masked_reference(model, images, imu, decisions):
     out, _ = model.pose_net.run(model.fusion(fv, fi), None)
     poses = model.pose_net.regress(out)
     if model.config.rotation_prior == "gyro":  # tested on its own in test_gyro_prior.py
-        poses[..., :3] += gyro_euler(model.imu_windows(imu))
+        scale = model.config.rotation_residual_scale
+        poses[..., :3] = poses[..., :3] * scale + gyro_euler(model.imu_windows(imu))
     return poses
 
 

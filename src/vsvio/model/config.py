@@ -187,6 +187,9 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         # a 96-unit LSTM regresses rotation far less precisely than the gyro integrates it
         # (docs/generalization.md, E5)
         rotation_prior="gyro",
+        # Adam's per-step weight moves put ~1e-3 rad of jitter on an unscaled correction, ten
+        # times what the gyro needs (docs/generalization.md, E24)
+        rotation_residual_scale=0.01,
     ),
 }
 
