@@ -58,17 +58,21 @@ FLOW_OVERRIDES = [
 logger = logging.getLogger("sim_models")
 
 
-def _simulate(work: Path) -> dict[str, Path]:
+def _simulate(work: Path, flow: bool = True) -> dict[str, Path]:
+    """The recipe's worlds; ``flow=False`` (a run given an encoder) leaves out the exact flow
+    and its validation worlds, which only the pretraining reads (the images are the same)."""
     from vsvio.sim import simulate
 
     roots = {"train": work / "train_data", "flow_val": work / "flow_val", "test": work / "test"}
-    jobs = (
-        (roots["train"], [*SCALE.train, *SCALE.val], SCALE.frames, SCALE.train_seed, True),
+    jobs = [
+        (roots["train"], [*SCALE.train, *SCALE.val], SCALE.frames, SCALE.train_seed, flow),
         (roots["flow_val"], [f"{i:02d}" for i in range(FLOW_VAL["count"])], FLOW_VAL["frames"],
          FLOW_VAL["seed"], True),
         (roots["test"], [f"{i:02d}" for i in range(REFERENCE_TEST["count"])],
          REFERENCE_TEST["frames"], REFERENCE_TEST["seed"], False),
-    )  # fmt: skip
+    ]  # fmt: skip
+    if not flow:
+        del jobs[1]
     for root, names, frames, seed, flow in jobs:
         logger.info("simulating %s (%d drives, seed %d)", root, len(names), seed)
         # Without force, sequences that sim.yaml records with these settings are kept: a
@@ -260,7 +264,7 @@ def main(
     work.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    roots = _simulate(work)
+    roots = _simulate(work, flow=not encoder)
     timings["simulate"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     flownet = encoder or _pretrain(work, roots)
