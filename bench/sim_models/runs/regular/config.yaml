@@ -24,7 +24,9 @@ model:
   policy_norm: layer
   policy_standardize: true
   policy_detach_inertial: true
+  policy_correction: false
   rotation_prior: gyro
+  rotation_residual_scale: 0.01
 data:
   dataset: kitti
   root: sim_models_work/train_data
@@ -111,6 +113,7 @@ train:
     policy_weight: 1.0
     teacher_horizon: 1
     teacher_decisions: fire
+    branches: taken
   temperature:
     initial: 5.0
     decay: 0.5
@@ -121,6 +124,9 @@ train:
   compile: false
   channels_last: false
   inertial_dropout: 0.0
+  ema_decay: null
+  ema_start: 0
+  init: torch
   seed: 0
   deterministic: true
   device: cpu
@@ -128,6 +134,7 @@ train:
   flownet: sim-tiny-flownet
   max_steps_per_epoch: null
   val_every: 4
+  keep_every: null
   val_selection: null
   val_seed: 0
   log_every: 10
