@@ -101,6 +101,9 @@ def checkpoint(tmp_path_factory, kitti_root) -> Path:
         optimiser.step()
         losses.append(loss.item())
     assert losses[-1] < losses[0]
+    with torch.no_grad():  # an undecided policy (p near 0.5): usage well below the 67 % from
+        model.policy.net[-1].weight.mul_(0.1)  # which regular:1 is full vision and the matched
+        model.policy.net[-1].bias.zero_()  # regular baseline is skipped
     path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
     save_checkpoint(path, model.eval(), meta={"steps": 4})
     return path
