@@ -73,13 +73,13 @@ def _simulate(work: Path, flow: bool = True) -> dict[str, Path]:
     ]  # fmt: skip
     if not flow:
         del jobs[1]
-    for root, names, frames, seed, flow in jobs:
+    for root, names, frames, seed, with_flow in jobs:
         logger.info("simulating %s (%d drives, seed %d)", root, len(names), seed)
         # Without force, sequences that sim.yaml records with these settings are kept: a
         # rerun after an interruption writes only the rest (sim.yaml grows one sequence at
         # a time, so its presence alone does not mean the set is complete).
         simulate(root, names=names, frames=frames, resolution=SCALE.resolution, seed=seed,
-                 flow=flow, workers=None)  # fmt: skip
+                 flow=with_flow, workers=None)  # fmt: skip
     return roots
 
 
