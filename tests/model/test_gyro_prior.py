@@ -93,6 +93,26 @@ def test_the_correction_is_scaled_before_the_prior_is_added():
     torch.testing.assert_close(a[..., 3:], raw[..., 3:])
 
 
+def test_the_full_gradient_variant_changes_the_gradient_not_the_value():
+    torch.manual_seed(0)
+    images = torch.zeros(1, 3, 3, 64, 208)
+    imu = torch.randn(1, 21, 6)
+    scaled = build_model("tiny", rotation_residual_scale=0.01)
+    full = build_model("tiny", rotation_residual_scale=0.01, rotation_residual_full_gradient=True)
+    full.load_state_dict(scaled.state_dict())
+    grads = []
+    for model in (scaled, full):
+        model.eval()
+        poses = model(images, imu, selection="full").poses
+        poses[..., :3].sum().backward()
+        grads.append(model.pose_net.regressor[-1].weight.grad[:3].clone())
+        values = poses.detach()
+        if model is scaled:
+            first = values
+    torch.testing.assert_close(values, first)
+    torch.testing.assert_close(grads[1], grads[0] / 0.01, rtol=1e-4, atol=1e-6)
+
+
 @pytest.mark.parametrize("scale", [0.0, -0.1, 1.5])
 def test_a_scale_outside_0_1_is_refused(scale):
     from vsvio.errors import ModelError

@@ -64,6 +64,10 @@ class ModelConfig:
             correction jitters by ~1e-3 rad a gap and its drift dominates t_rel
             (docs/generalization.md, E24). A small scale shrinks that jitter and the untrained
             correction by the same factor; 1.0 keeps older checkpoints' behaviour.
+        rotation_residual_full_gradient: the scale acts on the forward pass only: the
+            rotation loss reaches the regressor and the LSTM as if unscaled (its gradient is
+            otherwise divided by the scale too). Inference is the same either way; an
+            experiment of E24 (docs/generalization.md).
     """
 
     image_size: tuple[int, int] = (256, 512)
@@ -85,6 +89,7 @@ class ModelConfig:
     policy_correction: bool = False
     rotation_prior: RotationPrior = "none"
     rotation_residual_scale: float = 1.0
+    rotation_residual_full_gradient: bool = False
 
     def __post_init__(self) -> None:
         # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.

@@ -232,7 +232,10 @@ class VIO(nn.Module):
         if self.config.rotation_prior != "gyro":
             return poses
         prior = gyro_euler(windows).to(poses.dtype)
-        correction = poses[..., :3] * self.config.rotation_residual_scale
+        raw, scale = poses[..., :3], self.config.rotation_residual_scale
+        correction = raw * scale
+        if self.config.rotation_residual_full_gradient:  # the value scaled, the gradient not
+            correction = correction + (raw - raw.detach()) * (1.0 - scale)
         return torch.cat([correction + prior, poses[..., 3:]], dim=-1)
 
     # ------------------------------------------------- for engines that compile a copy
