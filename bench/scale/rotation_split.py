@@ -34,12 +34,13 @@ from vsvio.geometry import accumulate, relative_poses
 from vsvio.metrics import trajectory_metrics
 from vsvio.model.checkpoint import load_checkpoint
 from vsvio.model.gyro_prior import gyro_euler
+from vsvio.model.vio import VIO
 
 
 def gyro_angles(sequence) -> np.ndarray:
     """``(N-1, 3)`` the gyro's rotation of every gap, camera frame, rad."""
-    windows = np.stack([sequence.imu_window(g) for g in range(len(sequence) - 1)])
-    return gyro_euler(torch.from_numpy(windows).to(torch.float64)).numpy()
+    imu = torch.from_numpy(np.asarray(sequence.imu, dtype=np.float64))[None]
+    return gyro_euler(VIO.imu_windows(imu)[0]).numpy()
 
 
 def split(rel: np.ndarray, truth: np.ndarray, gyro: np.ndarray) -> dict[str, np.ndarray]:

@@ -100,16 +100,13 @@ def test_the_full_gradient_variant_changes_the_gradient_not_the_value():
     scaled = build_model("tiny", rotation_residual_scale=0.01)
     full = build_model("tiny", rotation_residual_scale=0.01, rotation_residual_full_gradient=True)
     full.load_state_dict(scaled.state_dict())
-    grads = []
-    for model in (scaled, full):
-        model.eval()
-        poses = model(images, imu, selection="full").poses
-        poses[..., :3].sum().backward()
-        grads.append(model.pose_net.regressor[-1].weight.grad[:3].clone())
-        values = poses.detach()
-        if model is scaled:
-            first = values
-    torch.testing.assert_close(values, first)
+    poses, grads = [], []
+    for model in (scaled.eval(), full.eval()):
+        out = model(images, imu, selection="full").poses
+        out[..., :3].sum().backward()
+        poses.append(out.detach())
+        grads.append(model.pose_net.regressor[-1].weight.grad[:3])
+    torch.testing.assert_close(poses[1], poses[0])
     torch.testing.assert_close(grads[1], grads[0] / 0.01, rtol=1e-4, atol=1e-6)
 
 
