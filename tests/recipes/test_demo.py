@@ -175,3 +175,22 @@ def test_method_list_with_sweep_scores_every_lambda_and_matches_the_kept_one():
     assert methods["imu-only"][1] == Path("0.0006.pt")
     plain = {m[0] for m in method_list(variants)}
     assert plain == {"full", "adaptive", "random", "regular", "imu-only"}
+
+
+def test_the_demo_seed_moves_the_training_only(tmp_path):
+    from vsvio.recipes.demo import demo_scale
+    from vsvio.recipes.variants import run_config
+
+    assert demo_scale("standard") == SCALES["standard"]  # seed 0: the trainer's default
+    seeded = demo_scale("standard", seed=3)
+    # the drives are the same worlds, so demos of different seeds are paired on their data
+    for field in ("train", "val", "test", "frames", "test_frames", "train_seed", "test_seed"):
+        assert getattr(seeded, field) == getattr(SCALES["standard"], field)
+    assert run_config(seeded, tmp_path, tmp_path / "cache", "cpu").train.seed == 3
+    assert run_config(SCALES["standard"], tmp_path, tmp_path / "cache", "cpu").train.seed == 0
+
+
+def test_demo_refuses_a_negative_seed(tmp_path, capsys):
+    assert main(["demo", "--quick", "--out", str(tmp_path / "d"), "--seed", "-1"]) == 2
+    assert "--seed" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

@@ -23,6 +23,9 @@ def demo(
         "--from-scratch",
         help="Random encoder weights, not the shipped flow-pretrained ones.",
     ),
+    seed: int = typer.Option(
+        0, "--seed", help="Training seed of every run; the simulated drives stay the same."
+    ),
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
     from vsvio.cli.evaluate import set_threads
@@ -31,8 +34,9 @@ def demo(
     set_threads(threads)
     setup_logging()
     result = run_demo(
-        out, quick=quick, force=force, device=device, progress=True, from_scratch=from_scratch
-    )
+        out, quick=quick, force=force, device=device, progress=True, from_scratch=from_scratch,
+        seed=seed,
+    )  # fmt: skip
     total = result.timings["total"]
     console.print(
         f"\n[bold green]Demo finished[/] in {total / 60:.1f} min. Report: "

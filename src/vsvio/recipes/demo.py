@@ -26,7 +26,7 @@ import json
 import logging
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from vsvio.atomic import atomic_write_text
@@ -74,6 +74,19 @@ SCALES: dict[str, DemoScale] = {
         after_warmup=schedule_overrides("burn-in"),
     ),
 }
+
+
+def demo_scale(name: str, seed: int = 0) -> DemoScale:
+    """The scale ``name`` of :data:`SCALES`, trained with training seed ``seed``.
+
+    The seed moves the training only (initialisation, window order, augmentation, the
+    policy's draws); the simulated drives stay the same, so that demos of different seeds
+    are paired on their data. Seed 0 is the trainer's default: the scale unchanged.
+    """
+    scale = SCALES[name]
+    if seed == 0:
+        return scale
+    return replace(scale, train_overrides=(*scale.train_overrides, f"train.seed={seed}"))
 
 
 @dataclass
@@ -171,6 +184,7 @@ def run_demo(
     device: str = "cpu",
     progress: bool = False,
     from_scratch: bool = False,
+    seed: int = 0,
 ) -> DemoResult:
     """Simulate, train, evaluate and report; see the module docstring.
 
@@ -183,6 +197,7 @@ def run_demo(
         progress: rich progress bars.
         from_scratch: train the encoder from random weights, not the shipped flow-pretrained
             one (and do not evaluate the shipped models).
+        seed: training seed of every variant (:func:`demo_scale`); the drives do not change.
 
     Returns:
         :class:`DemoResult`.
@@ -193,7 +208,9 @@ def run_demo(
     from vsvio.report.summary import write_report
 
     scale_name = "quick" if quick else "standard"
-    scale = SCALES[scale_name]
+    if seed < 0:
+        raise DemoError(f"--seed must be 0 or more, got {seed}")
+    scale = demo_scale(scale_name, seed)
     out_dir = Path(out_dir)
     replace = _check_out_dir(out_dir, force)  # every check before anything is deleted
     flownet = None
@@ -209,7 +226,7 @@ def run_demo(
     out_dir.mkdir(parents=True, exist_ok=True)
     config = asdict(scale) | {"resolution": list(scale.resolution)}
     marker = {"scale": scale_name, "config": config, "from_scratch": from_scratch,
-              "done": False}  # fmt: skip
+              "seed": seed, "done": False}  # fmt: skip
     atomic_write_text(out_dir / MARKER, json.dumps(marker, indent=2))
     timings: dict[str, float] = {}
     data_root, cache, runs = out_dir / "data", out_dir / "cache", out_dir / "train"
