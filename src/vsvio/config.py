@@ -356,6 +356,8 @@ def validate(cfg: DictConfig, source: str = "config") -> None:
     check_training_rules(cfg, source, betas="train.optimizer.betas")
     if not train.optimizer.policy_lr_scale > 0:
         raise bad("train.optimizer.policy_lr_scale", "must be > 0")
+    if train.loss.segment_weight < 0:
+        raise bad("train.loss.segment_weight", f"must be ≥ 0, got {train.loss.segment_weight}")
     if train.loss.angle_weight < 0 or train.loss.usage_weight < 0:
         raise bad("train.loss", "weights must be ≥ 0")
     if train.loss.policy_target not in (None, "gain"):

@@ -69,6 +69,9 @@ class LossConfig:
 
     angle_weight: float = 100.0
     usage_weight: float = 3e-5  # the paper's λ
+    # weight of the accumulated-position error over each window's trained gaps, in a gap's
+    # units (vsvio.train.losses.segment_translation_mse; not the paper's, 0: off)
+    segment_weight: float = 0.0
     # "gain": in learned stages the policy learns each gap's measured gain of vision (both
     # branches run; vsvio.train.policy_teacher) instead of λ's straight-through estimate
     policy_target: str | None = None

@@ -10,7 +10,13 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from vsvio.model import build_model
-from vsvio.model.gyro_prior import CAMERA_FROM_VEHICLE, euler_from_matrix, gyro_euler, rodrigues
+from vsvio.model.gyro_prior import (
+    CAMERA_FROM_VEHICLE,
+    euler_from_matrix,
+    gyro_euler,
+    matrix_from_euler,
+    rodrigues,
+)
 
 vectors = st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3)
 
@@ -26,6 +32,14 @@ def test_rodrigues_and_euler_agree_with_scipy(v):
     assert abs(angles[1]) <= np.pi / 2 + 1e-12
     back = Rotation.from_euler("xyz", angles).as_matrix()
     np.testing.assert_allclose(back, matrix.numpy(), atol=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(vectors)
+def test_matrix_from_euler_agrees_with_scipy(v):
+    angles = torch.tensor(v, dtype=torch.float64)
+    expected = Rotation.from_euler("xyz", v).as_matrix()
+    np.testing.assert_allclose(matrix_from_euler(angles).numpy(), expected, atol=1e-12)
 
 
 def test_tiny_rotations_have_no_nan_gradient():

@@ -38,6 +38,19 @@ def rodrigues(rotvec: torch.Tensor) -> torch.Tensor:
     return eye + a * skew + b * (skew @ skew)
 
 
+def matrix_from_euler(angles: torch.Tensor) -> torch.Tensor:
+    """``(..., 3)`` angles ``[rx, ry, rz]`` → ``(..., 3, 3)`` ``R = Rz·Ry·Rx``, the inverse of
+    :func:`euler_from_matrix`."""
+    cx, cy, cz = torch.cos(angles).unbind(-1)
+    sx, sy, sz = torch.sin(angles).unbind(-1)
+    rows = [
+        cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
+        sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
+        -sy, cy * sx, cy * cx,
+    ]  # fmt: skip
+    return torch.stack(rows, -1).view(*angles.shape[:-1], 3, 3)
+
+
 def euler_from_matrix(rotation: torch.Tensor) -> torch.Tensor:
     """``(..., 3, 3)`` → ``(..., 3)`` angles ``[rx, ry, rz]`` with ``R = Rz·Ry·Rx``
     (vsvio's convention, scipy's ``"xyz"``)."""

@@ -164,7 +164,8 @@ def train_step(
                               state=state)  # fmt: skip
     # under the teacher the policy learns its labels, not λ's straight-through penalty
     usage_weight = 0.0 if teach else lc.usage_weight
-    parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, usage_weight)
+    parts = vio_loss(out.poses, target, out.decisions, lc.angle_weight, usage_weight,
+                     lc.segment_weight)  # fmt: skip
     extra = {}
     if teach:
         teacher = policy_loss(taught)

@@ -64,7 +64,7 @@ class TrainResult:
     interrupted: bool = False
 
 
-_LOSS_KEYS = ("loss", "pose", "angle", "translation", "penalty", "usage")
+_LOSS_KEYS = ("loss", "pose", "angle", "translation", "segment", "penalty", "usage")
 #: parts only some runs have (the teacher's cross-entropy, the untaken branch's pose loss;
 #: both train in one process only, so no cross-process sum): summarised when present
 _BRANCH_KEYS = ("teacher_bce", "untaken_pose")
@@ -136,11 +136,11 @@ class VIOTask(TrainContext):
                 val += f" (raw weights: t_rel {raw} t_rmse {s['val_raw_t_rmse']:.4f} m)"
         teacher = "".join(f", {k} {s[k]:.4g}" for k in _BRANCH_KEYS if k in s)
         logger.info(
-            "epoch %d/%d [%s] loss %.5f (t %.5f, angle %.3g%s) usage %.1f%% T %.3f lr %.2g%s | "
-            "%.1f s, %.1f windows/s",
+            "epoch %d/%d [%s] loss %.5f (t %.5f, segment %.5f, angle %.3g%s) usage %.1f%% T %.3f "
+            "lr %.2g%s | %.1f s, %.1f windows/s",
             s["epoch"], self.plan.total_epochs, s["stage"], s["loss"], s["translation"],
-            s["angle"], teacher, s["usage"], s["temperature"], s["lr"], val, s["seconds"],
-            s["windows_per_s"],
+            s["segment"], s["angle"], teacher, s["usage"], s["temperature"], s["lr"], val,
+            s["seconds"], s["windows_per_s"],
         )  # fmt: skip
 
     def save_products(
