@@ -17,7 +17,7 @@ class LossParts:
 
     Attributes:
         total: ``pose + usage_weight·penalty`` (what is back-propagated).
-        pose: ``translation + angle_weight·angle``.
+        pose: ``translation + angle_weight·angle`` (``+ segment_weight·segment``).
         angle: MSE of the Euler angles (rad²).
         translation: MSE of the translations (m²).
         penalty: mean of the decisions, i.e. the share of gaps that ran the visual encoder.
