@@ -46,6 +46,11 @@ PRETRAINED_ENCODER = "sim-tiny-flownet"  # the shipped flow-pretrained tiny enco
 
 
 TAUGHT = schedule_overrides("taught-policy")  # issue 21's policy, as the shipped models'
+# The demo trains the gyro correction unscaled. Over its 3 training seeds that beat the
+# `tiny` preset's 0.01 for every model that uses vision (full 4.22 against 6.31 % t_rel,
+# paths 0.96-1.01 against 0.92-0.99 long), while on the recipes' 40 worlds 0.01 wins
+# (docs/generalization.md, E24 and E26).
+UNSCALED_CORRECTION = "model.rotation_residual_scale=1.0"
 
 SCALES: dict[str, DemoScale] = {
     # Many short drives rather than a few long ones: each drive has its own procedural
@@ -60,7 +65,7 @@ SCALES: dict[str, DemoScale] = {
         seeds=3,
         # the shipped models' taught policy: one warm-up, then the four trained alike on
         # burn-in windows (docs/policy.md P7: 14.0 minutes on this project's 2-core EPYC)
-        train_overrides=(*schedule_overrides("demo-standard"), *TAUGHT),
+        train_overrides=(*schedule_overrides("demo-standard"), *TAUGHT, UNSCALED_CORRECTION),
         after_warmup=schedule_overrides("burn-in"),
     ),
     "quick": DemoScale(
@@ -70,7 +75,7 @@ SCALES: dict[str, DemoScale] = {
         frames=130,
         test_frames=130,
         seeds=2,
-        train_overrides=(*schedule_overrides("demo-quick"), *TAUGHT),
+        train_overrides=(*schedule_overrides("demo-quick"), *TAUGHT, UNSCALED_CORRECTION),
         after_warmup=schedule_overrides("burn-in"),
     ),
 }
