@@ -194,3 +194,14 @@ def test_demo_refuses_a_negative_seed(tmp_path, capsys):
     assert main(["demo", "--quick", "--out", str(tmp_path / "d"), "--seed", "-1"]) == 2
     assert "--seed" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
+
+
+def test_the_demo_trains_the_gyro_correction_unscaled_unlike_the_preset(tmp_path):
+    """E26: on the demo's 16 worlds scale 1.0 beat the preset's 0.01 on every seed."""
+    from vsvio.config import load_config
+    from vsvio.recipes.variants import run_config
+
+    assert load_config("tiny").model.rotation_residual_scale == 0.01
+    for scale in SCALES.values():
+        cfg = run_config(scale, tmp_path, tmp_path / "cache", "cpu")
+        assert cfg.model.rotation_residual_scale == 1.0
