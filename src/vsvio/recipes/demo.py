@@ -47,9 +47,9 @@ PRETRAINED_ENCODER = "sim-tiny-flownet"  # the shipped flow-pretrained tiny enco
 
 TAUGHT = schedule_overrides("taught-policy")  # issue 21's policy, as the shipped models'
 # The demo trains the gyro correction unscaled. Over its 3 training seeds that beat the
-# `tiny` preset's 0.01 for every model that uses vision (full 4.22 against 6.31 % t_rel,
-# paths 0.96-1.01 against 0.92-0.99 long), while on the recipes' 40 worlds 0.01 wins
-# (docs/generalization.md, E24 and E26).
+# `tiny` preset's 0.01 for every model that uses vision (full 4.22 against 6.31 % t_rel; full
+# modality's paths 0.96-1.01 of the true length against 0.87-0.99), while on the recipes'
+# 40 worlds 0.01 wins (docs/generalization.md, E24 and E26).
 UNSCALED_CORRECTION = "model.rotation_residual_scale=1.0"
 
 SCALES: dict[str, DemoScale] = {
