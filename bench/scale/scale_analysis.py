@@ -21,7 +21,7 @@ without it points at the flow.
 Usage::
 
     python bench/scale/scale_analysis.py --data D --sequences 00,01,02 \\
-        --method full=sim-tiny-full --train-poses TRAIN/poses/00.txt ... \\
+        --method full=sim-tiny-full --train-poses TRAIN/poses \\
         --out scale.json
 """
 
@@ -80,18 +80,26 @@ def binned(true_speed: np.ndarray, pred_speed: np.ndarray, train_speed: np.ndarr
     return rows
 
 
+def pose_files(paths: list[Path]) -> list[Path]:
+    """The pose files that ``paths`` name: a file as it is, a folder as its ``*.txt``, sorted."""
+    return [f for p in paths for f in (sorted(p.glob("*.txt")) if p.is_dir() else [p])]
+
+
 def main(
     data: Path = typer.Option(..., help="KITTI-layout root of the test drives."),
     sequences: str = typer.Option(..., help="Comma-separated test drives."),
     method: list[str] = typer.Option(..., help="NAME=CKPT (a file or a shipped model)."),
-    train_poses: list[Path] = typer.Option([], help="KITTI pose files of the training drives."),
+    train_poses: list[Path] = typer.Option(
+        [], help="KITTI pose file of training drives, or a folder of them (repeat)."
+    ),
     modes: str = typer.Option(",".join(MODES), help="Comma-separated: full, imu-only, no-imu."),
     out: Path | None = typer.Option(None, help="Write the JSON here."),
 ) -> None:
     """Per-drive scale and per-speed-bin translation ratio of each model and mode."""
     torch.set_num_threads(1)
     test = build_dataset("kitti", data, sequences.split(","), require_poses=True).sequences
-    train_speed = np.concatenate([np.zeros(0), *(speeds(read_kitti(p)) for p in train_poses)])
+    files = pose_files(train_poses)
+    train_speed = np.concatenate([np.zeros(0), *(speeds(read_kitti(p)) for p in files)])
     result = {
         "train_speed": {
             "mean": float(train_speed.mean()) if train_speed.size else None,
