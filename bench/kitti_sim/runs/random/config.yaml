@@ -24,10 +24,13 @@ model:
   policy_norm: layer
   policy_standardize: true
   policy_detach_inertial: true
+  policy_correction: false
   rotation_prior: gyro
+  rotation_residual_scale: 0.01
+  rotation_residual_full_gradient: false
 data:
   dataset: kitti
-  root: kitti_sim_work/data
+  root: /work/exp/ksim/data
   imu_frame: imu
   train_sequences:
   - '00'
@@ -39,7 +42,7 @@ data:
   - '90'
   window: 21
   stride: 10
-  cache_dir: kitti_sim_work/cache
+  cache_dir: /work/exp/ksim/cache
   augment: true
   sample_weights: false
   workers: 0
@@ -71,11 +74,13 @@ train:
   loss:
     angle_weight: 100.0
     usage_weight: 0.0003
+    segment_weight: 0.0
     policy_target: gain
     target_usage: 0.2
     policy_weight: 1.0
     teacher_horizon: 1
     teacher_decisions: fire
+    branches: taken
   temperature:
     initial: 5.0
     decay: 0.5
@@ -86,6 +91,9 @@ train:
   compile: false
   channels_last: false
   inertial_dropout: 0.0
+  ema_decay: null
+  ema_start: 0
+  init: torch
   seed: 0
   deterministic: true
   device: cpu
@@ -93,6 +101,7 @@ train:
   flownet: sim-tiny-flownet
   max_steps_per_epoch: null
   val_every: 4
+  keep_every: null
   val_selection: null
   val_seed: 0
   log_every: 10
