@@ -3,22 +3,14 @@ against the streaming pipeline's own runs."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
-
-REPO = Path(__file__).resolve().parents[1]
+from tests.helpers.scripts import load_script
 
 
 def _script():
-    path = REPO / "bench" / "sim_models" / "experiments" / "policy_when" / "gain_features.py"
-    spec = importlib.util.spec_from_file_location("gain_features", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench/sim_models/experiments/policy_when/gain_features.py")
 
 
 @pytest.fixture(scope="module")

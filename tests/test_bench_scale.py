@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[1]
+from tests.helpers.scripts import load_script
 
 
 def _script():
-    path = REPO / "bench" / "scale" / "scale_analysis.py"
-    spec = importlib.util.spec_from_file_location("scale_analysis", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench/scale/scale_analysis.py")
 
 
 def test_a_folder_names_its_pose_files_and_a_file_names_itself(tmp_path):
