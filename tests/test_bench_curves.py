@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tests.helpers.scripts import load_script
+from helpers.scripts import load_script
 
 
 def _script():

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from tests.helpers.scripts import load_script
+
+from helpers.scripts import load_script
 
 
 def _script():

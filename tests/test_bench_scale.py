@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tests.helpers.scripts import load_script
+from helpers.scripts import load_script
 
 
 def _script():
