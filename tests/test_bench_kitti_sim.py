@@ -114,3 +114,22 @@ def test_training_seed_table_gives_each_seed_and_the_sample_spread(training_seed
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:4] == [f"{full * f:.2f}" for f in (1.0, 1.1, 1.2)]
     assert cells[4] == f"**{1.1 * full:.2f} ± {0.1 * full:.2f}**"
+
+
+def test_committed_training_seeds_give_the_committed_spread_table(training_seeds):
+    """--tabulate rebuilds results/training_seeds.md from results/seed<N>/ alone."""
+    results_dir = REPO / "bench" / "kitti_sim" / "results"
+    seeds = sorted(int(p.name[4:]) for p in results_dir.glob("seed*") if p.name[4:].isdigit())
+    if not seeds:
+        pytest.skip("no training seed besides the recipe's is committed")
+    per_seed = {s: training_seeds.summary(training_seeds.committed_results(s)) for s in (0, *seeds)}
+    assert (
+        training_seeds.spread_markdown(per_seed) == (results_dir / "training_seeds.md").read_text()
+    )
+
+
+def test_an_untrained_seed_is_a_clear_error(training_seeds):
+    import typer
+
+    with pytest.raises(typer.BadParameter, match="seed99/results.json: no committed results"):
+        training_seeds.committed_results(99)

@@ -14,14 +14,19 @@ renders and the frame cache)::
     python bench/kitti_sim/training_seeds.py --work kitti_sim_work --seeds 1,2
 
 Each seed's runs resume like the recipe's; two seeds may run at once as two processes
-(``--seeds 1`` and ``--seeds 2``, ``--no-report``), and a last call with every seed writes
-``results/training_seeds.{json,md}``.
+(``--seeds 1`` and ``--seeds 2``, ``--no-report``). Each scored seed is committed to
+``results/seed<N>/`` (its ``results.json``, report, and every run's config and log), and
+``--tabulate`` writes ``results/training_seeds.{json,md}`` from those files alone, without
+the working folder::
+
+    python bench/kitti_sim/training_seeds.py --seeds 1,2 --tabulate
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import shutil
 import statistics
 from dataclasses import replace
 from pathlib import Path
@@ -99,6 +104,30 @@ def spread_markdown(per_seed: dict[int, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def commit_seed(seed: int, eval_dir: Path, runs: Path) -> None:
+    """Copy a scored seed's results and its runs' config and log into ``results/seed<N>/``."""
+    target = HERE / "results" / f"seed{seed}"
+    target.mkdir(parents=True, exist_ok=True)
+    for file in ("results.json", "report.md"):
+        shutil.copy(eval_dir / file, target / file)
+    for run in sorted(p for p in runs.iterdir() if (p / "config.yaml").is_file()):
+        (target / "runs" / run.name).mkdir(parents=True, exist_ok=True)
+        for file in ("config.yaml", "train.log"):
+            if (run / file).is_file():
+                shutil.copy(run / file, target / "runs" / run.name / file)
+
+
+def committed_results(seed: int) -> dict:
+    """The results of training seed ``seed`` as committed (seed 0: the recipe's own)."""
+    path = HERE / "results" / ("results.json" if seed == 0 else f"seed{seed}/results.json")
+    if not path.is_file():
+        raise typer.BadParameter(
+            f"{path}: no committed results for training seed {seed}; train it first "
+            "(without --tabulate)"
+        )
+    return json.loads(path.read_text())
+
+
 def main(
     work: Path = typer.Option(
         Path("kitti_sim_work"), "--work", help="The recipe's working folder."
@@ -108,6 +137,9 @@ def main(
     report: bool = typer.Option(
         True, "--report/--no-report", help="Write results/training_seeds.*"
     ),
+    tabulate: bool = typer.Option(
+        False, "--tabulate", help="Train nothing: tabulate the committed results/seed<N>/."
+    ),
 ) -> None:
     """Retrain the compared variants with other training seeds and tabulate the spread."""
     try:
@@ -116,13 +148,16 @@ def main(
         raise typer.BadParameter(f"{seeds!r}: expected training seeds such as 1,2") from None
     if any(s <= 0 for s in extra):
         raise typer.BadParameter("seed 0 is the recipe's own run: give seeds from 1 on")
-    import torch
-
     from vsvio.logs import setup_logging
 
-    torch.set_num_threads(1)  # as the recipe: one thread for evaluation too
     setup_logging()
-    committed = json.loads((HERE / "results" / "results.json").read_text())
+    if tabulate:
+        write_report({seed: summary(committed_results(seed)) for seed in (0, *extra)})
+        return
+    import torch
+
+    torch.set_num_threads(1)  # as the recipe: one thread for evaluation too
+    committed = committed_results(0)
     manifest = json.loads((HERE / "checkpoints" / "manifest.json").read_text())["models"]
     kept_lambda = next(m["lambda"] for m in manifest.values() if m.get("kept"))
     render_stage(work, kitti, "train")
@@ -138,11 +173,17 @@ def main(
         per_seed[seed] = summary(
             evaluate_variants(root / "eval", work / "data", variants, SCALE.seeds, title)
         )
+        commit_seed(seed, root / "eval", root / "runs")
     if report:
-        out = HERE / "results"
-        (out / "training_seeds.json").write_text(json.dumps(per_seed, indent=2) + "\n")
-        (out / "training_seeds.md").write_text(spread_markdown(per_seed))
-        logger.info("wrote %s", out / "training_seeds.md")
+        write_report(per_seed)
+
+
+def write_report(per_seed: dict[int, dict]) -> None:
+    """``results/training_seeds.{json,md}`` from each training seed's summary."""
+    out = HERE / "results"
+    (out / "training_seeds.json").write_text(json.dumps(per_seed, indent=2) + "\n")
+    (out / "training_seeds.md").write_text(spread_markdown(per_seed))
+    logger.info("wrote %s", out / "training_seeds.md")
 
 
 if __name__ == "__main__":
