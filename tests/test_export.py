@@ -231,6 +231,33 @@ def test_onnx_engine_refuses_bf16_and_bad_folders(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_model_without_inertial_on_seen_gaps_exports_as_it_streams(tmp_path):
+    from vsvio.engine.onnx import OnnxEngine
+    from vsvio.export import export_onnx, read_export
+    from vsvio.model.config import ModelConfig
+
+    paper = _model()
+    with torch.no_grad():  # an inertial feature that moves the poses
+        paper.inertial_encoder.proj.weight.mul_(20.0)
+    model = build_model("tiny", inertial_with_vision=False)
+    model.load_state_dict(paper.state_dict())  # no parameter depends on the switch
+    model.eval()
+    export_onnx(model, tmp_path / "graphs")
+    info, graphs = read_export(tmp_path / "graphs")
+    engine = OnnxEngine(graphs, ModelConfig.from_dict(info["model_config"]), threads=1)
+    frames, imu = _stream(model)
+    ref = StreamingVIO(model, "regular:3").run(frames, imu)
+    got = StreamingVIO(model, "regular:3", engine=engine).run(frames, imu)
+    assert (
+        np.abs(
+            ref["rel_poses"] - StreamingVIO(paper, "regular:3").run(frames, imu)["rel_poses"]
+        ).max()
+        > 1e-3
+    )
+    assert np.abs(got["rel_poses"] - ref["rel_poses"]).max() <= POSE_ATOL
+
+
+@pytest.mark.slow
 def test_a_standardized_policy_exports_with_its_statistics(tmp_path):
     from vsvio.engine.onnx import OnnxEngine
     from vsvio.export import export_onnx, read_export

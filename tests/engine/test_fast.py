@@ -109,6 +109,20 @@ def test_fp32_fast_stream_matches_the_reference(make_model, make_stream, fusion,
     assert np.abs(fast["rel_poses"] - ref["rel_poses"]).max() <= 1e-5 * scale
 
 
+@pytest.mark.parametrize("fusion", ["cat", "soft"])
+def test_fp32_fast_stream_matches_the_reference_without_inertial_on_seen_gaps(
+    make_model, make_stream, fusion
+):
+    model = make_model(fusion=fusion, inertial_with_vision=False)
+    frames, imu = make_stream(model, 14)
+    ref = StreamingVIO(model, "regular:3").run(frames, imu)
+    fast = StreamingVIO(model, "regular:3", engine="fast", dtype="fp32").run(frames, imu)
+    paper = StreamingVIO(make_model(fusion=fusion), "regular:3").run(frames, imu)
+    scale = np.abs(ref["rel_poses"]).max()
+    assert np.abs(paper["rel_poses"] - ref["rel_poses"]).max() > 1e-3 * scale
+    assert np.abs(fast["rel_poses"] - ref["rel_poses"]).max() <= 1e-5 * scale
+
+
 @pytest.mark.parametrize("selection", ["full", "regular:4", "learned:median"])
 def test_bf16_poses_and_decisions_within_tolerance(make_model, make_stream, selection):
     model = make_model(seed=1)  # its policy's probabilities spread over ~0.02

@@ -12,11 +12,14 @@ from vsvio.model.policy import VISION
 
 
 def masked_reference(model, images, imu, decisions):
-    """The original code's computation: encoder on every pair, then zeroed where skipped."""
+    """The original code's computation: encoder on every pair, then zeroed where skipped
+    (and, under ``inertial_with_vision=false``, the inertial feature zeroed where not)."""
     b, t = decisions.shape
     pairs = torch.cat([images[:, :-1], images[:, 1:]], dim=2).flatten(0, 1)
     fv = model.visual_encoder(pairs).view(b, t, -1) * decisions[..., None]
     fi = model.inertial_encoder(model.imu_windows(imu))
+    if not model.config.inertial_with_vision:
+        fi = fi * (1 - decisions[..., None])
     out, _ = model.pose_net.run(model.fusion(fv, fi), None)
     poses = model.pose_net.regress(out)
     if model.config.rotation_prior == "gyro":  # tested on its own in test_gyro_prior.py
@@ -49,6 +52,48 @@ def test_skipped_equals_masked(make_model, make_window, spec, fusion):
         ref = masked_reference(model, images, imu, out.decisions)
     assert 0 < out.decisions.sum() < out.decisions.numel() or spec == "imu-only"
     torch.testing.assert_close(out.poses, ref, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("spec", "fusion"), [("regular:3", "cat"), ("regular:3", "soft"), ("learned", "cat")]
+)
+def test_without_inertial_on_seen_gaps_equals_the_masked_computation(
+    make_model, make_window, spec, fusion
+):
+    model = make_model(fusion=fusion, inertial_with_vision=False)
+    images, imu = make_window(2, 7, seed=1)
+    with torch.no_grad():
+        out = model(images, imu, spec, generator=torch.Generator().manual_seed(2))
+        ref = masked_reference(model, images, imu, out.decisions)
+        # the same weights with the inertial feature on every gap
+        paper = make_model(fusion=fusion)(
+            images, imu, spec, generator=torch.Generator().manual_seed(2)
+        )
+    assert 0 < out.decisions.sum() < out.decisions.numel()
+    torch.testing.assert_close(out.poses, ref, atol=1e-6, rtol=0)
+    assert (out.poses - paper.poses).abs().max() > 1e-4  # the switch changes the poses
+
+
+def test_a_seen_gaps_imu_moves_only_its_gyro_rotation_without_inertial_on_seen_gaps(
+    make_model, make_window
+):
+    """Under ``inertial_with_vision=false`` a seen gap's LSTM input is ``[fv, 0]``: the IMU
+    samples inside that gap reach nothing but its gyro prior."""
+    model = make_model(inertial_with_vision=False)
+    images, imu = make_window(1, 7, seed=4)
+    decisions = "regular:3"  # gaps 0, 3 and 6 seen
+    moved = imu.clone()
+    moved[:, 31:40] += torch.randn(1, 9, 6)  # inside gap 3 (samples 30..40), a seen one
+    with torch.no_grad():
+        before = model(images, imu, decisions).poses
+        after = model(images, moved, decisions).poses
+        paper = make_model()  # the same weights, the inertial feature on every gap
+        paper_change = paper(images, moved, decisions).poses - paper(images, imu, decisions).poses
+    assert model(images, imu, decisions).decisions[0].tolist() == [1, 0, 0, 1, 0, 0, 1]
+    change = (after - before).abs()[0]
+    assert change[:, 3:].max() == 0  # no translation moves
+    assert change[[0, 1, 2, 4, 5, 6], :3].max() == 0 and change[3, :3].max() > 0
+    assert paper_change[0, 3:, 3:].abs().max() > 1e-5  # with it, the state carries the IMU
 
 
 @pytest.mark.parametrize("spec", ["learned", "random:0.2", "regular:5", "imu-only", "full"])
@@ -131,10 +176,13 @@ def test_larger_penalty_lowers_usage(make_model, make_window):
             loss.backward()
             opt.step()
             usage.append(out.probs[:, 1:].mean().item())
-        return sum(usage[-5:]) / 5
+        # the mean over the whole run: without a penalty the straight-through estimate lets
+        # usage drift (docs/policy.md P1), so where the last steps end up depends on the
+        # CPU's rounding (0.005-0.66 over seeds on a Zen 5); the penalty's pull does not
+        return sum(usage) / len(usage)
 
     low, high = train(0.0), train(2.0)
-    assert high < low - 0.2, (low, high)
+    assert high < 0.5 * low, (low, high)
 
 
 def test_policy_trains_with_one_sequence(model, make_window):

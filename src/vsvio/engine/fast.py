@@ -86,6 +86,7 @@ class FastEngine(DecideFirstEngine):
         self.split_visual = model.visual_columns > 0
         self.gyro_prior = cfg.rotation_prior == "gyro"
         self.residual_scale = float(cfg.rotation_residual_scale)
+        self.inertial_with_vision = cfg.inertial_with_vision
         self.tracks_correction = model.tracks_correction
         with torch.no_grad():
             layers = step_layers(model)
@@ -111,6 +112,7 @@ class FastEngine(DecideFirstEngine):
         self._fi = torch.zeros(1, cfg.i_dim, device=device)
         self._fv = torch.zeros(1, cfg.v_dim, device=device)
         self._zero_fv = torch.zeros(1, 1, cfg.v_dim, device=device)
+        self._zero_fi = torch.zeros(1, cfg.i_dim, device=device)
         self._logits = torch.zeros(1, 2, device=device)
         self._pose = torch.zeros(1, 6, device=device)
         self._h = torch.zeros(layers, 1, hidden, device=device)
@@ -172,11 +174,13 @@ class FastEngine(DecideFirstEngine):
     def _lstm_and_regress(self, visual: bool, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         """The LSTM step from ``h, c`` (overwritten) and the regressor: ``(1, 6)``."""
         fv = self._fv if visual else None
+        # under inertial_with_vision=false a seen gap's LSTM input is [fv, 0] (VIO.recur)
+        fi = self._zero_fi if visual and not self.inertial_with_vision else self._fi
         if self.split_visual:
-            top = self.lstm.step(self._fi, h, c, visual=fv)
+            top = self.lstm.step(fi, h, c, visual=fv)
         else:
             fv3 = self._fv[:, None] if visual else self._zero_fv
-            fused = self.fusion(fv3, self._fi[:, None])[:, 0]
+            fused = self.fusion(fv3, fi[:, None])[:, 0]
             top = self.lstm.step(fused, h, c)
         return run_ops(self._regressor_ops, top)
 

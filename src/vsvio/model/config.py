@@ -68,6 +68,13 @@ class ModelConfig:
             rotation loss reaches the regressor and the LSTM as if unscaled (its gradient is
             otherwise divided by the scale too). Inference is the same either way; an
             experiment of E24 (docs/generalization.md).
+        inertial_with_vision: the LSTM reads the inertial feature on every gap (the paper);
+            ``false``: only on the gaps whose frame pair is not encoded, so a seen gap's
+            input is ``[fv, 0]`` and its translation comes from vision alone (the gyro prior
+            still adds its rotation, the policy still reads the inertial feature). No
+            parameter depends on it, so a trained model can be switched either way. On
+            unseen drives the inertial feature on a seen gap pulls the speed towards the
+            training mean (docs/generalization.md, E32).
     """
 
     image_size: tuple[int, int] = (256, 512)
@@ -90,6 +97,7 @@ class ModelConfig:
     rotation_prior: RotationPrior = "none"
     rotation_residual_scale: float = 1.0
     rotation_residual_full_gradient: bool = False
+    inertial_with_vision: bool = True
 
     def __post_init__(self) -> None:
         # Plain dicts (YAML, checkpoints) carry lists; normalise to tuples first.

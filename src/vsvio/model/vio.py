@@ -220,8 +220,19 @@ class VIO(nn.Module):
         hc: tuple[torch.Tensor, torch.Tensor] | None,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """The first half of :meth:`update`: fusion and the LSTM → outputs ``(B, T, hidden)``
-        and the new ``(h, c)``."""
+        and the new ``(h, c)``. Under ``inertial_with_vision=false`` the inertial feature is
+        zeroed on the gaps that see a frame pair."""
+        if not self.config.inertial_with_vision:
+            inertial = inertial * self.blind_gaps(visual).to(inertial.dtype)
         return self.pose_net.run(self.fusion(visual, inertial), hc)
+
+    @staticmethod
+    def blind_gaps(visual: torch.Tensor) -> torch.Tensor:
+        """``(..., 1)`` True where ``visual`` ``(..., v_dim)`` is a skipped gap's feature.
+
+        A skipped gap's feature is exactly zero (:meth:`encode_pairs`); an encoded one ends
+        in a linear layer with a bias, so all its entries are never exactly zero at once."""
+        return visual.detach().abs().amax(dim=-1, keepdim=True) == 0
 
     def regress(self, out: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
         """The second half of :meth:`update`: LSTM outputs ``(B, T, hidden)`` → poses
