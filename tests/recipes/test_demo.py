@@ -190,6 +190,27 @@ def test_the_demo_seed_moves_the_training_only(tmp_path):
     assert run_config(SCALES["standard"], tmp_path, tmp_path / "cache", "cpu").train.seed == 0
 
 
+def test_demo_overrides_reach_every_training_run_after_the_scales_own(tmp_path):
+    from vsvio.recipes.demo import demo_scale
+    from vsvio.recipes.variants import run_config
+
+    scale = demo_scale("standard", seed=2, overrides=("model.inertial_with_vision=false",))
+    cfg = run_config(scale, tmp_path, tmp_path / "cache", "cpu")
+    assert cfg.model.inertial_with_vision is False and cfg.train.seed == 2
+    assert run_config(demo_scale("standard"), tmp_path, tmp_path, "cpu").model.inertial_with_vision
+    # last, so an override beats the scale's own setting of the same key
+    unscaled = demo_scale("standard", overrides=("model.rotation_residual_scale=0.5",))
+    assert run_config(unscaled, tmp_path, tmp_path, "cpu").model.rotation_residual_scale == 0.5
+
+
+def test_a_bad_demo_override_is_one_error_line_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "d"
+    assert main(["demo", "--quick", "--out", str(out), "--set", "model.nonexistent=1"]) == 2
+    err = capsys.readouterr().err
+    assert "model.nonexistent=1" in err and "unknown key" in err and "Traceback" not in err
+    assert not out.exists()
+
+
 def test_demo_refuses_a_negative_seed(tmp_path, capsys):
     assert main(["demo", "--quick", "--out", str(tmp_path / "d"), "--seed", "-1"]) == 2
     assert "--seed" in capsys.readouterr().err

@@ -26,6 +26,9 @@ def demo(
     seed: int = typer.Option(
         0, "--seed", help="Training seed of every run; the simulated drives stay the same."
     ),
+    set_: list[str] = typer.Option(
+        [], "--set", help="Config override for every training run, a.b=c (repeatable)."
+    ),
 ) -> None:
     """The main job: simulate a dataset, train adaptive + baselines, evaluate, write a report."""
     from vsvio.cli.evaluate import set_threads
@@ -35,7 +38,7 @@ def demo(
     setup_logging()
     result = run_demo(
         out, quick=quick, force=force, device=device, progress=True, from_scratch=from_scratch,
-        seed=seed,
+        seed=seed, overrides=tuple(set_),
     )  # fmt: skip
     total = result.timings["total"]
     console.print(

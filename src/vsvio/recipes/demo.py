@@ -81,17 +81,19 @@ SCALES: dict[str, DemoScale] = {
 }
 
 
-def demo_scale(name: str, seed: int = 0) -> DemoScale:
-    """The scale ``name`` of :data:`SCALES`, trained with training seed ``seed``.
+def demo_scale(name: str, seed: int = 0, overrides: tuple[str, ...] = ()) -> DemoScale:
+    """The scale ``name`` of :data:`SCALES`, trained with training seed ``seed`` and the
+    config ``overrides`` (``a.b=c``, applied last to every training run).
 
     The seed moves the training only (initialisation, window order, augmentation, the
     policy's draws); the simulated drives stay the same, so that demos of different seeds
     are paired on their data. Seed 0 is the trainer's default: the scale unchanged.
     """
     scale = SCALES[name]
-    if seed == 0:
+    extra = (*([f"train.seed={seed}"] if seed else []), *overrides)
+    if not extra:
         return scale
-    return replace(scale, train_overrides=(*scale.train_overrides, f"train.seed={seed}"))
+    return replace(scale, train_overrides=(*scale.train_overrides, *extra))
 
 
 @dataclass
@@ -190,6 +192,7 @@ def run_demo(
     progress: bool = False,
     from_scratch: bool = False,
     seed: int = 0,
+    overrides: tuple[str, ...] = (),
 ) -> DemoResult:
     """Simulate, train, evaluate and report; see the module docstring.
 
@@ -203,6 +206,8 @@ def run_demo(
         from_scratch: train the encoder from random weights, not the shipped flow-pretrained
             one (and do not evaluate the shipped models).
         seed: training seed of every variant (:func:`demo_scale`); the drives do not change.
+        overrides: config overrides (``a.b=c``) for every training run, checked before
+            anything is written.
 
     Returns:
         :class:`DemoResult`.
@@ -215,7 +220,11 @@ def run_demo(
     scale_name = "quick" if quick else "standard"
     if seed < 0:
         raise DemoError(f"--seed must be 0 or more, got {seed}")
-    scale = demo_scale(scale_name, seed)
+    scale = demo_scale(scale_name, seed, tuple(overrides))
+    if overrides:  # a bad key or value fails here, not after the drives are simulated
+        from vsvio.recipes.variants import run_config
+
+        run_config(scale, Path("data"), Path("cache"), device)
     out_dir = Path(out_dir)
     replace = _check_out_dir(out_dir, force)  # every check before anything is deleted
     flownet = None
