@@ -1,4 +1,5 @@
-"""``vsvio info``, ``import-original``, ``import-flownet``, ``models``: model commands."""
+"""``vsvio info``, ``import-original``, ``import-flownet``, ``models``, ``reconfigure``: model
+commands."""
 
 from __future__ import annotations
 
@@ -115,6 +116,22 @@ def import_original_cmd(
     model, target = import_original(path, out)
     total = model.parameter_counts()["total"]
     console.print(f"wrote {target} (paper preset, {total:,} parameters)", highlight=False)
+
+
+@app.command("reconfigure")
+def reconfigure_cmd(
+    checkpoint: str = typer.Argument(..., help="Checkpoint file or shipped model name."),
+    out: Path = typer.Option(..., "--out", help="Checkpoint to write (.pt)."),
+    set_: list[str] = typer.Option(
+        ..., "--set", help="A model option that owns no weights, model.a=b (repeatable)."
+    ),
+) -> None:
+    """Copy a trained model with options that own no weights changed, e.g.
+    model.inertial_with_vision=false."""
+    from vsvio.model.reconfigure import reconfigure_checkpoint
+
+    target = reconfigure_checkpoint(checkpoint, out, list(set_))
+    console.print(f"wrote {target} ({' '.join(set_)})", highlight=False)
 
 
 @app.command("import-flownet")

@@ -140,6 +140,10 @@ class ModelConfig:
                 "model.rotation_residual_scale must be in (0, 1], "
                 f"got {self.rotation_residual_scale}"
             )
+        for name in ("policy_standardize", "policy_detach_inertial", "policy_correction",
+                     "rotation_residual_full_gradient", "inertial_with_vision"):  # fmt: skip
+            if not isinstance(getattr(self, name), bool):
+                raise ModelError(f"model.{name} must be true or false, got {getattr(self, name)!r}")
         if self.fusion not in FUSIONS:
             raise ModelError(
                 f"model.fusion must be one of {', '.join(FUSIONS)}, got {self.fusion!r}"
