@@ -104,9 +104,10 @@ def spread_markdown(per_seed: dict[int, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def commit_seed(seed: int, eval_dir: Path, runs: Path) -> None:
-    """Copy a scored seed's results and its runs' config and log into ``results/seed<N>/``."""
-    target = HERE / "results" / f"seed{seed}"
+def commit_seed(seed: int, eval_dir: Path, runs: Path, under: Path | None = None) -> None:
+    """Copy a scored seed's results and its runs' config and log into ``results/seed<N>/``
+    (or ``under/seed<N>/``)."""
+    target = (under or HERE / "results") / f"seed{seed}"
     target.mkdir(parents=True, exist_ok=True)
     for file in ("results.json", "report.md"):
         shutil.copy(eval_dir / file, target / file)
