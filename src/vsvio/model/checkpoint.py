@@ -30,14 +30,14 @@ logger = logging.getLogger(__name__)
 
 FORMAT = "vsvio-checkpoint"
 VERSION = 1
-_RESERVED = ("format", "version", "preset", "model_config", "state_dict")
+RESERVED_KEYS = ("format", "version", "preset", "model_config", "state_dict")
 
 
 def checkpoint_dict(model: Any, extra: dict[str, Any] | None = None,
                     meta: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
     """The checkpoint dict of ``model`` (a :class:`~vsvio.model.vio.VIO`), tensors on CPU."""
     extra = dict(extra or {})
-    clash = sorted(set(extra) & set(_RESERVED))
+    clash = sorted(set(extra) & set(RESERVED_KEYS))
     if clash:
         raise CheckpointError(f"extra checkpoint keys {clash} would overwrite the model's own")
     state = {k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()}
@@ -166,7 +166,7 @@ def load_checkpoint(
     except (ModelError, TypeError) as exc:
         raise CheckpointError(f"{source}: bad model_config: {exc}") from None
     model = VIO(config, preset=str(ckpt.get("preset", "custom")))
-    problem = _state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
+    problem = state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
     if problem:
         raise CheckpointError(f"{source}: weights do not fit its model config: {problem}")
     try:
@@ -177,7 +177,7 @@ def load_checkpoint(
     return model.to(device).eval(), ckpt
 
 
-def _state_dict_mismatch(expected: dict, found: dict) -> str | None:
+def state_dict_mismatch(expected: dict, found: dict) -> str | None:
     """A short account of how ``found`` weights differ from the model's, or ``None``."""
     missing = [k for k in expected if k not in found]
     extra = [k for k in found if k not in expected]

@@ -16,10 +16,10 @@ from omegaconf import OmegaConf
 
 from vsvio.errors import CheckpointError, ModelError
 from vsvio.model.checkpoint import (
-    _RESERVED,
-    _state_dict_mismatch,
+    RESERVED_KEYS,
     read_checkpoint,
     save_checkpoint,
+    state_dict_mismatch,
 )
 from vsvio.model.config import ModelConfig
 from vsvio.model.zoo import resolve_checkpoint
@@ -70,14 +70,14 @@ def reconfigure_checkpoint(
     except (ModelError, TypeError) as exc:
         raise CheckpointError(f"{path}: {exc}") from None
     model = VIO(config, preset=str(ckpt.get("preset", "custom")))
-    problem = _state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
+    problem = state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
     if problem:
         raise CheckpointError(
             f"{path}: {' '.join(overrides)} changes the model's parameters ({problem}); only "
             "options that own no weights can be changed on a trained model"
         )
     model.load_state_dict(ckpt["state_dict"], strict=True)
-    extra = {k: v for k, v in ckpt.items() if k not in _RESERVED and k != "meta"}
+    extra = {k: v for k, v in ckpt.items() if k not in RESERVED_KEYS and k != "meta"}
     done = {"from": str(path), "set": list(overrides)}
     meta = {**(ckpt.get("meta") or {}), "reconfigured": done}
     return save_checkpoint(target, model, extra=extra, meta=meta)
