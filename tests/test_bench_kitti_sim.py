@@ -133,3 +133,17 @@ def test_an_untrained_seed_is_a_clear_error(training_seeds):
 
     with pytest.raises(typer.BadParameter, match="seed99/results.json: no committed results"):
         training_seeds.committed_results(99)
+
+
+def test_the_switched_variants_table_is_the_committed_seeds(training_seeds):
+    """bench/kitti_sim/experiments/switched.py --tabulate: the table from its seeds' files."""
+    out = REPO / "bench" / "kitti_sim" / "results" / "switched"
+    seeds = sorted(int(p.name[4:]) for p in out.glob("seed*") if p.name[4:].isdigit())
+    if len(seeds) < 2:
+        pytest.skip("fewer than two switched training seeds are committed")
+    per_seed = {s: training_seeds.summary(json.loads((out / f"seed{s}" / "results.json").read_text()))
+                for s in seeds}  # fmt: skip
+    assert training_seeds.spread_markdown(per_seed) == (out / "training_seeds.md").read_text()
+    for s in seeds:  # every run of a seed was trained with the switch
+        for config in (out / f"seed{s}" / "runs").glob("*/config.yaml"):
+            assert "inertial_with_vision: false" in config.read_text(), config
