@@ -141,8 +141,8 @@ def test_the_switched_variants_table_is_the_committed_seeds(training_seeds):
     seeds = sorted(int(p.name[4:]) for p in out.glob("seed*") if p.name[4:].isdigit())
     if len(seeds) < 2:
         pytest.skip("fewer than two switched training seeds are committed")
-    per_seed = {s: training_seeds.summary(json.loads((out / f"seed{s}" / "results.json").read_text()))
-                for s in seeds}  # fmt: skip
+    results = {s: json.loads((out / f"seed{s}" / "results.json").read_text()) for s in seeds}
+    per_seed = {s: training_seeds.summary(r) for s, r in results.items()}
     assert training_seeds.spread_markdown(per_seed) == (out / "training_seeds.md").read_text()
     for s in seeds:  # every run of a seed was trained with the switch
         for config in (out / f"seed{s}" / "runs").glob("*/config.yaml"):
