@@ -61,6 +61,7 @@ def test_the_command_writes_the_copy_and_refuses_to_overwrite(trained, capsys):
     argv = ["reconfigure", str(trained), "--set", "model.inertial_with_vision=false",
             "--out", str(out)]  # fmt: skip
     assert main(argv) == 0 and out.is_file()
+    capsys.readouterr()  # the first run's log lines
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "exists" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
