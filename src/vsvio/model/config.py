@@ -74,7 +74,7 @@ class ModelConfig:
             still adds its rotation, the policy still reads the inertial feature). No
             parameter depends on it, so a trained model can be switched either way. On
             unseen drives the inertial feature on a seen gap pulls the speed towards the
-            training mean (docs/generalization.md, E31–E33).
+            training mean (docs/generalization.md, E31–E34).
     """
 
     image_size: tuple[int, int] = (256, 512)
