@@ -44,13 +44,33 @@ logger = logging.getLogger("vsvio.speed.kitti_sim")
 METHODS = ("full", "adaptive", "random", "regular", "imu-only-full")
 
 
-def seed_scale(seed: int, kept_lambda: float | None):
-    """The recipe's scale with training seed ``seed`` and the kept λ only."""
+def seed_scale(seed: int, kept_lambda: float | None, overrides: tuple[str, ...] = ()):
+    """The recipe's scale with training seed ``seed``, the kept λ only and ``overrides``
+    (config ``a.b=c``) last."""
     return replace(
         SCALE,
         lambdas=() if kept_lambda is None else (kept_lambda,),  # None: the taught run
-        train_overrides=(*SCALE.train_overrides, f"train.seed={seed}"),
+        train_overrides=(*SCALE.train_overrides, f"train.seed={seed}", *overrides),
     )
+
+
+def parse_seeds(text: str, example: str) -> list[int]:
+    """``"1,2"`` → ``[1, 2]``; anything else is a usage error naming ``example``."""
+    try:
+        return [int(s) for s in text.split(",")]
+    except ValueError:
+        raise typer.BadParameter(f"{text!r}: expected training seeds such as {example}") from None
+
+
+def train_and_score(work: Path, seed: int, scale, root: Path, title: str,
+                    under: Path | None = None) -> dict:  # fmt: skip
+    """Train ``scale``'s variants under ``root/runs`` (resuming), score them on 06 and 09
+    as the recipe does into ``root/eval``, commit them (:func:`commit_seed`); the results."""
+    variants = train_variants(scale, work / "data", work / "cache", root / "runs",
+                              flownet=PRETRAINED_ENCODER)  # fmt: skip
+    results = evaluate_variants(root / "eval", work / "data", variants, SCALE.seeds, title)
+    commit_seed(seed, root / "eval", root / "runs", under=under)
+    return results
 
 
 def summary(results: dict) -> dict:
@@ -143,10 +163,7 @@ def main(
     ),
 ) -> None:
     """Retrain the compared variants with other training seeds and tabulate the spread."""
-    try:
-        extra = [int(s) for s in seeds.split(",")]
-    except ValueError:
-        raise typer.BadParameter(f"{seeds!r}: expected training seeds such as 1,2") from None
+    extra = parse_seeds(seeds, "1,2")
     if any(s <= 0 for s in extra):
         raise typer.BadParameter("seed 0 is the recipe's own run: give seeds from 1 on")
     from vsvio.logs import setup_logging
@@ -166,22 +183,16 @@ def main(
     per_seed = {0: summary(committed)}
     for seed in extra:
         root = work / "training_seeds" / f"seed{seed}"
-        variants = train_variants(
-            seed_scale(seed, kept_lambda), work / "data", work / "cache", root / "runs",
-            flownet=PRETRAINED_ENCODER,
-        )  # fmt: skip
         title = f"KITTI motion, rendered camera: 06 and 09, training seed {seed}"
         per_seed[seed] = summary(
-            evaluate_variants(root / "eval", work / "data", variants, SCALE.seeds, title)
+            train_and_score(work, seed, seed_scale(seed, kept_lambda), root, title)
         )
-        commit_seed(seed, root / "eval", root / "runs")
     if report:
         write_report(per_seed)
 
 
-def write_report(per_seed: dict[int, dict]) -> None:
-    """``results/training_seeds.{json,md}`` from each training seed's summary."""
-    out = HERE / "results"
+def write_report(per_seed: dict[int, dict], out: Path = HERE / "results") -> None:
+    """``out/training_seeds.{json,md}`` from each training seed's summary."""
     (out / "training_seeds.json").write_text(json.dumps(per_seed, indent=2) + "\n")
     (out / "training_seeds.md").write_text(spread_markdown(per_seed))
     logger.info("wrote %s", out / "training_seeds.md")

@@ -19,17 +19,19 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import typer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the recipe's modules
-from make_kitti_sim import KITTI, SCALE, evaluate_variants, render_stage  # noqa: E402
-from training_seeds import commit_seed, seed_scale, spread_markdown, summary  # noqa: E402
-
-from vsvio.recipes.demo import PRETRAINED_ENCODER  # noqa: E402
-from vsvio.recipes.variants import train_variants  # noqa: E402
+from make_kitti_sim import KITTI, render_stage  # noqa: E402
+from training_seeds import (  # noqa: E402
+    parse_seeds,
+    seed_scale,
+    summary,
+    train_and_score,
+    write_report,
+)
 
 SWITCH = "model.inertial_with_vision=false"
 OUT = Path(__file__).resolve().parents[1] / "results" / "switched"
@@ -44,10 +46,7 @@ def main(
     ),
 ) -> None:
     """Train and score the variants with the switch, one training seed after another."""
-    try:
-        chosen = [int(s) for s in seeds.split(",")]
-    except ValueError:
-        raise typer.BadParameter(f"{seeds!r}: expected training seeds such as 0,1,2") from None
+    chosen = parse_seeds(seeds, "0,1,2")
     from vsvio.logs import setup_logging
 
     setup_logging()
@@ -58,20 +57,14 @@ def main(
         render_stage(work, kitti, "train")
         render_stage(work, kitti, "test")
         for seed in chosen:
-            root = work / "switched" / f"seed{seed}"
-            scale = seed_scale(seed, None)  # None: the taught run, as the recipe
-            scale = replace(scale, train_overrides=(*scale.train_overrides, SWITCH))
-            variants = train_variants(scale, work / "data", work / "cache", root / "runs",
-                                      flownet=PRETRAINED_ENCODER)  # fmt: skip
+            scale = seed_scale(seed, None, (SWITCH,))  # None: the taught run, as the recipe
             title = f"KITTI motion, rendered camera: 06 and 09, training seed {seed}, {SWITCH}"
-            evaluate_variants(root / "eval", work / "data", variants, SCALE.seeds, title)
-            commit_seed(seed, root / "eval", root / "runs", under=OUT)
+            train_and_score(work, seed, scale, work / "switched" / f"seed{seed}", title, OUT)
     done = [s for s in chosen if (OUT / f"seed{s}" / "results.json").is_file()]
     if len(done) >= 2:
         per_seed = {s: summary(json.loads((OUT / f"seed{s}" / "results.json").read_text()))
                     for s in done}  # fmt: skip
-        (OUT / "training_seeds.json").write_text(json.dumps(per_seed, indent=2) + "\n")
-        (OUT / "training_seeds.md").write_text(spread_markdown(per_seed))
+        write_report(per_seed, OUT)
 
 
 if __name__ == "__main__":
