@@ -44,7 +44,7 @@ def test_the_switched_copy_keeps_the_weights_and_computes_as_a_model_built_switc
     [
         ("model.v_dim=32", "changes the model's parameters"),
         ("train.seed=1", "write model.OPTION=VALUE"),
-        ("model.bogus=1", "unknown model option"),
+        ("model.bogus=1", "unknown key 'bogus' in model"),
         ("model.inertial_with_vision=maybe", "inertial_with_vision"),
     ],
 )

@@ -12,9 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
-from vsvio.errors import CheckpointError, ModelError
+from vsvio.errors import CheckpointError, ConfigError, ModelError
 from vsvio.model.checkpoint import (
     RESERVED_KEYS,
     read_checkpoint,
@@ -25,26 +23,23 @@ from vsvio.model.config import ModelConfig
 from vsvio.model.zoo import resolve_checkpoint
 
 
-def model_overrides(overrides: list[str]) -> dict:
-    """``["model.a=1", …]`` → ``{"a": 1, …}``; every key must be a model option.
+def overridden_config(config: dict, overrides: list[str]) -> ModelConfig:
+    """The model config ``config`` with ``["model.a=1", …]`` applied by the run configs'
+    own ``--set`` rules (:func:`vsvio.config.apply_overrides`: typed values, known keys).
 
     Raises:
-        ModelError: a malformed override, a key outside ``model.``, or an unknown option.
+        ModelError: a key outside ``model.``; ConfigError: a malformed or unknown override,
+            or a value of the wrong type.
     """
+    from omegaconf import OmegaConf
+
+    from vsvio.config import apply_overrides, model_config
+
     for text in overrides:
-        if "=" not in text or not text.split("=", 1)[0].startswith("model."):
+        if not text.split("=", 1)[0].strip().startswith("model."):
             raise ModelError(f"--set {text!r}: write model.OPTION=VALUE")
-    try:
-        parsed = OmegaConf.to_container(OmegaConf.from_dotlist(list(overrides)))
-    except Exception as exc:  # OmegaConf's grammar errors have assorted types
-        raise ModelError(f"--set {' '.join(overrides)!r}: {exc}") from None
-    values = parsed.get("model", {})
-    known = set(ModelConfig.__dataclass_fields__)
-    for key in values:
-        if key not in known:
-            options = ", ".join(sorted(known))
-            raise ModelError(f"--set model.{key}: unknown model option (options: {options})")
-    return values
+    cfg = OmegaConf.create({"model": OmegaConf.structured(ModelConfig.from_dict(config))})
+    return model_config(apply_overrides(cfg, list(overrides)), "--set")
 
 
 def reconfigure_checkpoint(
@@ -65,9 +60,8 @@ def reconfigure_checkpoint(
         raise CheckpointError(f"{target}: exists; choose another --out")
     ckpt = read_checkpoint(path)
     try:
-        values = model_overrides(overrides)
-        config = ModelConfig.from_dict({**ckpt["model_config"], **values})
-    except (ModelError, TypeError) as exc:
+        config = overridden_config(ckpt["model_config"], overrides)
+    except (ModelError, ConfigError, TypeError) as exc:
         raise CheckpointError(f"{path}: {exc}") from None
     model = VIO(config, preset=str(ckpt.get("preset", "custom")))
     problem = state_dict_mismatch(model.state_dict(), ckpt["state_dict"])
