@@ -63,6 +63,10 @@ SCALE = DemoScale(
     # the recipe swept λ from 3e-4 to 8e-3 and kept the one nearest 20 %; README, History.)
     train_overrides=(*schedule_overrides("kitti-sim"), *schedule_overrides("taught-policy")),
     after_warmup=schedule_overrides("burn-in"),
+    # Full modality trained with the inertial feature on blind gaps only; the three
+    # reduced-usage variants trained with the paper's fusion and switched after (E33/E34).
+    full_overrides=schedule_overrides("inertial-on-blind-gaps"),
+    reconfigure_reduced=schedule_overrides("inertial-on-blind-gaps"),
 )
 RESOLUTION = SCALE.resolution  # the shipped (tiny) encoder's size; costs in the README
 NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep the recipe near 100 minutes
@@ -294,10 +298,11 @@ def _commit(work: Path, variants: dict[str, Variant], results: dict) -> None:
         target.mkdir(parents=True, exist_ok=True)
         for file in ("config.yaml", "train.log"):
             shutil.copy(variant.checkpoint.parent / file, target / file)
-    if (work / "runs" / "warmup").is_dir():  # the shared warm-up the variants continue from
-        (HERE / "runs" / "warmup").mkdir(parents=True, exist_ok=True)
-        for file in ("config.yaml", "train.log"):
-            shutil.copy(work / "runs" / "warmup" / file, HERE / "runs" / "warmup" / file)
+    for warmup in ("warmup", "warmup-full"):  # the warm-up(s) the variants continue from
+        if (work / "runs" / warmup).is_dir():
+            (HERE / "runs" / warmup).mkdir(parents=True, exist_ok=True)
+            for file in ("config.yaml", "train.log"):
+                shutil.copy(work / "runs" / warmup / file, HERE / "runs" / warmup / file)
     text = json.dumps({"models": manifest}, indent=2) + "\n"
     (ckpt_dir / "manifest.json").write_text(text)
     for src, dst in (("eval", "results"), ("eval_new_world", "results/new_world")):

@@ -43,6 +43,10 @@ SCALE = DemoScale(
     # variant trains on burn-in windows, so that the four are trained alike
     train_overrides=(*schedule_overrides("sim-models"), *schedule_overrides("taught-policy")),
     after_warmup=schedule_overrides("burn-in"),
+    # Full modality trained with the inertial feature on blind gaps only; the three
+    # reduced-usage variants trained with the paper's fusion and switched after (E33/E34).
+    full_overrides=schedule_overrides("inertial-on-blind-gaps"),
+    reconfigure_reduced=schedule_overrides("inertial-on-blind-gaps"),
     train_seed=100,
 )
 FLOW_VAL = {"count": 2, "frames": 200, "seed": 101}
@@ -218,8 +222,9 @@ def ship_models(work: Path, variants: dict[str, Variant], results: dict) -> None
     for name, variant in variants.items():
         if name.startswith("adaptive-") or name == "full-scratch":
             _copy_run_files(variant.checkpoint.parent, name)
-    if (work / "runs" / "warmup").is_dir():  # the shared warm-up the four continue from
-        _copy_run_files(work / "runs" / "warmup", "warmup")
+    for warmup in ("warmup", "warmup-full"):  # the shared warm-up(s) the four continue from
+        if (work / "runs" / warmup).is_dir():
+            _copy_run_files(work / "runs" / warmup, warmup)
     _write_manifest(entries)
     (HERE / "results").mkdir(exist_ok=True)
     for file in ("results.json", "results.csv", "report.md"):
@@ -280,7 +285,7 @@ def main(
     # train.flownet=null: the tiny preset itself starts from the shipped encoder
     cfg = run_config(
         scratch, roots["train"], work / "cache", "cpu",
-        ["train.flownet=null", "train.selection_override=full"],
+        ["train.flownet=null", "train.selection_override=full", *scale.full_overrides],
     )  # fmt: skip
     train_or_resume(cfg, runs / "full-scratch")
     timings["train full-scratch"] = time.perf_counter() - t2

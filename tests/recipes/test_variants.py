@@ -1,18 +1,23 @@
 """The recipes' four variants under the taught policy: one shared warm-up run, then every
-variant (full modality too) continued from it on the burn-in windows."""
+variant (full modality too) continued from it on the burn-in windows; full modality with
+overrides of its own from a warm-up of its own, and the others reconfigured after training."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 
 import pytest
+import torch
 import yaml
 
+from vsvio.model import load_checkpoint
 from vsvio.model.selection import matched_selections
 from vsvio.recipes.demo import SCALES, simulate_drives
 from vsvio.recipes.schedules import schedule_overrides
 from vsvio.recipes.variants import run_config, train_variants
 from vsvio.train.stages import inference_selection
+
+SWITCH = "model.inertial_with_vision=false"
 
 
 def test_the_taught_schedule_decides_by_fire_and_lambda_runs_by_bernoulli(tmp_path):
@@ -32,26 +37,40 @@ def test_taught_variants_continue_one_warmup_on_burn_in_windows(tmp_path):
         quick,
         train_overrides=(*quick.train_overrides, *schedule_overrides("taught-policy")),
         after_warmup=("data.window=13", "train.burn_in=4"),  # the burn-in schedule, shorter
+        full_overrides=(SWITCH,),
+        reconfigure_reduced=(SWITCH,),
     )
     data, runs = tmp_path / "data", tmp_path / "runs"
     simulate_drives(scale, data)
     variants = train_variants(scale, data, tmp_path / "cache", runs, flownet="sim-tiny-flownet")
 
     assert set(variants) == {"adaptive", "adaptive-u0.2", "full", "random", "regular"}
-    assert variants["adaptive"].checkpoint == runs / "adaptive-u0.2" / "last.pt"
+    assert variants["adaptive"].checkpoint == runs / "adaptive-u0.2" / "reconfigured.pt"
     assert variants["adaptive"].selection == "learned:fire"
     assert variants["adaptive"].usage_weight is None  # λ plays no part under the teacher
     warmup_run = yaml.safe_load((runs / "warmup" / "config.yaml").read_text())
     assert warmup_run["data"]["window"] == 11 and warmup_run["train"]["burn_in"] == 0
     assert [s["epochs"] for s in warmup_run["train"]["stages"][1:]] == [0, 0]
-    warmup = runs / "warmup" / "warmup.pt"
+    full_warmup = yaml.safe_load((runs / "warmup-full" / "config.yaml").read_text())
+    assert not full_warmup["model"]["inertial_with_vision"]
+    assert warmup_run["model"]["inertial_with_vision"]  # the paper's fusion
     for name in ("adaptive-u0.2", "full", "random", "regular"):
         run = yaml.safe_load((runs / name / "config.yaml").read_text())
         assert (run["data"]["window"], run["train"]["burn_in"]) == (13, 4), name
+        assert run["model"]["inertial_with_vision"] == (name != "full"), name
+        warmup = runs / ("warmup-full" if name == "full" else "warmup") / "warmup.pt"
         assert f"starting from {warmup}" in (runs / name / "train.log").read_text(), name
         later = {s["name"]: s["selection"] for s in run["train"]["stages"][1:]}
         expected = {"adaptive-u0.2": "learned", "full": "full"}.get(name, variants[name].selection)
         assert set(later.values()) == {expected}, name
+    # the reduced-usage variants: the trained weights, switched after training
+    assert variants["full"].checkpoint == runs / "full" / "last.pt"
+    for name in ("adaptive", "random", "regular"):
+        switched, _ = load_checkpoint(variants[name].checkpoint)
+        trained, _ = load_checkpoint(variants[name].checkpoint.with_name("last.pt"))
+        assert not switched.config.inertial_with_vision and trained.config.inertial_with_vision
+        for key, value in trained.state_dict().items():
+            assert torch.equal(value, switched.state_dict()[key]), (name, key)
     # the baselines are trained at the teacher's target usage
     usage = 20.0
     assert variants["random"].selection == matched_selections(usage)["random"]

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -57,7 +58,9 @@ def main(
         render_stage(work, kitti, "train")
         render_stage(work, kitti, "test")
         for seed in chosen:
-            scale = seed_scale(seed, None, (SWITCH,))  # None: the taught run, as the recipe
+            # None: the taught run, as the recipe; every run switched, none after training
+            scale = replace(seed_scale(seed, None, (SWITCH,)), full_overrides=(),
+                            reconfigure_reduced=())  # fmt: skip
             title = f"KITTI motion, rendered camera: 06 and 09, training seed {seed}, {SWITCH}"
             train_and_score(work, seed, scale, work / "switched" / f"seed{seed}", title, OUT)
     done = [s for s in chosen if (OUT / f"seed{s}" / "results.json").is_file()]

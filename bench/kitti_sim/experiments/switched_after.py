@@ -56,8 +56,10 @@ def main(
     if seed == 0:
         variants = committed_variants()
     else:
-        variants = train_variants(seed_scale(seed, None), work / "data", work / "cache",
-                                  root / "runs", flownet=PRETRAINED_ENCODER)  # fmt: skip
+        # the paper's fusion in every run (the recipe's own switch is what this measured)
+        paper = replace(seed_scale(seed, None), full_overrides=(), reconfigure_reduced=())
+        variants = train_variants(paper, work / "data", work / "cache", root / "runs",
+                                  flownet=PRETRAINED_ENCODER)  # fmt: skip
     switched = {}
     for name, variant in variants.items():  # one copy per checkpoint (adaptive is a λ run's)
         target = (

@@ -10,6 +10,12 @@ warm-up once as its own run, and every variant, full modality included, continue
 with those overrides: the four are then trained alike after the warm-up. Under the taught
 policy (``train.loss.policy_target=gain``) the adaptive variant is one run at
 ``train.loss.target_usage``, the usage the baselines are trained at; λ plays no part.
+
+Two fields let a scale give full modality and the reduced-usage variants the fusion each does
+best with (docs/generalization.md E33/E34): ``full_overrides`` train the full-modality run
+(and, under a shared warm-up, a warm-up of its own) differently, and ``reconfigure_reduced``
+sets weightless model options on adaptive, random and regular after training
+(:mod:`vsvio.model.reconfigure`), so that those three stay trained alike.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from vsvio.errors import DemoError
@@ -41,6 +47,12 @@ class DemoScale:
         usage_band: the band (and, by its middle, the target) of that choice, in %.
         after_warmup: overrides of every run after the shared warm-up run (see the module
             docstring); empty: the warm-up is the first adaptive run's own first stage.
+        full_overrides: overrides of the full-modality run only. With ``after_warmup`` it
+            continues from a warm-up trained with them too (``warmup-full``), so that they
+            hold from its first step.
+        reconfigure_reduced: model options (``model.X=Y``, options without weights) set on
+            every reduced-usage variant after its training; its checkpoint is then
+            ``<run>/reconfigured.pt`` beside ``last.pt``.
     """
 
     train: tuple[str, ...]
@@ -55,6 +67,8 @@ class DemoScale:
     test_seed: int = 1  # simulator seed of the test drives: worlds of their own
     usage_band: tuple[float, float] = USAGE_BAND  # the kept λ's validation usage (%)
     after_warmup: tuple[str, ...] = field(default_factory=tuple)
+    full_overrides: tuple[str, ...] = field(default_factory=tuple)
+    reconfigure_reduced: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def resolution(self) -> tuple[int, int]:
@@ -173,9 +187,10 @@ def train_variants(
     warmup_name = base.train.stages[0].name
     taught = base.train.loss.policy_target is not None
     shared = bool(scale.after_warmup)
+    warmup_only = [f"train.stages.{s.name}.epochs=0" for s in base.train.stages[1:]]
     warmup: Path | None = None
     if shared:  # the warm-up alone, as its own run
-        timed("warmup", config(*[f"train.stages.{s.name}.epochs=0" for s in base.train.stages[1:]]))
+        timed("warmup", config(*warmup_only))
         warmup = runs / "warmup" / f"{warmup_name}.pt"
     later = scale.after_warmup
     if taught:
@@ -202,13 +217,41 @@ def train_variants(
 
     baselines = matched_selections(usage)
     variants = {"adaptive": adaptive[chosen], **adaptive}
+    own = scale.full_overrides
     if shared:  # trained alike: from the same warm-up, on the same windows
-        timed("full", config(*later, *fixed_after_warmup(base, "full")), init_from=warmup)
+        full_warmup = warmup
+        if own:
+            timed("warmup-full", config(*warmup_only, *own))
+            full_warmup = runs / "warmup-full" / f"{warmup_name}.pt"
+        cfg = config(*later, *fixed_after_warmup(base, "full"), *own)
+        timed("full", cfg, init_from=full_warmup)
     else:
-        timed("full", config("train.selection_override=full"))
+        timed("full", config("train.selection_override=full", *own))
     variants["full"] = Variant(runs / "full" / "last.pt", "full")
     for name in ("random", "regular"):
         selection = baselines[name]
         timed(name, config(*later, *fixed_after_warmup(base, selection)), init_from=warmup)
         variants[name] = Variant(runs / name / "last.pt", selection, val_usage=usage)
+    if scale.reconfigure_reduced:
+        variants = reconfigured(variants, list(scale.reconfigure_reduced))
     return variants
+
+
+def reconfigured(variants: dict[str, Variant], overrides: list[str]) -> dict[str, Variant]:
+    """``variants`` with every one but full modality switched to ``overrides`` (model
+    options without weights) in ``<run>/reconfigured.pt``, rewritten when ``last.pt`` is
+    newer (a run trained further)."""
+    from vsvio.model.reconfigure import reconfigure_checkpoint
+
+    out = {}
+    for name, variant in variants.items():
+        if name == "full":
+            out[name] = variant
+            continue
+        target = variant.checkpoint.with_name("reconfigured.pt")
+        # "adaptive" is also an "adaptive-…" entry: the second finds the file up to date
+        if not target.is_file() or target.stat().st_mtime < variant.checkpoint.stat().st_mtime:
+            target.unlink(missing_ok=True)
+            reconfigure_checkpoint(variant.checkpoint, target, overrides)
+        out[name] = replace(variant, checkpoint=target)
+    return out
