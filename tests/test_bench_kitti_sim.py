@@ -128,6 +128,17 @@ def test_committed_training_seeds_give_the_committed_spread_table(training_seeds
     )
 
 
+def test_the_paper_fusion_seeds_give_their_committed_table(training_seeds):
+    """The recipe before its switch (2026-12-18 to 12-25, E29), kept in
+    results/paper_fusion/: its table is its seeds' files."""
+    out = REPO / "bench" / "kitti_sim" / "results" / "paper_fusion"
+    per_seed = {
+        s: training_seeds.summary(json.loads((out / f"seed{s}" / "results.json").read_text()))
+        for s in (0, 1, 2)
+    }
+    assert training_seeds.spread_markdown(per_seed) == (out / "training_seeds.md").read_text()
+
+
 def test_an_untrained_seed_is_a_clear_error(training_seeds):
     import typer
 

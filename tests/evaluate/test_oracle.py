@@ -70,13 +70,21 @@ def test_fit_threshold_keeps_the_closest_pass_when_it_cannot_hit():
 
 def test_oracle_hits_its_usage_on_a_real_drive(tiny_random, sim_drive, one_thread):
     gaps = len(sim_drive) - 1
+    misses = {}
     for usage in (0.2, 0.5):
         run = run_oracle(tiny_random, sim_drive, f"oracle:{usage}")
         assert run.decisions[0] == 1 and np.all(np.isnan(run.probs))
-        assert abs(run.decisions.sum() - round(usage * gaps)) <= TOLERANCE_GAPS
+        miss = misses[usage] = abs(run.decisions.sum() - round(usage * gaps))
+        # On a real drive the count can jump past the target at one threshold: a decision
+        # changes the later states, and a run of gaps flips with it (the shipped random
+        # model at 50 % here: 26 visual gaps, then 32). The search then uses every pass and
+        # keeps the closest; it never lands far off.
+        assert miss <= TOLERANCE_GAPS or run.extra["passes"] == MAX_PASSES
+        assert miss <= 0.05 * gaps
         assert run.extra["visual_gaps"] == run.decisions.sum()
         assert 1 <= run.extra["passes"] <= MAX_PASSES
         assert run.metrics is not None and run.selection == f"oracle:{usage}"
+    assert misses[0.2] <= TOLERANCE_GAPS
 
 
 def test_oracle_at_full_usage_is_full(tiny_random, sim_drive, one_thread):

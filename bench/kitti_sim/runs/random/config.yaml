@@ -28,6 +28,7 @@ model:
   rotation_prior: gyro
   rotation_residual_scale: 0.01
   rotation_residual_full_gradient: false
+  inertial_with_vision: true
 data:
   dataset: kitti
   root: /work/exp/ksim/data

@@ -27,9 +27,11 @@ model:
   policy_correction: false
   rotation_prior: gyro
   rotation_residual_scale: 0.01
+  rotation_residual_full_gradient: false
+  inertial_with_vision: true
 data:
   dataset: kitti
-  root: sim_models_work/train_data
+  root: /work/exp/sim_models_work/train_data
   imu_frame: imu
   train_sequences:
   - '00'
@@ -76,7 +78,7 @@ data:
   - '40'
   window: 21
   stride: 10
-  cache_dir: sim_models_work/cache
+  cache_dir: /work/exp/sim_models_work/cache
   augment: true
   sample_weights: false
   workers: 0
@@ -108,6 +110,7 @@ train:
   loss:
     angle_weight: 100.0
     usage_weight: 0.0003
+    segment_weight: 0.0
     policy_target: gain
     target_usage: 0.2
     policy_weight: 1.0
