@@ -268,6 +268,24 @@ def test_init_from_a_warmup_may_switch_on_the_correction_input(
     assert model.policy.net[0].weight.shape[1] == warm.policy.net[0].weight.shape[1] + 6
 
 
+def test_init_from_may_switch_where_the_lstm_reads_the_inertial_feature(
+    tiny_run, sim_root, cache_dir, tmp_path
+):
+    # model.inertial_with_vision owns no weights: a run trained with the paper's fusion
+    # continues with the switch, its weights and moments as they were
+    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
+            "model.inertial_with_vision=false"]  # fmt: skip
+    train(load_config("tiny", sets), tmp_path / "seen", init_from=tiny_run / "warmup.pt")
+    from vsvio.model import load_checkpoint
+
+    model, _ = load_checkpoint(tmp_path / "seen" / "last.pt")
+    warm, _ = load_checkpoint(tiny_run / "warmup.pt")
+    assert warm.config.inertial_with_vision and not model.config.inertial_with_vision
+    log = (tmp_path / "seen" / "train.log").read_text()
+    assert f"starting from {tiny_run / 'warmup.pt'}" in log
+
+
 def test_the_paper_initialisation_starts_the_forget_gate_at_one(sim_root, cache_dir, tmp_path):
     sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
             "data.train_sequences=[00]", "train.stages.joint.epochs=0",

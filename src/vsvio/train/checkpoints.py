@@ -178,10 +178,11 @@ def init_from_checkpoint(
     raw weights, moments and (when both runs average) its weight average."""
     from vsvio.model.config import POLICY_TRAINING_FIELDS
 
-    # A warm-up never runs the policy, so the policy's training switches may change here.
-    state = load_training_checkpoint(
-        path, model, optimizer, scaler, POLICY_TRAINING_FIELDS, average=average
-    )
+    # A warm-up never runs the policy, so the policy's training switches may change here;
+    # so may which gaps the LSTM reads the inertial feature on, which owns no weights (a run
+    # trained with the paper's fusion continues switched: docs/generalization.md E37).
+    may_differ = (*POLICY_TRAINING_FIELDS, "inertial_with_vision")
+    state = load_training_checkpoint(path, model, optimizer, scaler, may_differ, average=average)
     if state.step_in_epoch:
         raise TrainingError(f"{path}: stopped mid-epoch; --init-from needs an epoch-end checkpoint")
     theirs = OmegaConf.merge(OmegaConf.structured(RunConfig().train), state.run_config["train"])
