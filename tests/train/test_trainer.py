@@ -236,16 +236,25 @@ def test_a_stopped_run_resumes_its_weight_average_exactly(
             torch.testing.assert_close(ours[part][key], value, rtol=1e-6, atol=1e-7, msg=key)
 
 
+def _joint_epoch_from_warmup(tiny_run, sim_root, cache_dir, run_dir, *model_sets):
+    """One joint epoch continued from ``tiny_run``'s warm-up with ``model_sets`` changed:
+    ``(the run's overrides, its trained model)``."""
+    from vsvio.model import load_checkpoint
+
+    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
+            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
+            *model_sets]  # fmt: skip
+    train(load_config("tiny", sets), run_dir, init_from=tiny_run / "warmup.pt")
+    return sets, load_checkpoint(run_dir / "last.pt")[0]
+
+
 def test_init_from_a_warmup_may_switch_on_policy_standardisation(
     tiny_run, sim_root, cache_dir, tmp_path
 ):
-    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
-            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
-            "model.policy_standardize=true", "model.policy_detach_inertial=false"]  # fmt: skip
-    train(load_config("tiny", sets), tmp_path / "std", init_from=tiny_run / "warmup.pt")
-    from vsvio.model import load_checkpoint
-
-    model, _ = load_checkpoint(tmp_path / "std" / "last.pt")
+    sets, model = _joint_epoch_from_warmup(
+        tiny_run, sim_root, cache_dir, tmp_path / "std",
+        "model.policy_standardize=true", "model.policy_detach_inertial=false",
+    )  # fmt: skip
     norm = model.policy.input_norm
     assert int(norm.batches_seen) > 0 and float(norm.running_var.min()) > 0
     # the other fields still have to agree
@@ -257,13 +266,11 @@ def test_init_from_a_warmup_may_switch_on_policy_standardisation(
 def test_init_from_a_warmup_may_switch_on_the_correction_input(
     tiny_run, sim_root, cache_dir, tmp_path
 ):
-    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
-            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
-            "model.policy_correction=true"]  # fmt: skip
-    train(load_config("tiny", sets), tmp_path / "corr", init_from=tiny_run / "warmup.pt")
     from vsvio.model import load_checkpoint
 
-    model, _ = load_checkpoint(tmp_path / "corr" / "last.pt")
+    _, model = _joint_epoch_from_warmup(
+        tiny_run, sim_root, cache_dir, tmp_path / "corr", "model.policy_correction=true"
+    )
     warm, _ = load_checkpoint(tiny_run / "warmup.pt")
     assert model.policy.net[0].weight.shape[1] == warm.policy.net[0].weight.shape[1] + 6
 
@@ -273,13 +280,11 @@ def test_init_from_may_switch_where_the_lstm_reads_the_inertial_feature(
 ):
     # model.inertial_with_vision owns no weights: a run trained with the paper's fusion
     # continues with the switch, its weights and moments as they were
-    sets = [f"data.root={sim_root}", f"data.cache_dir={cache_dir}", "data.val_sequences=[]",
-            "train.stages.finetune.epochs=0", "train.stages.joint.epochs=1",
-            "model.inertial_with_vision=false"]  # fmt: skip
-    train(load_config("tiny", sets), tmp_path / "seen", init_from=tiny_run / "warmup.pt")
     from vsvio.model import load_checkpoint
 
-    model, _ = load_checkpoint(tmp_path / "seen" / "last.pt")
+    _, model = _joint_epoch_from_warmup(
+        tiny_run, sim_root, cache_dir, tmp_path / "seen", "model.inertial_with_vision=false"
+    )
     warm, _ = load_checkpoint(tiny_run / "warmup.pt")
     assert warm.config.inertial_with_vision and not model.config.inertial_with_vision
     log = (tmp_path / "seen" / "train.log").read_text()

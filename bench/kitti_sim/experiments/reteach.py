@@ -28,7 +28,7 @@ POSE_LR = 1e-9
 POLICY_LR = 3e-2  # the recipe's joint stage: lr 3e-4, policy_lr_scale 100
 
 
-def reteach_config(run: Path, data: Path, cache: Path, epochs: int):
+def reteach_config(run: Path, data: Path, cache: Path, epochs: int, out: Path):
     """The run's own config with the switch and one more stage that teaches the policy."""
     from vsvio.config import load_config
 
@@ -40,7 +40,7 @@ def reteach_config(run: Path, data: Path, cache: Path, epochs: int):
     cfg.train.optimizer.policy_lr_scale = POLICY_LR / POSE_LR
     cfg.model.inertial_with_vision = False
     cfg.data.root, cfg.data.cache_dir = str(data), str(cache)
-    path = run.parent.parent / "reteach_configs" / f"{run.name}.yaml"
+    path = out / "reteach.yaml"  # beside the run it configures, not in the source run's folder
     path.parent.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(cfg, path)
     return load_config(str(path), [])
@@ -78,7 +78,7 @@ def main(
 
     setup_logging()
     torch.set_num_threads(1)
-    cfg = reteach_config(run, data, cache, epochs)
+    cfg = reteach_config(run, data, cache, epochs, out)
     train_or_resume(cfg, out / "run", init_from=run / "last.pt")
     taught = held_pose_network(run / "last.pt", out / "run" / "last.pt", out / "held.pt")
     methods = [
