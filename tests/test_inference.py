@@ -160,3 +160,30 @@ def test_streaming_leaves_the_model_mode_to_the_caller(model):
     with pytest.raises(ModelError, match=r"model\.eval\(\)"):
         vio.push(frames[1], imu[:11])
     assert model.training
+
+
+@pytest.mark.parametrize("spec", ["full", "learned:fire"])
+def test_a_black_or_frozen_camera_is_taken_blind(model, spec):
+    frames, imu = sequence(12, seed=4)
+    faulty = list(frames)
+    faulty[5] = faulty[6] = np.zeros_like(frames[0])  # a blackout of frames 5 and 6
+    faulty[9] = faulty[8].copy()  # frame 9 repeats frame 8
+    calls = []
+    handle = model.visual_encoder.register_forward_hook(lambda m, i, o: calls.append(1))
+    try:
+        checked = stream(StreamingVIO(model, spec, seed=2), faulty, imu)[1:]
+    finally:
+        handle.remove()
+    # the gaps that end at frames 5, 6, 9, and the stale ones that start from 6 and 9
+    expected = {4: "blank", 5: "blank", 6: "stale", 8: "frozen", 9: "stale"}
+    assert {k: r.camera_fault for k, r in enumerate(checked) if r.camera_fault} == expected
+    assert not any(checked[k].used_visual for k in expected)
+    assert len(calls) == sum(r.used_visual for r in checked)
+
+    unchecked = stream(StreamingVIO(model, spec, seed=2, camera_check=False), faulty, imu)[1:]
+    assert all(r.camera_fault is None for r in unchecked)
+    if spec == "full":
+        assert all(r.used_visual for r in unchecked)
+    # up to the first fault the two streams are the same
+    for a, b in zip(checked[:4], unchecked[:4], strict=True):
+        np.testing.assert_array_equal(a.rel_pose, b.rel_pose)

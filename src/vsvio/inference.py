@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from vsvio.camera_check import CameraCheck
 from vsvio.conventions import IMU_PER_FRAME, IMU_WINDOW, imu_samples
 from vsvio.data.preprocess import resize_uint8
 from vsvio.engine import StepEngine, build_engine
@@ -39,12 +40,15 @@ class StepResult:
         used_visual: whether the visual encoder ran for this gap.
         p_visual: the policy's probability of using vision (learned strategies after the
             forced first step), else ``None``.
+        camera_fault: why the camera check took the gap blind (``"blank"``, ``"frozen"``,
+            ``"stale"``: :mod:`vsvio.camera_check`), or ``None``.
     """
 
     pose: np.ndarray
     rel_pose: np.ndarray
     used_visual: bool
     p_visual: float | None
+    camera_fault: str | None = None
 
 
 class StreamingVIO:
@@ -62,6 +66,8 @@ class StreamingVIO:
             copy, for deployment and ``vsvio bench``) or ``onnx`` (onnxruntime); or a
             ready :class:`~vsvio.engine.StepEngine`.
         dtype: ``fp32`` or ``bf16`` (the fast engine only).
+        camera_check: take a gap blind where its frames cannot show the motion (a blank or
+            frozen frame, :mod:`vsvio.camera_check`), whatever the selection decides.
     """
 
     def __init__(
@@ -72,6 +78,7 @@ class StreamingVIO:
         seed: int = 0,
         engine: str | StepEngine = "reference",
         dtype: str = "fp32",
+        camera_check: bool = True,
     ) -> None:
         self.device = torch.device(device)
         # an export folder (vsvio.export.ExportedModel) holds graphs, not a module
@@ -85,6 +92,7 @@ class StreamingVIO:
         if isinstance(engine, str):
             engine = build_engine(self.model, engine, dtype=dtype, device=self.device)
         self.engine = engine
+        self.camera = CameraCheck() if camera_check else None
         self.reset()
 
     @classmethod
@@ -117,6 +125,8 @@ class StreamingVIO:
         self.pose = pose.copy()
         self._has_frame = False
         self.engine.reset()
+        if self.camera is not None:
+            self.camera.reset()
         self.generator = torch.Generator(self.engine.device).manual_seed(self.seed)
         self.steps = 0
         self.visual_steps = 0
@@ -153,21 +163,24 @@ class StreamingVIO:
             raise ModelError(f"frame must be (3, {self.image_size[0]}, {self.image_size[1]}) "
                              f"uint8, got {tuple(frame.shape)} {frame.dtype}")  # fmt: skip
         if not self._has_frame:
+            if self.camera is not None:
+                self.camera.push(frame)
             self.engine.push_frame(frame)
             self._has_frame = True
             return None
         window = torch.as_tensor(imu, dtype=torch.float32)
         if tuple(window.shape) != (IMU_WINDOW, 6):
             raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
+        fault = None if self.camera is None else self.camera.push(frame)
         self.engine.push_frame(frame)
         rel_pose, used, prob = self.engine.step(
-            window.cpu(), self.selection, self.steps, self.generator
+            window.cpu(), self.selection, self.steps, self.generator, camera_ok=fault is None
         )
         self.pose = self.pose @ pose_from_vector(rel_pose)
         self.steps += 1
         self.visual_steps += int(used)
         p_visual = prob if self.selection.uses_policy and self.steps > 1 else None
-        return StepResult(self.pose.copy(), rel_pose, used, p_visual)
+        return StepResult(self.pose.copy(), rel_pose, used, p_visual, fault)
 
     def run(
         self, frames: torch.Tensor | np.ndarray, imu: np.ndarray | torch.Tensor

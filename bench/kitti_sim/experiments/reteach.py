@@ -28,8 +28,9 @@ POSE_LR = 1e-9
 POLICY_LR = 3e-2  # the recipe's joint stage: lr 3e-4, policy_lr_scale 100
 
 
-def reteach_config(run: Path, data: Path, cache: Path, epochs: int, out: Path):
-    """The run's own config with the switch and one more stage that teaches the policy."""
+def reteach_config(run: Path, data: Path, cache: Path, epochs: int, out: Path, horizon: int = 1):
+    """The run's own config with the switch and one more stage that teaches the policy,
+    whose teacher measures a gap's gain over ``horizon`` gaps (``train.loss.teacher_horizon``)."""
     from vsvio.config import load_config
 
     cfg = OmegaConf.load(run / "config.yaml")
@@ -39,6 +40,7 @@ def reteach_config(run: Path, data: Path, cache: Path, epochs: int, out: Path):
     cfg.train.stages = stages
     cfg.train.optimizer.policy_lr_scale = POLICY_LR / POSE_LR
     cfg.model.inertial_with_vision = False
+    cfg.train.loss.teacher_horizon = horizon
     cfg.data.root, cfg.data.cache_dir = str(data), str(cache)
     path = out / "reteach.yaml"  # beside the run it configures, not in the source run's folder
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -67,6 +69,7 @@ def main(
     out: Path = typer.Option(..., "--out", help="Folder for the run and its scores."),
     epochs: int = typer.Option(2, "--epochs", help="Epochs of the teacher."),
     seeds: int = typer.Option(10, "--seeds", help="Evaluation seeds."),
+    horizon: int = typer.Option(1, "--horizon", help="Gaps of a gain (E38: 5)."),
 ) -> None:
     """Teach the policy again on the switched model and score it."""
     import torch
@@ -78,7 +81,7 @@ def main(
 
     setup_logging()
     torch.set_num_threads(1)
-    cfg = reteach_config(run, data, cache, epochs, out)
+    cfg = reteach_config(run, data, cache, epochs, out, horizon)
     train_or_resume(cfg, out / "run", init_from=run / "last.pt")
     taught = held_pose_network(run / "last.pt", out / "run" / "last.pt", out / "held.pt")
     methods = [

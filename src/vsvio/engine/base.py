@@ -70,6 +70,7 @@ class StepEngine(ABC):
         selection: Selection,
         step: int,
         generator: torch.Generator,
+        camera_ok: bool = True,
     ) -> tuple[np.ndarray, bool, float]:
         """The gap from the previous to the current frame.
 
@@ -78,6 +79,8 @@ class StepEngine(ABC):
             selection: the strategy deciding whether the encoder runs.
             step: frame gaps already processed in this sequence.
             generator: random source of sampling strategies (on :attr:`device`).
+            camera_ok: ``False`` takes the gap blind whatever the selection decides (the
+                frames cannot show it: :mod:`vsvio.camera_check`).
 
         Returns:
             ``rel_pose (6,)`` float64, whether vision was used, and the probability of
@@ -132,14 +135,14 @@ class DecideFirstEngine(StepEngine):
     def encoder_only(self) -> None:
         self.encode()
 
-    def step(self, imu, selection, step, generator):
+    def step(self, imu, selection, step, generator, camera_ok=True):
         self.begin(imu)
         logits = self.logits() if selection.uses_policy and step > 0 else None
         # streaming is inference: ``learned`` draws from its probability, no Gumbel-Softmax
         decision, prob = selection.decide(
             step, 1, logits=logits, training=False, generator=generator, device=self.device
         )
-        used = bool(decision[0] > 0.5)
+        used = bool(decision[0] > 0.5) and camera_ok
         blind = None
         if used:
             self.encode()

@@ -76,8 +76,11 @@ class OracleEngine(ReferenceEngine):
         self.threshold = float(threshold)
         self.gains = np.full(len(self.gt_rel), np.nan)
 
-    def step(self, imu, selection, step, generator):
+    def step(self, imu, selection, step, generator, camera_ok=True):
         self.begin(imu)
+        if not camera_ok:  # the frames cannot show the gap: blind, as for every selection
+            without, self._hc = self.advance(False)
+            return without, False, float("nan")
         self.encode()
         with_vision, state = self.advance(True)
         if step == 0:  # the first gap uses vision, as with every selection
