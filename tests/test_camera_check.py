@@ -87,3 +87,18 @@ def test_the_degrade_faults_are_caught():
         assert faults[:2] == [None, None]  # gaps 0→1, 1→2
         assert faults[2:5] == [kind] * 3  # the gaps that end at frames 3, 4, 5
         assert faults[5] == "stale" and all(f is None for f in faults[6:])
+
+
+def test_evaluation_streams_a_blackout_blind(caplog):
+    """Through ``run_sequence`` (what ``vsvio evaluate --degrade`` runs): ``full`` skips the
+    encoder on the black gaps and the one after them, and the log says so."""
+    from vsvio.evaluate.stream import run_sequence
+    from vsvio.model import build_model
+
+    torch.manual_seed(0)
+    model = build_model("tiny", image_size=(32, 64)).eval()
+    degraded = DegradedSequence(textured_sequence(), [parse_fault("blackout@3-5")], seed=0)
+    with caplog.at_level("INFO", logger="vsvio.evaluate.stream"):
+        run = run_sequence(model, degraded, "full")
+    assert run.decisions.tolist() == [1, 1, 0, 0, 0, 0, 1, 1]
+    assert "took 4 of 8 gaps blind" in caplog.text

@@ -7,6 +7,7 @@ during evaluation, and training validation calls it too, so a validation t_rel a
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -14,6 +15,8 @@ import numpy as np
 
 from vsvio.metrics import trajectory_metrics, visual_usage
 from vsvio.progress import ProgressBar
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -102,6 +105,10 @@ def run_sequence(
 
         pushes = ((frame.image, frame.imu) for frame in sequence.frames())
         out = vio.stream(pushes, after_push=advance)
+    if vio.camera is not None and vio.camera.faults:
+        logger.info("%s · %s: the camera check took %d of %d gaps blind (blank or frozen "
+                    "frames, and the gap after them)", sequence.name, selection,
+                    vio.camera.faults, vio.steps)  # fmt: skip
     poses = out["poses"]
     metrics = None if sequence.poses is None else trajectory_metrics(sequence.poses, poses)
     return SequenceRun(
