@@ -65,4 +65,7 @@ def test_end_to_end_on_a_tiny_drive(script, tmp_path):
     assert set(report["t_rel_mean"]) == {"regular:5", "constant", "speed", "1/speed",
                                          "angular", "dspeed", "oracle-fitted motion"}  # fmt: skip
     assert all(0.1 <= u <= 0.3 for u in drive["usage"].values())
-    assert all(0.0 <= a <= 1.0 for a in drive["auc_of_oracle_choice"].values())
+    explained = drive["auc_of_oracle_choice"]
+    expected = {"speed", "since_last", "frame_difference", "image, logistic in-sample"}
+    assert expected <= set(explained)
+    assert all(0.0 <= a <= 1.0 for a in explained.values())

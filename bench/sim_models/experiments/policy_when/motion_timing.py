@@ -8,7 +8,8 @@ state) are a noisy view of that motion. It does two things per drive:
 1. **Explains the oracle's choices by the motion.** It reads (or runs) the oracle's visual
    gaps on the same weights and reports how well the true speed, angular speed, change of
    speed, the IMU window's accelerometer and gyro magnitude, and the gaps since the last
-   visual gap predict them (AUC; and in-sample, a logistic fit of all of them together).
+   visual gap predict them (AUC; and in-sample, a logistic fit of all of them together);
+   and, apart, two cheap image cues (the frame difference and the texture).
 2. **Streams integrate-and-fire on privileged motion rates.** A rate per gap,
    ``U · f^a / mean(f^a)`` (clipped to [0, 1], its mean held at ``U``), drives the fire rule
    that ``learned:fire`` uses, from a random phase: a constant rate (regular spacing at a
@@ -102,6 +103,21 @@ def motion(sequence) -> dict[str, np.ndarray]:
     }
 
 
+def image_cues(sequence, size: tuple[int, int]) -> dict[str, np.ndarray]:
+    """Per gap, what a cheap look at the frames (grey, at the model's size) would see before
+    the encoder runs: the mean absolute frame difference and the current frame's texture
+    (mean absolute horizontal gradient)."""
+    from vsvio.data.preprocess import resize_uint8
+
+    grey = [resize_uint8(sequence.load_image(k), size).float().mean(0).numpy()
+            for k in range(len(sequence))]  # fmt: skip
+    pairs = range(len(grey) - 1)
+    return {
+        "frame_difference": np.array([np.abs(grey[k + 1] - grey[k]).mean() for k in pairs]),
+        "texture": np.array([np.abs(np.diff(grey[k + 1], axis=1)).mean() for k in pairs]),
+    }
+
+
 def since_last(decisions: np.ndarray) -> np.ndarray:
     """Gaps since the last visual gap, counted at each gap (1: the previous one was)."""
     out, count = np.zeros(len(decisions), int), 0
@@ -173,6 +189,10 @@ def main(
         explained = {k: auc(labels, v[taught]) for k, v in columns.items()}
         stacked = np.stack([v[taught] for v in columns.values()], 1)
         explained["all, logistic in-sample"] = auc(labels, logistic_score(stacked, labels))
+        cues = image_cues(sequence, tuple(model.config.image_size))
+        explained.update({k: auc(labels, v[taught]) for k, v in cues.items()})
+        seen = np.stack([v[taught] for v in cues.values()], 1)
+        explained["image, logistic in-sample"] = auc(labels, logistic_score(seen, labels))
         motion_only = np.stack([feats[k] for k in ("speed", "angular", "dspeed")], 1)
         fitted = np.r_[usage, logistic_score(motion_only[taught], labels)]
         spacing = np.diff(np.flatnonzero(oracle))
