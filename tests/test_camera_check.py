@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from vsvio.camera_check import BLANK_STD, CameraCheck, frame_fault
+from vsvio.camera_check import BLANK_STD, CameraCheck, frame_fault, grid_of
 from vsvio.data.sequence import Sequence
 from vsvio.evaluate.degrade import DegradedSequence, parse_fault
 
@@ -15,19 +15,25 @@ def textured(seed: int, shape=(3, 16, 24)) -> torch.Tensor:
 
 
 def test_frame_fault_kinds():
-    frame = textured(0)
+    frame = grid_of(textured(0))
     assert frame_fault(frame, None) is None
-    assert frame_fault(frame, textured(1)) is None
-    assert frame_fault(torch.zeros(3, 16, 24, dtype=torch.uint8), None) == "blank"
-    assert frame_fault(torch.full((3, 16, 24), 255, dtype=torch.uint8), frame) == "blank"
-    assert frame_fault(frame.clone(), frame) == "frozen"  # equal content, not the same object
+    assert frame_fault(frame, grid_of(textured(1))) is None
+    assert frame_fault(grid_of(torch.zeros(3, 16, 24, dtype=torch.uint8)), None) == "blank"
+    white = torch.full((3, 16, 24), 255, dtype=torch.uint8)
+    assert frame_fault(grid_of(white), frame) == "blank"
+    assert frame_fault(grid_of(textured(0)), frame) == "frozen"  # equal content, new tensor
+
+
+def test_the_grid_is_small_at_any_size():
+    for shape in ((3, 16, 24), (3, 64, 208), (3, 256, 512), (3, 1080, 1920)):
+        assert grid_of(textured(0, shape)).numel() <= 3 * 32 * 64
 
 
 def test_low_contrast_is_not_blank():
     # a dark frame (brightness 0.1 of a textured one) still shows texture
     dark = (textured(2).float() * 0.1).to(torch.uint8)
     assert float(dark.float().std()) > BLANK_STD
-    assert frame_fault(dark, None) is None
+    assert frame_fault(grid_of(dark), None) is None
 
 
 def faults_of(frames) -> list:
