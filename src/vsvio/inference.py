@@ -104,6 +104,7 @@ class StreamingVIO:
         seed: int = 0,
         engine: str = "reference",
         dtype: str = "fp32",
+        camera_check: bool = True,
     ) -> StreamingVIO:
         """Load a vsvio checkpoint, a shipped model's name, or (with ``engine="onnx"``) a
         folder written by ``vsvio export`` (see :func:`vsvio.engine.source.load_source`).
@@ -115,7 +116,7 @@ class StreamingVIO:
         model, meta = load_source(path, engine=engine, device=device)
         selection = own_selection(meta) if selection is None else selection
         return cls(model, selection=selection, device=device, seed=seed, engine=engine,
-                   dtype=dtype)  # fmt: skip
+                   dtype=dtype, camera_check=camera_check)  # fmt: skip
 
     def reset(self, initial_pose: np.ndarray | None = None) -> None:
         """Start a new sequence at ``initial_pose`` (4x4, identity by default); reseeds."""
