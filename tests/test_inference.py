@@ -187,3 +187,17 @@ def test_a_black_or_frozen_camera_is_taken_blind(model, spec):
     # up to the first fault the two streams are the same
     for a, b in zip(checked[:4], unchecked[:4], strict=True):
         np.testing.assert_array_equal(a.rel_pose, b.rel_pose)
+
+
+def test_an_engine_without_the_camera_check_is_refused_up_front(model):
+    from vsvio.engine.reference import ReferenceEngine
+
+    class OldEngine(ReferenceEngine):
+        def step(self, imu, selection, step, generator):
+            return super().step(imu, selection, step, generator)
+
+    with pytest.raises(ModelError, match="camera_ok"):
+        StreamingVIO(model, "full", engine=OldEngine(model))
+    frames, imu = sequence(4)
+    assert stream(StreamingVIO(model, "full", engine=OldEngine(model), camera_check=False),
+                  frames, imu)[-1].used_visual  # fmt: skip

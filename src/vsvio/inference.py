@@ -8,6 +8,7 @@ training windows do.
 
 from __future__ import annotations
 
+import inspect
 import logging
 import os
 import time
@@ -92,6 +93,10 @@ class StreamingVIO:
         if isinstance(engine, str):
             engine = build_engine(self.model, engine, dtype=dtype, device=self.device)
         self.engine = engine
+        if camera_check and "camera_ok" not in inspect.signature(engine.step).parameters:
+            # say so now, not at the first black frame
+            raise ModelError(f"the {engine.name} engine's step() takes no camera_ok (see "
+                             "StepEngine.step); add it, or pass camera_check=False")  # fmt: skip
         self.camera = CameraCheck() if camera_check else None
         self.reset()
 
@@ -174,8 +179,9 @@ class StreamingVIO:
             raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
         fault = None if self.camera is None else self.camera.push(frame)
         self.engine.push_frame(frame)
+        checked = {} if self.camera is None else {"camera_ok": fault is None}
         rel_pose, used, prob = self.engine.step(
-            window.cpu(), self.selection, self.steps, self.generator, camera_ok=fault is None
+            window.cpu(), self.selection, self.steps, self.generator, **checked
         )
         self.pose = self.pose @ pose_from_vector(rel_pose)
         self.steps += 1

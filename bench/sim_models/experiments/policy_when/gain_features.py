@@ -60,14 +60,14 @@ class BothBranches(ReferenceEngine):
         super().__init__(model, device=device)
         self.records: list[dict] = []
 
-    def step(self, imu, selection, step, generator):
+    def step(self, imu, selection, step, generator, camera_ok=True):
         self.begin(imu)
         logits = self.logits() if selection.uses_policy and step > 0 else None
         decision, prob = selection.decide(
             step, 1, logits=logits, training=False, generator=generator, device=self.device
         )
         p = float("nan") if logits is None else float(vision_probability(logits)[0])
-        used = bool(decision[0] > 0.5)
+        used = bool(decision[0] > 0.5) and camera_ok  # the camera check, as every engine
         self.encode()
         with_vision, state_with = self.advance(True)
         without, state_without = self.advance(False)
@@ -242,14 +242,14 @@ class RuleFire(ReferenceEngine):
         factor = 1.0 + self.alpha * (rank - 0.5)
         return 0.2 * factor if self.rule == "correction" else p * factor
 
-    def step(self, imu, selection, step, generator):
+    def step(self, imu, selection, step, generator, camera_ok=True):
         self.begin(imu)
         used = step == 0
         if not used:
             self.charge += self.rate()
             used = self.charge >= 1.0
             self.charge -= float(used)
-        if not used:
+        if not (used and camera_ok):
             return self.update(False), False, float("nan")
         self.encode()
         without, _ = self.advance(False)
