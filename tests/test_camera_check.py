@@ -107,4 +107,4 @@ def test_evaluation_streams_a_blackout_blind(caplog):
     with caplog.at_level("INFO", logger="vsvio.evaluate.stream"):
         run = run_sequence(model, degraded, "full")
     assert run.decisions.tolist() == [1, 1, 0, 0, 0, 0, 1, 1]
-    assert "took 4 of 8 gaps blind" in caplog.text
+    assert "took 4 of 8 gaps blind" in caplog.text and run.camera_faults == 4

@@ -334,6 +334,29 @@ def test_cli_run_writes_the_run_files(kitti_root, checkpoint, tmp_path, capsys):
             assert image.format == "PNG", kind
 
 
+def test_cli_run_says_how_many_gaps_the_camera_check_took_blind(kitti_root, checkpoint,
+                                                                 tmp_path, capsys):  # fmt: skip
+    """A drive whose camera went black for two frames: ``full`` skips the encoder there."""
+    import shutil
+
+    from PIL import Image
+
+    root = tmp_path / "data"
+    shutil.copytree(kitti_root, root)
+    images = sorted((root / "sequences" / "01" / "image_2").iterdir())
+    for path in images[3:5]:
+        with Image.open(path) as image:
+            size = image.size
+        Image.new("RGB", size).save(path)
+    argv = ["run", "--checkpoint", str(checkpoint), "--data", str(root), "--sequence", "01",
+            "--selection", "full", "--out", str(tmp_path / "run"), "--no-plots"]  # fmt: skip
+    code, _, stderr = _run_cli(argv, capsys)
+    assert code == 0
+    assert f"the camera check took 3 of {FRAMES['01'] - 1} gaps blind" in stderr
+    decisions = _decisions(tmp_path / "run" / "01_decisions.csv")
+    assert decisions.tolist() == [1, 1, 0, 0, 0] + [1] * (FRAMES["01"] - 6)
+
+
 def test_cli_run_force_replaces_only_its_own_earlier_run(kitti_root, checkpoint, tmp_path, capsys):
     """A second run into the same --out needs --force, and then leaves only the new run."""
     out = tmp_path / "run"

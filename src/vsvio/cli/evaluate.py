@@ -222,6 +222,10 @@ def run(
         f"{result.ms_per_frame:.2f} ms/frame",
         highlight=False,
     )
+    if result.camera_faults:
+        err_console.print(f"the camera check took {result.camera_faults} of "
+                          f"{len(result.decisions)} gaps blind (blank or frozen frames, and "
+                          "the gap after them)", highlight=False)  # fmt: skip
     for path in paths.values():
         err_console.print(f"wrote {path}", highlight=False)
 

@@ -36,6 +36,8 @@ class SequenceRun:
         timestamps: ``(N,)`` seconds.
         metrics: :func:`vsvio.metrics.trajectory_metrics` output, ``None`` without GT.
         extra: what a selection adds about its run (the oracle's fitted threshold).
+        camera_faults: gaps the camera check took blind (blank or frozen frames, and the
+            gap after them: :mod:`vsvio.camera_check`).
     """
 
     sequence: str
@@ -49,6 +51,7 @@ class SequenceRun:
     timestamps: np.ndarray
     metrics: dict | None
     extra: dict | None = None
+    camera_faults: int = 0
 
     @property
     def usage(self) -> float:
@@ -105,10 +108,11 @@ def run_sequence(
 
         pushes = ((frame.image, frame.imu) for frame in sequence.frames())
         out = vio.stream(pushes, after_push=advance)
-    if vio.camera is not None and vio.camera.faults:
+    faults = 0 if vio.camera is None else vio.camera.faults
+    if faults:
         logger.info("%s · %s: the camera check took %d of %d gaps blind (blank or frozen "
-                    "frames, and the gap after them)", sequence.name, selection,
-                    vio.camera.faults, vio.steps)  # fmt: skip
+                    "frames, and the gap after them)", sequence.name, selection, faults,
+                    vio.steps)  # fmt: skip
     poses = out["poses"]
     metrics = None if sequence.poses is None else trajectory_metrics(sequence.poses, poses)
     return SequenceRun(
@@ -122,4 +126,5 @@ def run_sequence(
         ms_per_frame=1000.0 * float(out["seconds"].sum()) / max(1, len(sequence) - 1),
         timestamps=np.asarray(sequence.timestamps, dtype=np.float64),
         metrics=metrics,
+        camera_faults=faults,
     )
