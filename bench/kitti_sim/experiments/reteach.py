@@ -9,7 +9,9 @@ step) and the policy's is the recipe's joint one (3e-4 × 100). Training mode st
 batch-norm statistics of both encoders (by up to a quarter, measured), so the scored model is
 the taught policy on the run's own pose network, every other tensor copied back
 (``held.pt``). It is scored on 06 and 09 as the recipe scores, with random and regular
-skipping on the same weights, against the regular model trained alike and switched::
+skipping on the same weights, against the regular model trained alike and switched
+(``--run`` may be the regular run itself: its policy is taught on the regular pose network,
+E40; ``--test-data`` and ``--sequences`` score other drives, the simulator's)::
 
     python bench/kitti_sim/experiments/reteach.py --run WORK/runs/adaptive-u0.2 \\
         --regular WORK/runs/regular/reconfigured.pt --data WORK/data --cache WORK/cache \\
@@ -70,6 +72,8 @@ def main(
     epochs: int = typer.Option(2, "--epochs", help="Epochs of the teacher."),
     seeds: int = typer.Option(10, "--seeds", help="Evaluation seeds."),
     horizon: int = typer.Option(1, "--horizon", help="Gaps of a gain (E38: 5)."),
+    test_data: Path = typer.Option(None, "--test-data", help="Drives to score (--data's)."),
+    sequences: str = typer.Option("06,09", "--sequences", help="The drives scored."),
 ) -> None:
     """Teach the policy again on the switched model and score it."""
     import torch
@@ -88,11 +92,10 @@ def main(
         ("reteach", taught, "learned:fire", None),
         ("regular-alike", regular, "regular:5", None),
     ]
-    dataset = build_dataset("kitti", data, ["06", "09"])
+    names = sequences.split(",")
+    dataset = build_dataset("kitti", test_data or data, names)
     title = "E37: the policy taught again on the switched model"
-    results = evaluate_methods(
-        methods, dataset, ["06", "09"], seeds, out / "eval_held", title=title
-    )
+    results = evaluate_methods(methods, dataset, names, seeds, out / "eval_held", title=title)
     print(json.dumps({k: v["mean"]["t_rel"] for k, v in results["methods"].items()}))
 
 
