@@ -24,8 +24,7 @@ def test_rates_keep_their_mean_and_bounds(script):
     np.testing.assert_allclose(script.rates_at(np.ones(5), 0.3), 0.3)
 
 
-def test_since_last_and_auc(script):
-    assert script.since_last(np.array([1, 0, 0, 1, 0])).tolist() == [1, 1, 2, 3, 1]
+def test_auc(script):
     labels = np.array([0, 0, 1, 1])
     assert script.auc(labels, np.array([0.1, 0.2, 0.3, 0.4])) == 1.0
     assert script.auc(labels, np.array([0.4, 0.3, 0.2, 0.1])) == 0.0

@@ -168,17 +168,16 @@ class StreamingVIO:
         if frame.dtype != torch.uint8 or tuple(frame.shape) != (3, *self.image_size):
             raise ModelError(f"frame must be (3, {self.image_size[0]}, {self.image_size[1]}) "
                              f"uint8, got {tuple(frame.shape)} {frame.dtype}")  # fmt: skip
-        if not self._has_frame:
-            if self.camera is not None:
-                self.camera.push(frame)
-            self.engine.push_frame(frame)
-            self._has_frame = True
-            return None
-        window = torch.as_tensor(imu, dtype=torch.float32)
-        if tuple(window.shape) != (IMU_WINDOW, 6):
-            raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
+        first = not self._has_frame
+        if not first:  # checked before any state moves
+            window = torch.as_tensor(imu, dtype=torch.float32)
+            if tuple(window.shape) != (IMU_WINDOW, 6):
+                raise ModelError(f"imu must be ({IMU_WINDOW}, 6), got {tuple(window.shape)}")
         fault = None if self.camera is None else self.camera.push(frame)
         self.engine.push_frame(frame)
+        if first:  # the first frame closes no gap: it is only stored
+            self._has_frame = True
+            return None
         checked = {} if self.camera is None else {"camera_ok": fault is None}
         rel_pose, used, prob = self.engine.step(
             window.cpu(), self.selection, self.steps, self.generator, **checked

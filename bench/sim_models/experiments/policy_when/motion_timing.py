@@ -33,9 +33,12 @@ import numpy as np
 import torch
 import typer
 from scipy.optimize import minimize
-from scipy.stats import rankdata
+from scipy.stats import mannwhitneyu
 
+from vsvio.conventions import FRAME_PERIOD_S
+from vsvio.evaluate.anatomy import frames_since_visual, gap_motion
 from vsvio.model.selection import Selection, fire
+from vsvio.sim.imu import GRAVITY
 
 
 class RateFire(Selection):
@@ -66,11 +69,11 @@ class RateFire(Selection):
 
 
 def auc(labels: np.ndarray, score: np.ndarray) -> float:
-    """Area under the ROC curve of ``score`` for the binary ``labels`` (ties shared)."""
-    ranks = rankdata(score)
-    pos = int(labels.sum())
-    neg = len(labels) - pos
-    return float((ranks[labels == 1].sum() - pos * (pos + 1) / 2) / (pos * neg))
+    """Area under the ROC curve of ``score`` for the binary ``labels`` (ties count half):
+    the Mann-Whitney U of the positives over the negatives, normalised."""
+    positive = np.asarray(labels) == 1
+    pos, neg = score[positive], score[~positive]
+    return float(mannwhitneyu(pos, neg).statistic / (len(pos) * len(neg)))
 
 
 def logistic_score(features: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -89,16 +92,13 @@ def logistic_score(features: np.ndarray, labels: np.ndarray) -> np.ndarray:
 def motion(sequence) -> dict[str, np.ndarray]:
     """Per gap, from the ground truth and the IMU: speed (m/s), angular speed (rad/s),
     change of speed (m/s²), and the window's mean |accelerometer − g| and |gyro|."""
-    poses = sequence.poses
-    speed = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1) * 10.0
-    rot = np.einsum("kji,kjl->kil", poses[:-1, :3, :3], poses[1:, :3, :3])
-    cos = np.clip((np.trace(rot, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    windows = np.stack([sequence.imu_window(k) for k in range(len(poses) - 1)])
+    speed, angular = gap_motion(sequence.poses)
+    windows = np.stack([sequence.imu_window(k) for k in range(len(speed))])
     return {
         "speed": speed,
-        "angular": np.arccos(cos) * 10.0,
-        "dspeed": np.abs(np.diff(np.r_[speed[0], speed])) * 10.0,
-        "imu_acc": np.abs(np.linalg.norm(windows[..., :3], axis=-1) - 9.81).mean(1),
+        "angular": angular,
+        "dspeed": np.abs(np.diff(np.r_[speed[0], speed])) / FRAME_PERIOD_S,
+        "imu_acc": np.abs(np.linalg.norm(windows[..., :3], axis=-1) - GRAVITY).mean(1),
         "imu_gyro": np.linalg.norm(windows[..., 3:], axis=-1).mean(1),
     }
 
@@ -116,15 +116,6 @@ def image_cues(sequence, size: tuple[int, int]) -> dict[str, np.ndarray]:
         "frame_difference": np.array([np.abs(grey[k + 1] - grey[k]).mean() for k in pairs]),
         "texture": np.array([np.abs(np.diff(grey[k + 1], axis=1)).mean() for k in pairs]),
     }
-
-
-def since_last(decisions: np.ndarray) -> np.ndarray:
-    """Gaps since the last visual gap, counted at each gap (1: the previous one was)."""
-    out, count = np.zeros(len(decisions), int), 0
-    for k, used in enumerate(decisions):
-        out[k] = count + 1
-        count = 0 if used else count + 1
-    return out
 
 
 def rates_at(values: np.ndarray, usage: float) -> np.ndarray:
@@ -185,7 +176,7 @@ def main(
         feats = motion(sequence)
         taught = np.arange(len(oracle)) > 0  # the first gap is forced
         labels = oracle[taught]
-        columns = {**feats, "since_last": since_last(oracle)}
+        columns = {**feats, "since_last": frames_since_visual(oracle)}
         explained = {k: auc(labels, v[taught]) for k, v in columns.items()}
         stacked = np.stack([v[taught] for v in columns.values()], 1)
         explained["all, logistic in-sample"] = auc(labels, logistic_score(stacked, labels))
