@@ -54,6 +54,7 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
         (["--frames", "1"], "at least 2"),
         (["--imu", "x.mat"], "needs --trajectory"),
         (["--trajectory", str(tmp_path / "none.txt")], "no such pose file"),
+        (["--speed", "2"], "needs --trajectory"),
     ]
     for extra, message in cases:
         assert main(["simulate", root, "--resolution", "16x32", *extra]) == 2
@@ -72,3 +73,5 @@ def test_a_trajectory_run_is_named_after_its_pose_file(tmp_path, capsys):
     assert main(args) == 0, capsys.readouterr().err
     assert [p.name for p in (root / "sequences").iterdir()] == ["07"]
     assert len(read_kitti(root / "poses" / "07.txt")) == 6
+    assert main([*args, "--speed", "2", "--force"]) == 0, capsys.readouterr().err
+    assert len(read_kitti(root / "poses" / "07.txt")) == 3  # the same 5 m, twice as fast

@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vsvio.errors import SimulationError
 from vsvio.geometry import invert, rotation_angle
 from vsvio.sim.drives import (
     MAX_SPEED,
     MAX_YAW_RATE,
     plan_drive,
     random_drive,
+    retimed_camera_poses,
     trajectory_from_camera_poses,
 )
 from vsvio.sim.extrinsics import CAMERA_HEIGHT, T_CAM_IMU, T_IMU_CAM
@@ -179,3 +181,39 @@ def test_noise_statistics():
     steps = np.diff(bias, axis=0)
     np.testing.assert_allclose(steps[:, :3].std(), walk_only.accel_bias_walk * 0.1, rtol=0.03)
     np.testing.assert_allclose(steps[:, 3:].std(), walk_only.gyro_bias_walk * 0.1, rtol=0.03)
+
+
+def _circle_camera_poses(frames: int, metres_per_frame: float, radians_per_frame: float):
+    """KITTI camera poses (z forward, y down) on a circle in the ground plane, exactly."""
+    heading = np.arange(frames) * radians_per_frame
+    radius = metres_per_frame / radians_per_frame
+    poses = np.tile(np.eye(4), (frames, 1, 1))
+    poses[:, :3, :3] = Rotation.from_rotvec(np.outer(heading, [0.0, 1.0, 0.0])).as_matrix()
+    poses[:, 0, 3] = radius * (1.0 - np.cos(heading))
+    poses[:, 2, 3] = radius * np.sin(heading)
+    return poses
+
+
+def test_retimed_poses_are_the_same_route_at_the_new_speed():
+    poses = _circle_camera_poses(61, 1.0, 0.02)  # 10 m/s, 0.2 rad/s
+    faster = retimed_camera_poses(poses, 1.5)
+    assert len(faster) == 41  # floor(60 / 1.5) + 1
+    np.testing.assert_array_equal(faster[0], poses[0])
+    # frames 0, 2, 4 … of the faster drive are frames 0, 3, 6 … of the given one (away from
+    # the splines' free ends), and between them it keeps to the circle at 1.5 times the speed
+    np.testing.assert_allclose(faster[::2][2:-2], poses[::3][2:-2], atol=1e-4)
+    step = np.linalg.norm(np.diff(faster[:, :3, 3], axis=0), axis=1)
+    np.testing.assert_allclose(step[3:-3], 1.5, rtol=1e-3)  # metres a frame: 15 m/s
+    rotations = faster[:, :3, :3]
+    turn = rotation_angle(np.swapaxes(rotations[:-1], 1, 2) @ rotations[1:])
+    np.testing.assert_allclose(turn[3:-3], 0.03, rtol=1e-3)
+    slower = retimed_camera_poses(poses, 0.5)
+    assert len(slower) == 121
+    np.testing.assert_allclose(slower[::2][2:-2], poses[2:-2], atol=1e-4)
+    np.testing.assert_array_equal(retimed_camera_poses(poses, 1.0), poses)
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.1, 5.0, float("nan"), -1.0])
+def test_retimed_poses_refuse_a_bad_speed(speed):
+    with pytest.raises(SimulationError, match="speed must lie in 0.25..4"):
+        retimed_camera_poses(_circle_camera_poses(10, 1.0, 0.02), speed)

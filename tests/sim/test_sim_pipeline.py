@@ -126,6 +126,7 @@ def test_imu_synthesised_from_real_poses_agrees_with_the_real_imu(tmp_path, shar
         (dict(seed=-1), "seed"),
         (dict(imu="x.mat"), "needs --trajectory"),
         (dict(trajectory="missing.txt"), "no such pose file"),
+        (dict(speed=1.5), "--speed 1.5 needs --trajectory"),
     ],
 )
 def test_bad_arguments(tmp_path, kwargs, message):
@@ -220,3 +221,34 @@ def test_a_rerun_keeps_complete_sequences_and_writes_the_rest(tmp_path, monkeypa
         assert (root / sub).read_bytes() == (whole / sub).read_bytes(), sub
     with pytest.raises(SimulationError, match="already exists and was written with other"):
         simulate(root, **{**args, "seed": 6})
+
+
+def test_a_trajectory_driven_faster(tmp_path):
+    """``speed`` retimes the route: every other pose of a 2x drive is the file's, the
+    synthesised gyro turns twice as fast, and sim.yaml records it."""
+    frames, turn = 41, 0.02  # 10 m/s on a circle at 0.2 rad/s
+    heading = np.arange(frames) * turn
+    poses = np.tile(np.eye(4), (frames, 1, 1))
+    poses[:, :3, :3] = [[[np.cos(h), 0, np.sin(h)], [0, 1, 0], [-np.sin(h), 0, np.cos(h)]]
+                        for h in heading]  # fmt: skip
+    poses[:, 0, 3] = (1.0 - np.cos(heading)) / turn
+    poses[:, 2, 3] = np.sin(heading) / turn
+    traj = tmp_path / "c.txt"
+    np.savetxt(traj, poses[:, :3].reshape(frames, 12))
+    args = dict(frames=None, resolution=(8, 16), trajectory=traj, noise=False)
+    simulate(tmp_path / "a", **args)
+    simulate(tmp_path / "b", speed=2.0, **args)
+    written = read_kitti(tmp_path / "b" / "poses" / "00.txt")
+    assert len(written) == 21
+    np.testing.assert_allclose(written[2:-2], poses[::2][2:-2], atol=1e-4)
+    gyro = [scipy.io.loadmat(tmp_path / r / "imus" / "00.mat")["imu_data_interp"][30:-30, 5]
+            for r in ("a", "b")]  # fmt: skip
+    assert np.median(np.abs(gyro[0])) == pytest.approx(0.2, rel=0.02)
+    assert np.median(np.abs(gyro[1])) == pytest.approx(0.4, rel=0.02)
+    assert yaml.safe_load((tmp_path / "b" / "sim.yaml").read_text())["trajectory_speed"] == 2.0
+    assert "trajectory_speed" not in yaml.safe_load((tmp_path / "a" / "sim.yaml").read_text())
+    with pytest.raises(SimulationError, match="cannot be replayed faster"):
+        simulate(tmp_path / "c", speed=2.0, imu=tmp_path / "x.mat", **args)
+    with pytest.raises(SimulationError, match="speed must lie in 0.25..4"):
+        simulate(tmp_path / "c", speed=8.0, **args)
+    assert not (tmp_path / "c").exists()

@@ -76,6 +76,12 @@ def simulate(
     imu: Path | None = typer.Option(
         None, "--imu", help="Real IMU .mat (imu_data_interp) to use as is; needs --trajectory."
     ),
+    speed: float = typer.Option(
+        1.0,
+        "--speed",
+        help="Drive --trajectory this many times as fast (0.25-4): the same route, the IMU "
+        "synthesised (not with --imu).",
+    ),
     depth: bool = typer.Option(False, "--depth", help="Also write depth_2 (KITTI uint16 PNG)."),
     flow: bool = typer.Option(
         False,
@@ -127,6 +133,7 @@ def simulate(
         force=force,
         trajectory=trajectory,
         imu=imu,
+        speed=speed,
         progress=True,
         workers=workers,
     )

@@ -18,9 +18,11 @@ def check_arguments(
     workers: int | None,
     trajectory: str | os.PathLike | None,
     imu: str | os.PathLike | None,
+    speed: float = 1.0,
 ) -> None:
-    """Refuse an unwritable ``root``, a bad seed or worker count, and an IMU file without
-    the trajectory it belongs to."""
+    """Refuse an unwritable ``root``, a bad seed or worker count, an IMU file without
+    the trajectory it belongs to, and a speed factor without a trajectory to retime or with
+    a recorded IMU (which cannot be replayed faster)."""
     problem = unwritable_reason(root)
     if problem:
         raise SimulationError(f"{root}: cannot write the dataset here: {problem}")
@@ -30,6 +32,14 @@ def check_arguments(
         raise SimulationError(f"workers must be a positive integer, got {workers!r}")
     if imu is not None and trajectory is None:
         raise SimulationError(f"{imu}: an IMU file needs --trajectory (the poses it belongs to)")
+    if speed != 1.0:
+        if trajectory is None:
+            raise SimulationError(f"--speed {speed:g} needs --trajectory (a drive to retime)")
+        if imu is not None:
+            raise SimulationError(
+                f"{imu}: --speed {speed:g} with a recorded IMU: it cannot be replayed faster "
+                "(leave --imu out to synthesise one)"
+            )
 
 
 def check_names(names: Sequence[str]) -> list[str]:

@@ -259,6 +259,42 @@ def random_drive(
     return trajectory, plan, ground
 
 
+def retimed_camera_poses(
+    poses: np.ndarray, speed: float, frame_rate: float = FRAME_RATE
+) -> np.ndarray:
+    """The camera poses of the same route driven ``speed`` times as fast, at ``frame_rate``.
+
+    Splines through the given poses (positions cubic, rotations a ``RotationSpline``, as
+    :func:`trajectory_from_camera_poses` fits them) are sampled every ``speed / frame_rate``
+    seconds: every speed and turn rate is multiplied by ``speed``, the path is the same. A
+    training set gains the speeds its drives lack (docs/generalization.md E41).
+
+    Args:
+        poses: ``(N, 4, 4)`` camera poses at ``frame_rate``.
+        speed: the factor, in ``[0.25, 4]``; ``1`` returns ``poses`` unchanged.
+
+    Returns:
+        ``(M, 4, 4)`` poses, ``M = floor((N - 1) / speed) + 1``, the first one ``poses[0]``.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if not (np.isfinite(speed) and 0.25 <= speed <= 4.0):
+        raise SimulationError(f"speed must lie in 0.25..4, got {speed!r}")
+    if speed == 1.0:
+        return poses
+    count = int(np.floor((len(poses) - 1) / speed + 1e-9)) + 1
+    if count < 2:
+        raise SimulationError(f"{len(poses)} poses played {speed:g}x as fast leave {count}")
+    times = np.arange(len(poses)) / frame_rate
+    new_times = np.minimum(np.arange(count) * speed / frame_rate, times[-1])
+    position = CubicSpline(times, poses[:, :3, 3], axis=0)(new_times)
+    rotation = RotationSpline(times, Rotation.from_matrix(poses[:, :3, :3]))(new_times)
+    out = np.tile(np.eye(4), (count, 1, 1))
+    out[:, :3, :3] = rotation.as_matrix()
+    out[:, :3, 3] = position
+    out[0] = poses[0]  # exactly (a KITTI file's identity), not the splines' rounding of it
+    return out
+
+
 def trajectory_from_camera_poses(
     poses: np.ndarray, frame_rate: float = FRAME_RATE
 ) -> tuple[Trajectory, np.ndarray, GridGround]:

@@ -21,7 +21,13 @@ from vsvio.geometry import invert
 from vsvio.progress import ProgressBar
 from vsvio.sim.checks import check_arguments, check_names, check_resolution
 from vsvio.sim.diversity import draw_style
-from vsvio.sim.drives import FRAME_RATE, Trajectory, random_drive, trajectory_from_camera_poses
+from vsvio.sim.drives import (
+    FRAME_RATE,
+    Trajectory,
+    random_drive,
+    retimed_camera_poses,
+    trajectory_from_camera_poses,
+)
 from vsvio.sim.extrinsics import calib_matrices, intrinsics
 from vsvio.sim.flow import flow_from_depth
 from vsvio.sim.imu import ImuNoise
@@ -60,6 +66,7 @@ def simulate(
     workers: int | None = 1,
     flow: bool = False,
     diversity: bool = False,
+    speed: float = 1.0,
 ) -> list[Path]:
     """Simulate sequences and write them under ``root`` in the KITTI odometry layout.
 
@@ -92,6 +99,11 @@ def simulate(
             ``sim.yaml``; ``False`` gives every sequence the nominal
             :class:`~vsvio.sim.style.Style` (the simulator's fixed look, which the
             shipped models and the reference drives were made with).
+        speed: play ``trajectory`` this many times as fast (0.25 to 4): the same route, its
+            poses resampled along splines through them
+            (:func:`~vsvio.sim.drives.retimed_camera_poses`), the IMU synthesised. Needs
+            ``trajectory`` and no ``imu`` (a recorded IMU cannot be replayed faster);
+            ``frames`` counts the file's poses, before the resampling.
 
     Returns:
         The sequence folders written, in the order of ``names``. A sequence that already
@@ -105,11 +117,13 @@ def simulate(
     """
     root = Path(root)
     names = check_names(names)
-    check_arguments(root, seed, workers, trajectory, imu)
+    check_arguments(root, seed, workers, trajectory, imu, speed)
     height, width = check_resolution(resolution)
     given_poses, file_poses = (
         load_trajectory(trajectory, frames) if trajectory is not None else (None, 0)
     )
+    if given_poses is not None:
+        given_poses = retimed_camera_poses(given_poses, speed)
     if given_poses is None and (frames is None or int(frames) < 2):
         raise SimulationError(f"frames must be at least 2, got {frames}")
     n_frames = len(given_poses) if given_poses is not None else int(frames)
@@ -118,7 +132,7 @@ def simulate(
     camera_matrix = intrinsics((height, width))
     options = RenderOptions()
     params = sim_params(seed, (height, width), noise, depth, flow, diversity, trajectory, imu,
-                        imu_noise, options, camera_matrix)  # fmt: skip
+                        imu_noise, options, camera_matrix, speed)  # fmt: skip
     todo, kept = _plan(root, names, n_frames, params, trajectory, imu, force)
     calib = calib_matrices(camera_matrix)
 

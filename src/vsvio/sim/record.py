@@ -40,8 +40,12 @@ def sim_params(
     imu_noise: ImuNoise,
     options: RenderOptions,
     camera_matrix: np.ndarray,
+    speed: float = 1.0,
 ) -> dict:
     """Every simulator parameter shared by the sequences of one call (``sim.yaml``)."""
+    # A retimed trajectory is recorded; at speed 1 the key is left out, so that the
+    # datasets written before it existed still match a rerun with the same settings.
+    retimed = {} if speed == 1.0 else {"trajectory_speed": float(speed)}
     return {
         "seed": int(seed),
         "resolution": [int(resolution[0]), int(resolution[1])],
@@ -62,6 +66,7 @@ def sim_params(
         "camera_matrix": camera_matrix.round(9).tolist(),
         "T_imu_cam": np.asarray(T_IMU_CAM).round(9).tolist(),
         "T_cam_imu": np.asarray(T_CAM_IMU).round(9).tolist(),
+        **retimed,
     }
 
 
