@@ -4,12 +4,14 @@ overrides of its own from a warm-up of its own, and the others reconfigured afte
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import pytest
 import torch
 import yaml
 
+from vsvio.errors import DemoError
 from vsvio.model import load_checkpoint
 from vsvio.model.selection import matched_selections
 from vsvio.recipes.demo import SCALES, simulate_drives
@@ -75,3 +77,24 @@ def test_taught_variants_continue_one_warmup_on_burn_in_windows(tmp_path):
     usage = 20.0
     assert variants["random"].selection == matched_selections(usage)["random"]
     assert variants["regular"].selection == matched_selections(usage)["regular"]
+    # a second process's share of the runs: the complete ones are found, nothing retrained
+    logs = {name: (runs / name / "train.log").read_text() for name in ("full", "regular")}
+    again = train_variants(
+        scale, data, tmp_path / "cache", runs, flownet="sim-tiny-flownet", only=["regular", "full"]
+    )
+    assert set(again) == {"full", "regular"}
+    assert again["regular"] == variants["regular"] and again["full"] == variants["full"]
+    for name, log in logs.items():
+        assert (runs / name / "train.log").read_text().startswith(log)
+        added = (runs / name / "train.log").read_text()[len(log) :]
+        assert not re.search(r"epoch \d+/\d+ \[", added), name  # no epoch trained again
+
+
+def test_only_refuses_an_unknown_variant_and_baselines_without_their_usage(tmp_path):
+    # λ runs, no teacher: the baselines are trained at the adaptive runs' usage
+    quick = replace(SCALES["quick"], train_overrides=schedule_overrides("demo-quick"))
+    with pytest.raises(DemoError, match="no variant \\['fast'\\]"):
+        train_variants(quick, tmp_path, tmp_path, tmp_path / "runs", only=["fast"])
+    with pytest.raises(DemoError, match="need the adaptive run"):
+        train_variants(quick, tmp_path, tmp_path, tmp_path / "runs", only=["random"])
+    assert not (tmp_path / "runs").exists()

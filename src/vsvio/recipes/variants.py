@@ -23,12 +23,16 @@ from __future__ import annotations
 import logging
 import shutil
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from vsvio.errors import DemoError
 
 logger = logging.getLogger(__name__)
+
+#: The trained variants, in the order :func:`train_variants` trains them.
+VARIANTS = ("adaptive", "full", "random", "regular")
 
 #: The visual usage the adaptive variant aims for (the paper's ~20 %; issue band 15–35 %).
 USAGE_BAND = (15.0, 35.0)
@@ -156,20 +160,29 @@ def train_variants(
     flownet: str | None = None,
     progress: bool = False,
     timings: dict[str, float] | None = None,
+    only: Collection[str] | None = None,
 ) -> dict[str, Variant]:
     """Train adaptive (one run per λ, or one taught run), full, random and regular.
 
     Args:
         flownet: encoder initialisation for every run (``train.flownet``), or ``None`` for
             random weights.
+        only: train just these of :data:`VARIANTS` (and the warm-ups they continue from),
+            so that the runs of a long recipe can be spread over processes; a later call
+            without it finds them complete. Under λ the baselines need the adaptive runs'
+            usage, so there ``random`` and ``regular`` need ``adaptive`` trained first.
 
     Returns:
         ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>``
         (``adaptive-u<target usage>`` under the teacher) for every adaptive run; the
-        ``adaptive`` entry is the one :func:`pick_adaptive` chose.
+        ``adaptive`` entry is the one :func:`pick_adaptive` chose. With ``only``, just the
+        variants trained.
     """
     from vsvio.train.stages import inference_selection
 
+    wanted = set(VARIANTS if only is None else only)
+    if unknown := wanted - set(VARIANTS):
+        raise DemoError(f"no variant {sorted(unknown)}: choose from {', '.join(VARIANTS)}")
     timings = {} if timings is None else timings
     init = [f"train.flownet={flownet or 'null'}"]  # null: from scratch, whatever the preset
 
@@ -189,8 +202,12 @@ def train_variants(
     shared = bool(scale.after_warmup)
     warmup_only = [f"train.stages.{s.name}.epochs=0" for s in base.train.stages[1:]]
     warmup: Path | None = None
-    if shared:  # the warm-up alone, as its own run
-        timed("warmup", config(*warmup_only))
+    # Under λ the baselines are trained at the adaptive runs' usage, and without a shared
+    # warm-up they continue from the first adaptive run's: either way they need it.
+    if wanted & {"random", "regular"} and "adaptive" not in wanted and not (taught and shared):
+        raise DemoError("random and regular need the adaptive run here: train adaptive too")
+    if shared and (wanted & {"adaptive", "random", "regular"} or not scale.full_overrides):
+        timed("warmup", config(*warmup_only))  # the warm-up alone, as its own run
         warmup = runs / "warmup" / f"{warmup_name}.pt"
     later = scale.after_warmup
     if taught:
@@ -198,6 +215,8 @@ def train_variants(
     else:
         lambdas = scale.lambdas or (float(base.train.loss.usage_weight),)
         runs_to_try = {f"adaptive-{lam:g}": (f"train.loss.usage_weight={lam}",) for lam in lambdas}
+    if "adaptive" not in wanted:
+        runs_to_try = {}
     adaptive: dict[str, Variant] = {}
     for name, extra in runs_to_try.items():
         cfg = config(*later, *extra)
@@ -208,27 +227,34 @@ def train_variants(
         )
         if warmup is None:  # the later λ runs share the first one's warm-up
             warmup = runs / name / f"{warmup_name}.pt"
-    chosen = pick_adaptive(adaptive, scale.usage_band)
+    variants: dict[str, Variant] = {}
+    if adaptive:
+        chosen = pick_adaptive(adaptive, scale.usage_band)
+        variants = {"adaptive": adaptive[chosen], **adaptive}
     # The taught run is trained for its target share, and one validation drive's usage
     # strays from it (29 % at a 20 % target on the shipped models' 250 frames): the
     # baselines are trained at the target; a λ run's usage is only known from validation.
-    usage = 100.0 * base.train.loss.target_usage if taught else adaptive[chosen].val_usage
     from vsvio.model.selection import matched_selections
 
-    baselines = matched_selections(usage)
-    variants = {"adaptive": adaptive[chosen], **adaptive}
+    usage = 100.0 * base.train.loss.target_usage if taught else None
+    if adaptive and not taught:
+        usage = adaptive[chosen].val_usage
+    baselines = matched_selections(usage) if usage is not None else {}
     own = scale.full_overrides
-    if shared:  # trained alike: from the same warm-up, on the same windows
-        full_warmup = warmup
-        if own:
-            timed("warmup-full", config(*warmup_only, *own))
-            full_warmup = runs / "warmup-full" / f"{warmup_name}.pt"
-        cfg = config(*later, *fixed_after_warmup(base, "full"), *own)
-        timed("full", cfg, init_from=full_warmup)
-    else:
-        timed("full", config("train.selection_override=full", *own))
-    variants["full"] = Variant(runs / "full" / "last.pt", "full")
+    if "full" in wanted:
+        if shared:  # trained alike: from the same warm-up, on the same windows
+            full_warmup = warmup
+            if own:
+                timed("warmup-full", config(*warmup_only, *own))
+                full_warmup = runs / "warmup-full" / f"{warmup_name}.pt"
+            cfg = config(*later, *fixed_after_warmup(base, "full"), *own)
+            timed("full", cfg, init_from=full_warmup)
+        else:
+            timed("full", config("train.selection_override=full", *own))
+        variants["full"] = Variant(runs / "full" / "last.pt", "full")
     for name in ("random", "regular"):
+        if name not in wanted:
+            continue
         selection = baselines[name]
         timed(name, config(*later, *fixed_after_warmup(base, selection)), init_from=warmup)
         variants[name] = Variant(runs / name / "last.pt", selection, val_usage=usage)
