@@ -42,6 +42,11 @@ REPO = HERE.parents[1]
 KITTI = REPO.parent / "shared" / "data" / "kitti"  # ../shared/data/kitti from the repo root
 
 TRAIN = ("00", "01", "02", "04", "08")
+#: Training drives after the warm-up only: the town routes 00 and 08 driven 1.5 times as fast
+#: (about 12 m/s on average, 17 at the 90th percentile), each in a world of its own, with a
+#: synthesised IMU: (name, route, speed). They fill the 12-17 m/s that training lacked
+#: (docs/generalization.md E39, E41).
+FAST = (("20", "00", 1.5), ("28", "08", 1.5))
 TEST = ("06", "09")
 VAL = "90"  # the first 600 frames of 00's route in a world of its own (no test drive used)
 SEED_BASE = 1200  # sequence NN renders its world from seed SEED_BASE + NN
@@ -62,7 +67,11 @@ SCALE = DemoScale(
     # operating point, and random and regular are trained at that share. (Until 2026-12-17
     # the recipe swept λ from 3e-4 to 8e-3 and kept the one nearest 20 %; README, History.)
     train_overrides=(*schedule_overrides("kitti-sim"), *schedule_overrides("taught-policy")),
-    after_warmup=schedule_overrides("burn-in"),
+    after_warmup=(
+        *schedule_overrides("burn-in"),
+        *schedule_overrides("kitti-sim-converged"),
+        f"data.train_sequences=[{','.join((*TRAIN, *(name for name, _, _ in FAST)))}]",
+    ),
     # Full modality trained with the inertial feature on blind gaps only; the three
     # reduced-usage variants trained with the paper's fusion and switched after (E33/E34).
     full_overrides=schedule_overrides("inertial-on-blind-gaps"),
@@ -82,19 +91,27 @@ class Render:
     route: str  # the KITTI sequence whose poses and IMU are used
     seed: int
     frames: int | None = None  # the first poses only; None: all of them
+    speed: float = 1.0  # the route driven this many times as fast, with a synthesised IMU
 
     def command(self, kitti: str = "KITTI", work: str = "WORK") -> str:
         """The equivalent command line (the README quotes these)."""
         frames = f" --frames {self.frames}" if self.frames else ""
+        imu = f"--imu {kitti}/imus/{self.route}.mat"
+        if self.speed != 1.0:  # a recorded IMU cannot be replayed faster: it is synthesised
+            imu = f"--speed {self.speed:g}"
         return (
             f"vsvio simulate {work}/{self.root} --trajectory {kitti}/poses/{self.route}.txt "
-            f"--imu {kitti}/imus/{self.route}.mat --sequence-id {self.name} --seed {self.seed} "
+            f"{imu} --sequence-id {self.name} --seed {self.seed} "
             f"--resolution {RESOLUTION[0]}x{RESOLUTION[1]}{frames} --workers {WORKERS}"
         )
 
 
 RENDERS = (
     *(Render("data", "train", s, s, SEED_BASE + int(s)) for s in TRAIN),
+    *(
+        Render("data", "train", name, route, SEED_BASE + int(name), speed=speed)
+        for name, route, speed in FAST
+    ),  # fmt: skip
     Render("data", "train", VAL, "00", SEED_BASE + int(VAL), frames=600),
     *(Render("data", "test", s, s, SEED_BASE + int(s)) for s in TEST),
     *(Render("data_new_world", "new_world", s, s, NEW_WORLD_SEED_BASE + int(s)) for s in TEST),
@@ -113,10 +130,11 @@ def render_stage(work: Path, kitti: Path, stage: str) -> None:
         if paths["imu"].is_file() and paths["sequence"].is_dir():
             continue  # the IMU file is written last: the sequence is complete
         logger.info("rendering: %s", job.command(str(kitti), str(work)))
+        real_imu = kitti / "imus" / f"{job.route}.mat" if job.speed == 1.0 else None
         simulate(
             work / job.root, names=[job.name], frames=job.frames, resolution=RESOLUTION,
-            seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt",
-            imu=kitti / "imus" / f"{job.route}.mat", workers=WORKERS, force=True,
+            seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt", imu=real_imu,
+            speed=job.speed, workers=WORKERS, force=True,
         )  # fmt: skip
 
 
@@ -322,6 +340,13 @@ def main(
     work: Path = typer.Option(Path("kitti_sim_work"), "--work", help="Working folder."),
     kitti: Path = typer.Option(KITTI, "--kitti", help="KITTI poses/ and imus/ folder."),
     commit: bool = typer.Option(True, "--commit/--no-commit", help="Copy results into bench/."),
+    only: str = typer.Option(
+        "",
+        "--only",
+        help="Train just these variants (comma-separated: adaptive, full, random, regular) "
+        "and stop, so that two processes can share the runs; the command without it then "
+        "finds them complete, and evaluates.",
+    ),
 ) -> None:
     """Render along the real KITTI routes, train the variants, evaluate, commit the results."""
     import torch
@@ -349,12 +374,15 @@ def main(
     try:
         variants = train_variants(
             SCALE, work / "data", work / "cache", work / "runs", flownet=PRETRAINED_ENCODER,
-            timings=spent,
+            timings=spent, only=[v for v in only.split(",") if v] or None,
         )  # fmt: skip
     finally:
         for name, seconds in spent.items():
             timings[name] = timings.get(name, 0.0) + seconds
         step("train (all)", t0)
+    if only:
+        logger.info("trained %s; the command without --only evaluates", ", ".join(variants))
+        return
     for stage, root, out, seeds, title in (
         ("test", "data", "eval", SCALE.seeds,
          "KITTI motion, rendered camera: test drives 06 and 09"),
