@@ -351,6 +351,7 @@ def main(
     """Render along the real KITTI routes, train the variants, evaluate, commit the results."""
     import torch
 
+    from vsvio.atomic import atomic_write_text
     from vsvio.logs import setup_logging
 
     # One thread for evaluation too (training sets its own): the machine's two cores are
@@ -359,12 +360,18 @@ def main(
     setup_logging()
     work.mkdir(parents=True, exist_ok=True)
     timings_path = work / "timings.json"
-    # wall-clock seconds each step spent, summed over interrupted and resumed invocations
-    timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
+    timings: dict[str, float] = {}
+
+    def add(name: str, seconds: float) -> None:
+        """Wall-clock seconds of a step, summed over interrupted and resumed invocations
+        and over the processes of ``--only``: the file is read again before each write."""
+        nonlocal timings
+        timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
+        timings[name] = timings.get(name, 0.0) + seconds
+        atomic_write_text(timings_path, json.dumps(timings, indent=2) + "\n")
 
     def step(name: str, t0: float) -> None:
-        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
-        timings_path.write_text(json.dumps(timings, indent=2) + "\n")
+        add(name, time.perf_counter() - t0)
 
     t0 = time.perf_counter()
     render_stage(work, kitti, "train")
@@ -378,7 +385,7 @@ def main(
         )  # fmt: skip
     finally:
         for name, seconds in spent.items():
-            timings[name] = timings.get(name, 0.0) + seconds
+            add(name, seconds)
         step("train (all)", t0)
     if only:
         logger.info("trained %s; the command without --only evaluates", ", ".join(variants))
