@@ -31,7 +31,7 @@ model:
   inertial_with_vision: true
 data:
   dataset: kitti
-  root: /work/exp/ksim/data
+  root: /work/exp/ksim_conv/data
   imu_frame: imu
   train_sequences:
   - '00'
@@ -39,11 +39,13 @@ data:
   - '02'
   - '04'
   - '08'
+  - '20'
+  - '28'
   val_sequences:
   - '90'
   window: 21
-  stride: 10
-  cache_dir: /work/exp/ksim/cache
+  stride: 1
+  cache_dir: /work/exp/ksim_conv/cache
   augment: true
   sample_weights: false
   workers: 0
@@ -60,7 +62,7 @@ train:
     selection: regular:5
     policy_trainable: false
   - name: finetune
-    epochs: 1
+    epochs: 0
     lr: 1.0e-05
     selection: regular:5
     policy_trainable: false
@@ -92,8 +94,8 @@ train:
   compile: false
   channels_last: false
   inertial_dropout: 0.0
-  ema_decay: null
-  ema_start: 0
+  ema_decay: 0.9995
+  ema_start: 5
   init: torch
   seed: 0
   deterministic: true
@@ -101,7 +103,7 @@ train:
   threads: 1
   flownet: sim-tiny-flownet
   max_steps_per_epoch: null
-  val_every: 4
+  val_every: 1
   keep_every: null
   val_selection: null
   val_seed: 0

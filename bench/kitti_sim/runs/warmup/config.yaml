@@ -31,7 +31,7 @@ model:
   inertial_with_vision: true
 data:
   dataset: kitti
-  root: /work/exp/ksim/data
+  root: /work/exp/ksim_conv/data
   imu_frame: imu
   train_sequences:
   - '00'
@@ -43,7 +43,7 @@ data:
   - '90'
   window: 11
   stride: 10
-  cache_dir: /work/exp/ksim/cache
+  cache_dir: /work/exp/ksim_conv/cache
   augment: true
   sample_weights: false
   workers: 0
