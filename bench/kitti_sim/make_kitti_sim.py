@@ -4,8 +4,10 @@ A camera is rendered along the real KITTI ground-truth routes of 00 01 02 04 06 
 64×208, keeping each drive's real 100 Hz IMU (``vsvio simulate --trajectory … --imu …``).
 The tiny preset trains on 00 01 02 04 08 from the shipped flow-pretrained encoder
 (``sim-tiny-flownet``) with :func:`vsvio.recipes.variants.train_variants` (the code of the shipped
-models' recipe, bench/sim_models/make_models.py): adaptive at seven λ sharing one warm-up,
-full modality, and random and regular skipping at the usage of the λ nearest 20 %. Everything
+models' recipe, bench/sim_models/make_models.py): one warm-up, then the taught adaptive policy
+at 20 % usage, full modality, and random and regular skipping at that usage, trained alike at
+the budget the learning curves converged at, with 00 and 08 driven 1.5 times as fast as two
+more training drives (:data:`FAST`; docs/generalization.md E41, E42). Everything
 is evaluated on 06 and 09 with 10 seeds through ``vsvio evaluate``'s pipeline, and again on
 06 and 09 rendered in new worlds (same motion, new world).
 
@@ -60,8 +62,8 @@ SCALE = DemoScale(
     frames=0,  # every pose of each route
     test_frames=0,
     seeds=10,
-    # The shipped models' schedule with the tiny preset's own epochs (warm-up 4, joint 3,
-    # fine-tune 1): measured under this machine's load, 6/4/2 would not fit the ~100 minutes.
+    # The shipped models' schedule with the tiny preset's own warm-up of 4 epochs; after it
+    # the converged budget (kitti-sim-converged.yaml) replaces the joint and fine-tune epochs.
     # Issue 21's taught policy, as the shipped models: one shared warm-up, then every variant
     # on burn-in windows (trained alike); the adaptive run aims at 20 % usage, the paper's
     # operating point, and random and regular are trained at that share. (Until 2026-12-17
@@ -78,7 +80,7 @@ SCALE = DemoScale(
     reconfigure_reduced=schedule_overrides("inertial-on-blind-gaps"),
 )
 RESOLUTION = SCALE.resolution  # the shipped (tiny) encoder's size; costs in the README
-NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep the recipe near 100 minutes
+NEW_WORLD_SEEDS = 5  # an extra check: fewer seeds keep its evaluation short
 
 
 @dataclass(frozen=True)

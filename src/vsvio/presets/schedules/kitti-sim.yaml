@@ -1,6 +1,7 @@
 # The KITTI-motion benchmark (bench/kitti_sim/make_kitti_sim.py): the shipped models'
-# schedule with the tiny preset's own epochs (warm-up 4, joint 3, fine-tune 1); measured
-# under this machine's load, 6/4/2 would not fit the ~100 minutes.
+# schedule with the tiny preset's own epochs (warm-up 4, joint 3, fine-tune 1). The recipe
+# trains the warm-up with it; after the warm-up, kitti-sim-converged.yaml replaces the
+# joint and fine-tune epochs (E41, E42).
 base: sim-models
 overrides:
   - train.stages.warmup.epochs=4
