@@ -170,7 +170,8 @@ def train_variants(
         only: train just these of :data:`VARIANTS` (and the warm-ups they continue from),
             so that the runs of a long recipe can be spread over processes; a later call
             without it finds them complete. Under λ the baselines need the adaptive runs'
-            usage, so there ``random`` and ``regular`` need ``adaptive`` trained first.
+            usage, and without a shared warm-up they continue from the first adaptive
+            run's: there ``random`` and ``regular`` need ``adaptive`` in the same call.
 
     Returns:
         ``{"adaptive": …, "full": …, "random": …, "regular": …}`` plus ``adaptive-<λ>``
