@@ -95,12 +95,16 @@ class Render:
     frames: int | None = None  # the first poses only; None: all of them
     speed: float = 1.0  # the route driven this many times as fast, with a synthesised IMU
 
+    @property
+    def real_imu(self) -> bool:
+        """Whether the drive keeps its route's real IMU: a recorded IMU cannot be replayed
+        faster, so a retimed drive's is synthesised."""
+        return self.speed == 1.0
+
     def command(self, kitti: str = "KITTI", work: str = "WORK") -> str:
         """The equivalent command line (the README quotes these)."""
         frames = f" --frames {self.frames}" if self.frames else ""
-        imu = f"--imu {kitti}/imus/{self.route}.mat"
-        if self.speed != 1.0:  # a recorded IMU cannot be replayed faster: it is synthesised
-            imu = f"--speed {self.speed:g}"
+        imu = f"--imu {kitti}/imus/{self.route}.mat" if self.real_imu else f"--speed {self.speed:g}"
         return (
             f"vsvio simulate {work}/{self.root} --trajectory {kitti}/poses/{self.route}.txt "
             f"{imu} --sequence-id {self.name} --seed {self.seed} "
@@ -132,10 +136,10 @@ def render_stage(work: Path, kitti: Path, stage: str) -> None:
         if paths["imu"].is_file() and paths["sequence"].is_dir():
             continue  # the IMU file is written last: the sequence is complete
         logger.info("rendering: %s", job.command(str(kitti), str(work)))
-        real_imu = kitti / "imus" / f"{job.route}.mat" if job.speed == 1.0 else None
         simulate(
             work / job.root, names=[job.name], frames=job.frames, resolution=RESOLUTION,
-            seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt", imu=real_imu,
+            seed=job.seed, trajectory=kitti / "poses" / f"{job.route}.txt",
+            imu=kitti / "imus" / f"{job.route}.mat" if job.real_imu else None,
             speed=job.speed, workers=WORKERS, force=True,
         )  # fmt: skip
 

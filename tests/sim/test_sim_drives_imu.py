@@ -183,19 +183,8 @@ def test_noise_statistics():
     np.testing.assert_allclose(steps[:, 3:].std(), walk_only.gyro_bias_walk * 0.1, rtol=0.03)
 
 
-def _circle_camera_poses(frames: int, metres_per_frame: float, radians_per_frame: float):
-    """KITTI camera poses (z forward, y down) on a circle in the ground plane, exactly."""
-    heading = np.arange(frames) * radians_per_frame
-    radius = metres_per_frame / radians_per_frame
-    poses = np.tile(np.eye(4), (frames, 1, 1))
-    poses[:, :3, :3] = Rotation.from_rotvec(np.outer(heading, [0.0, 1.0, 0.0])).as_matrix()
-    poses[:, 0, 3] = radius * (1.0 - np.cos(heading))
-    poses[:, 2, 3] = radius * np.sin(heading)
-    return poses
-
-
-def test_retimed_poses_are_the_same_route_at_the_new_speed():
-    poses = _circle_camera_poses(61, 1.0, 0.02)  # 10 m/s, 0.2 rad/s
+def test_retimed_poses_are_the_same_route_at_the_new_speed(circle_poses):
+    poses = circle_poses(61, 1.0, 0.02)  # 10 m/s, 0.2 rad/s
     faster = retimed_camera_poses(poses, 1.5)
     assert len(faster) == 41  # floor(60 / 1.5) + 1
     np.testing.assert_array_equal(faster[0], poses[0])
@@ -214,6 +203,6 @@ def test_retimed_poses_are_the_same_route_at_the_new_speed():
 
 
 @pytest.mark.parametrize("speed", [0.0, 0.1, 5.0, float("nan"), -1.0])
-def test_retimed_poses_refuse_a_bad_speed(speed):
+def test_retimed_poses_refuse_a_bad_speed(speed, circle_poses):
     with pytest.raises(SimulationError, match="speed must lie in 0.25..4"):
-        retimed_camera_poses(_circle_camera_poses(10, 1.0, 0.02), speed)
+        retimed_camera_poses(circle_poses(10, 1.0, 0.02), speed)

@@ -223,16 +223,11 @@ def test_a_rerun_keeps_complete_sequences_and_writes_the_rest(tmp_path, monkeypa
         simulate(root, **{**args, "seed": 6})
 
 
-def test_a_trajectory_driven_faster(tmp_path):
+def test_a_trajectory_driven_faster(tmp_path, circle_poses):
     """``speed`` retimes the route: every other pose of a 2x drive is the file's, the
     synthesised gyro turns twice as fast, and sim.yaml records it."""
-    frames, turn = 41, 0.02  # 10 m/s on a circle at 0.2 rad/s
-    heading = np.arange(frames) * turn
-    poses = np.tile(np.eye(4), (frames, 1, 1))
-    poses[:, :3, :3] = [[[np.cos(h), 0, np.sin(h)], [0, 1, 0], [-np.sin(h), 0, np.cos(h)]]
-                        for h in heading]  # fmt: skip
-    poses[:, 0, 3] = (1.0 - np.cos(heading)) / turn
-    poses[:, 2, 3] = np.sin(heading) / turn
+    frames = 41
+    poses = circle_poses(frames, 1.0, 0.02)  # 10 m/s on a circle at 0.2 rad/s
     traj = tmp_path / "c.txt"
     np.savetxt(traj, poses[:, :3].reshape(frames, 12))
     args = dict(frames=None, resolution=(8, 16), trajectory=traj, noise=False)

@@ -211,13 +211,13 @@ def train_variants(
         timed("warmup", config(*warmup_only))  # the warm-up alone, as its own run
         warmup = runs / "warmup" / f"{warmup_name}.pt"
     later = scale.after_warmup
-    if taught:
+    if "adaptive" not in wanted:
+        runs_to_try = {}
+    elif taught:
         runs_to_try = {f"adaptive-u{base.train.loss.target_usage:g}": ()}
     else:
         lambdas = scale.lambdas or (float(base.train.loss.usage_weight),)
         runs_to_try = {f"adaptive-{lam:g}": (f"train.loss.usage_weight={lam}",) for lam in lambdas}
-    if "adaptive" not in wanted:
-        runs_to_try = {}
     adaptive: dict[str, Variant] = {}
     for name, extra in runs_to_try.items():
         cfg = config(*later, *extra)
@@ -237,9 +237,10 @@ def train_variants(
     # baselines are trained at the target; a λ run's usage is only known from validation.
     from vsvio.model.selection import matched_selections
 
-    usage = 100.0 * base.train.loss.target_usage if taught else None
-    if adaptive and not taught:
-        usage = adaptive[chosen].val_usage
+    if taught:
+        usage = 100.0 * base.train.loss.target_usage
+    else:  # the check above: adaptive was trained whenever a baseline is wanted
+        usage = adaptive[chosen].val_usage if adaptive else None
     baselines = matched_selections(usage) if usage is not None else {}
     own = scale.full_overrides
     if "full" in wanted:
