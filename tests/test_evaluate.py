@@ -147,6 +147,7 @@ def test_parse_method_splits_the_selection_off_where_it_parses():
     assert parse_method("a=x.pt") == ("a", Path("x.pt"), None)  # None: the checkpoint's own
     assert parse_method("a=x.pt:full") == ("a", Path("x.pt"), "full")
     assert parse_method("a = x.pt:learned:0.5") == ("a", Path("x.pt"), "learned:0.5")
+    assert parse_method("a=x.pt:learned:fire:1.1") == ("a", Path("x.pt"), "learned:fire:1.1")
     assert parse_method("b=C:/runs/x.pt:regular:5") == ("b", Path("C:/runs/x.pt"), "regular:5")
     assert parse_method("c=weird:name.pt") == ("c", Path("weird:name.pt"), None)
     for bad in ("no-equals", "=x.pt", "a=", "a=:full"):

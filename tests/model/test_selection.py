@@ -101,6 +101,32 @@ def test_learned_fire_uses_vision_at_the_mean_p_and_resets_per_sequence():
     assert set(gaps.tolist()) == {5}  # regular:5 at a steady p of 0.2
 
 
+def test_learned_fire_gain_scales_usage_and_keeps_the_timing():
+    logits = torch.log(torch.tensor([[0.2, 0.8], [0.1, 0.9], [0.75, 0.25]]))  # p 0.2, 0.1, 0.75
+    used = {}
+    for spec in ("learned:fire", "learned:fire:1.25", "learned:fire:2"):
+        sel = parse_selection(spec)
+        assert sel.spec == spec and sel.uses_policy
+        g = torch.Generator().manual_seed(0)
+        steps = [sel.decide(t, 3, logits=logits if t else None, generator=g) for t in range(401)]
+        used[spec] = torch.stack([d for d, _ in steps[1:]])
+        # the probabilities returned are the policy's own, whatever the gain
+        assert torch.allclose(steps[1][1], torch.tensor([0.2, 0.1, 0.75]))
+    assert used["learned:fire"].sum(0).tolist() == pytest.approx([80, 40, 300], abs=1)
+    assert used["learned:fire:1.25"].sum(0).tolist() == pytest.approx([100, 50, 375], abs=1)
+    # min(G·p, 1): a p of 0.75 at gain 2 looks at every gap, not more
+    assert used["learned:fire:2"].sum(0).tolist() == pytest.approx([160, 80, 400], abs=1)
+    gaps = torch.diff(used["learned:fire:2"][:, 0].nonzero()[:, 0])
+    assert set(gaps.tolist()) <= {2, 3}  # regular spacing at 0.4
+
+
+@pytest.mark.parametrize("spec", ["learned:fire:0", "learned:fire:-1", "learned:fire:x",
+                                  "learned:fire:nan", "learned:fire:inf"])  # fmt: skip
+def test_learned_fire_gain_must_be_a_positive_number(spec):
+    with pytest.raises(ModelError, match="learned:fire"):
+        parse_selection(spec)
+
+
 def test_gumbel_straight_through_is_hard_forward_soft_backward():
     logits = torch.tensor([[0.3, -0.2], [1.0, 1.5]], requires_grad=True)
     y = gumbel_softmax_st(logits, temperature=0.5, generator=torch.Generator().manual_seed(0))

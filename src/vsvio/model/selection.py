@@ -8,6 +8,8 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 ``learned:THRESH`` the policy, deterministic: vision iff ``p >= THRESH``
 ``learned:fire``   the policy through integrate-and-fire: a charge (random start) grows by
                    ``p`` each gap, and vision fires when it reaches 1, which takes 1 off
+``learned:fire:G`` the same with the charge growing by ``min(G·p, 1)``: a usage dial,
+                   about G times the usage at G·p ≤ 1, turned at inference
 ``full``           always vision
 ``imu-only``       vision only at the first step
 ``random:P``       vision with probability ``P``
@@ -217,16 +219,21 @@ def fire(charge: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Ten
 class LearnedFire(Selection):
     """The policy's p through :func:`fire`; the charge starts at a random phase.
 
+    ``gain`` scales p before it is integrated (at most 1 a gap), so a taught policy can be
+    run at another usage than it was trained for, with the same timing, and compared with
+    a baseline at that baseline's usage. The probabilities it returns are the policy's own.
+
     It carries each sequence's charge from one gap to the next, so one object serves one
     run at a time (as a parsed selection does); step 0 of a new sequence resets it.
     """
 
+    gain: float = 1.0
     uses_policy: ClassVar[bool] = True
     _charge: list = field(default_factory=lambda: [None], repr=False)
 
     @property
     def spec(self) -> str:
-        return "learned:fire"
+        return "learned:fire" if self.gain == 1.0 else f"learned:fire:{self.gain:g}"
 
     @property
     def deterministic(self) -> bool:
@@ -244,7 +251,8 @@ class LearnedFire(Selection):
         charge = self._charge[0]
         if charge is None or charge.shape != probs.shape:
             charge = torch.rand(probs.shape, generator=generator).to(probs.device)
-        decisions, self._charge[0] = fire(charge, probs.detach().float())
+        rate = (self.gain * probs.detach().float()).clamp(max=1.0)
+        decisions, self._charge[0] = fire(charge, rate)
         return decisions.to(probs.dtype), probs
 
 
@@ -286,6 +294,11 @@ def _learned(arg: str | None, spec: str) -> Selection:
         return Learned()
     if arg == "fire":
         return LearnedFire()
+    if arg.startswith("fire:"):
+        gain = _number(arg.removeprefix("fire:"), float, spec)
+        if not 0.0 < gain < float("inf"):
+            raise ModelError(f"selection {spec!r}: GAIN must be a positive number")
+        return LearnedFire(float(gain))
     threshold = _number(arg, float, spec)
     if not 0.0 <= threshold <= 1.0:
         raise ModelError(f"selection {spec!r}: THRESH must be in [0, 1]")
@@ -330,7 +343,7 @@ def _no_arg(factory: Callable[[], Selection]) -> Callable[[str | None, str], Sel
 
 #: Registry: the name before ``:`` → (parser, usage shown in errors and ``--help``).
 SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
-    "learned": (_learned, "learned | learned:fire | learned:THRESH"),
+    "learned": (_learned, "learned | learned:fire[:GAIN] | learned:THRESH"),
     "full": (_no_arg(Full), "full"),
     "imu-only": (_no_arg(ImuOnly), "imu-only"),
     "random": (_random, "random:P"),
