@@ -12,16 +12,20 @@ from vsvio.model.selection import Learned, LearnedFire, Random, Regular, fire
 
 
 @pytest.mark.parametrize(
-    "spec", ["learned", "learned:0.3", "full", "imu-only", "random:0.2", "regular:5"]
-)
+    "spec",
+    ["learned", "learned:0.3", "learned:fire", "learned:fire:1.5", "full", "imu-only",
+     "random:0.2", "regular:5", "regular:5:2"],
+)  # fmt: skip
 def test_parse_round_trip(spec):
     assert parse_selection(spec).spec == spec
     assert parse_selection(parse_selection(spec)) == parse_selection(spec)
 
 
 @pytest.mark.parametrize(
-    "spec", ["", "vision", "regular", "regular:0", "regular:x", "random:1.5", "full:2", "learned:2"]
-)
+    "spec",
+    ["", "vision", "regular", "regular:0", "regular:x", "regular:5:5", "regular:5:-1",
+     "regular:5:x", "random:1.5", "full:2", "learned:2"],
+)  # fmt: skip
 def test_bad_strings_list_the_choices_or_the_problem(spec):
     with pytest.raises(ModelError) as info:
         parse_selection(spec)
@@ -29,7 +33,8 @@ def test_bad_strings_list_the_choices_or_the_problem(spec):
 
 
 def test_unknown_name_lists_all_choices():
-    with pytest.raises(ModelError, match="learned:THRESH, full, imu-only, random:P, regular:N"):
+    choices = r"learned:THRESH, full, imu-only, random:P, regular:N\[:K\]"
+    with pytest.raises(ModelError, match=choices):
         parse_selection("sometimes")
 
 
@@ -42,6 +47,10 @@ def test_schedules_and_first_step():
     assert sched("regular:3") == [1, 0, 0, 1, 0, 0, 1]
     # a carried state continues the count: steps 5..11 of regular:3
     assert sched("regular:3", start=5) == [0, 1, 0, 0, 1, 0, 0]
+    # another phase: the first gap still looks, then K, K+N, …; phase 0 is regular:N itself
+    assert sched("regular:3:2") == [1, 0, 1, 0, 0, 1, 0]
+    assert sched("regular:3:1", start=5) == [0, 0, 1, 0, 0, 1, 0]
+    assert parse_selection("regular:3:0") == parse_selection("regular:3")
     assert sched("imu-only", start=4) == [0] * 7
     assert sched("random:0.0") == [1, 0, 0, 0, 0, 0, 0]
     assert sched("random:1.0", start=3) == [1.0] * 7

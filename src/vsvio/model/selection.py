@@ -14,6 +14,7 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 ``imu-only``       vision only at the first step
 ``random:P``       vision with probability ``P``
 ``regular:N``      vision at steps 0, N, 2N, …
+``regular:N:K``    vision at step 0 and at steps K, K+N, K+2N, … (phase K in [0, N))
 ``oracle:U``       privileged, ``vsvio evaluate`` only: vision where it lowers the gap's
                    error against the ground truth the most, at usage U
                    (:mod:`vsvio.evaluate.oracle`); it cannot decide here
@@ -142,16 +143,21 @@ class ImuOnly(Selection):
 
 @dataclass(frozen=True)
 class Regular(Selection):
-    """Vision at steps 0, N, 2N, …"""
+    """Vision at steps ``phase``, ``phase + N``, … (and at step 0, as every strategy).
+
+    One phase is one draw of where the visual gaps fall on a drive; a baseline averaged over
+    the N phases does not hang on whether that one draw lands on the drive's hard gaps.
+    """
 
     every: int
+    phase: int = 0
 
     @property
     def spec(self) -> str:
-        return f"regular:{self.every}"
+        return f"regular:{self.every}" + (f":{self.phase}" if self.phase else "")
 
     def _decide(self, step, batch, logits, training, temperature, generator, device):
-        value = 1.0 if step % self.every == 0 else 0.0
+        value = 1.0 if (step - self.phase) % self.every == 0 else 0.0
         full = torch.full((batch,), value, device=device)
         return full, full.clone()
 
@@ -317,10 +323,14 @@ def _random(arg: str | None, spec: str) -> Selection:
 def _regular(arg: str | None, spec: str) -> Selection:
     if arg is None:
         raise ModelError(f"selection {spec!r}: write regular:N with N >= 1")
-    n = _number(arg, int, spec)
+    every, _, phase = arg.partition(":")
+    n = _number(every, int, spec)
     if n < 1:
         raise ModelError(f"selection {spec!r}: N must be >= 1")
-    return Regular(int(n))
+    k = _number(phase, int, spec) if phase else 0
+    if not 0 <= k < n:
+        raise ModelError(f"selection {spec!r}: the phase K must be in [0, N)")
+    return Regular(int(n), int(k))
 
 
 def _oracle(arg: str | None, spec: str) -> Selection:
@@ -347,7 +357,7 @@ SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
     "full": (_no_arg(Full), "full"),
     "imu-only": (_no_arg(ImuOnly), "imu-only"),
     "random": (_random, "random:P"),
-    "regular": (_regular, "regular:N"),
+    "regular": (_regular, "regular:N[:K]"),
     "oracle": (_oracle, "oracle:U (vsvio evaluate only)"),
 }
 
