@@ -158,3 +158,31 @@ def test_the_switched_variants_table_is_the_committed_seeds(training_seeds):
     for s in seeds:  # every run of a seed was trained with the switch
         for config in (out / f"seed{s}" / "runs").glob("*/config.yaml"):
             assert "inertial_with_vision: false" in config.read_text(), config
+
+
+def test_the_matched_table_is_the_committed_seeds():
+    """experiments/matched.py (E44): results/matched/README.md is its seeds' files, and each
+    seed's gains come from its own figures, regular's being the mean of its five phases."""
+    import statistics
+    import sys
+
+    out = REPO / "bench" / "kitti_sim" / "results" / "matched"
+    files = sorted(out.glob("seed*.json"))
+    if not files:
+        pytest.skip("no matched-usage seed is committed")
+    experiments = str(REPO / "bench" / "kitti_sim" / "experiments")
+    sys.path.insert(0, experiments)
+    try:
+        import matched
+    finally:
+        sys.path.remove(experiments)
+    rows = [json.loads(f.read_text()) for f in files]
+    assert matched.table(rows) in (out / "README.md").read_text()
+    for r in rows:
+        assert len(r["regular_phases"]) == matched.PHASES
+        assert r["regular"]["t_rel"] == pytest.approx(statistics.mean(r["regular_phases"]))
+        adaptive = r["adaptive_matched"]["t_rel"]
+        assert r["gain_over_regular"] == pytest.approx(1 - adaptive / r["regular"]["t_rel"])
+        assert r["gain_over_random"] == pytest.approx(1 - adaptive / r["random"]["t_rel"])
+        assert r["adaptive_matched"]["usage"] == pytest.approx(matched.TARGET_USAGE, abs=0.5)
+        assert r["adaptive_matched"]["selection"].startswith("learned:fire:")
