@@ -39,13 +39,17 @@ TARGET_USAGE = 100.0 / PHASES
 
 def checkpoints(work: Path, seed: int) -> dict[str, Path]:
     """The adaptive, regular and random checkpoints of one training seed, as the recipe
-    scores them (the switched copies)."""
+    scores them (the switched copies); a seed not trained yet is a usage error."""
+    names = ("adaptive-u0.2", "regular", "random")
     if seed == 0:
-        ck = HERE / "checkpoints"
-        return {name: ck / f"{name}.pt" for name in ("adaptive-u0.2", "regular", "random")}
-    runs = work / "training_seeds" / f"seed{seed}" / "runs"
-    return {name: runs / name / "reconfigured.pt" for name in ("adaptive-u0.2", "regular",
-                                                                  "random")}  # fmt: skip
+        found = {name: HERE / "checkpoints" / f"{name}.pt" for name in names}
+    else:
+        runs = work / "training_seeds" / f"seed{seed}" / "runs"
+        found = {name: runs / name / "reconfigured.pt" for name in names}
+    if missing := [str(path) for path in found.values() if not path.is_file()]:
+        raise typer.BadParameter(f"training seed {seed}: no {', '.join(missing)}; train it "
+                                 "first with training_seeds.py")  # fmt: skip
+    return found
 
 
 def evaluate(out: Path, work: Path, methods: list[tuple], title: str) -> dict:
