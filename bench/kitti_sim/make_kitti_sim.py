@@ -149,15 +149,21 @@ def evaluate_variants(
 ) -> dict:
     """Score every variant (each λ by name, the baselines, IMU only with both the kept and the
     full model) on the test drives under ``root`` into ``out``; kept when already complete."""
+    methods = method_list(variants, sweep=True)
+    # IMU only scored with the full model too: the adaptive one has learned to go without.
+    methods.append(("imu-only-full", variants["full"].checkpoint, "imu-only", None))
+    return evaluate_on_test(out, root, methods, seeds, title)
+
+
+def evaluate_on_test(out: Path, root: Path, methods: list[tuple], seeds: int, title: str) -> dict:
+    """Score ``methods`` (``(name, checkpoint, selection, matched_to)``) on the test drives
+    under ``root`` into ``out``, without matched baselines; kept when already complete."""
     from vsvio.data.registry import build_dataset
     from vsvio.evaluate import evaluate_methods
 
     if (out / "results.json").is_file():
         return json.loads((out / "results.json").read_text())
     shutil.rmtree(out, ignore_errors=True)
-    methods = method_list(variants, sweep=True)
-    # IMU only scored with the full model too: the adaptive one has learned to go without.
-    methods.append(("imu-only-full", variants["full"].checkpoint, "imu-only", None))
     dataset = build_dataset("kitti", root, list(TEST))
     return evaluate_methods(methods, dataset, list(TEST), seeds, out, matched=False, title=title)
 

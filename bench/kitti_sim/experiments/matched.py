@@ -29,7 +29,7 @@ import typer
 
 HERE = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(HERE))  # the recipe's modules
-from make_kitti_sim import SCALE, TEST  # noqa: E402
+from make_kitti_sim import SCALE, evaluate_on_test  # noqa: E402
 from training_seeds import parse_seeds  # noqa: E402
 
 OUT = HERE / "results" / "matched"
@@ -52,22 +52,6 @@ def checkpoints(work: Path, seed: int) -> dict[str, Path]:
     return found
 
 
-def evaluate(out: Path, work: Path, methods: list[tuple], title: str) -> dict:
-    """Score ``methods`` on the recipe's test drives with its evaluation seeds (kept when
-    already complete)."""
-    import shutil
-
-    from vsvio.data.registry import build_dataset
-    from vsvio.evaluate import evaluate_methods
-
-    if (out / "results.json").is_file():
-        return json.loads((out / "results.json").read_text())
-    shutil.rmtree(out, ignore_errors=True)
-    dataset = build_dataset("kitti", work / "data", list(TEST))
-    return evaluate_methods(methods, dataset, list(TEST), SCALE.seeds, out, matched=False,
-                            title=title)  # fmt: skip
-
-
 def score_seed(work: Path, seed: int) -> dict:
     """The policy at its own usage and at the baselines', and regular at every phase."""
     ck = checkpoints(work, seed)
@@ -77,15 +61,17 @@ def score_seed(work: Path, seed: int) -> dict:
                ("random", ck["random"], f"random:{TARGET_USAGE / 100:.4f}", None)]  # fmt: skip
     methods += [(f"regular-k{k}", ck["regular"], f"regular:{PHASES}:{k}", None)
                 for k in range(PHASES)]  # fmt: skip
-    base = evaluate(root / "base", work, methods, f"KITTI motion, training seed {seed}")
-    usage = base["methods"]["adaptive"]["mean"]["usage"]
-    gain = TARGET_USAGE / usage
+    base = evaluate_on_test(root / "base", work / "data", methods, SCALE.seeds,
+                            f"KITTI motion, training seed {seed}")  # fmt: skip
+    usage = reached = base["methods"]["adaptive"]["mean"]["usage"]
+    gain = 1.0
     for step in (1, 2):  # the usage is not quite linear in the gain: one refinement
-        spec = f"learned:fire:{gain:.3f}"
-        scaled = evaluate(root / f"gain{step}", work, [("adaptive-matched", adaptive, spec, None)],
-                          f"KITTI motion, training seed {seed}, {spec}")  # fmt: skip
-        reached = scaled["methods"]["adaptive-matched"]["mean"]["usage"]
         gain *= TARGET_USAGE / reached
+        spec = f"learned:fire:{gain:.3f}"
+        scaled = evaluate_on_test(root / f"gain{step}", work / "data",
+                                  [("adaptive-matched", adaptive, spec, None)], SCALE.seeds,
+                                  f"KITTI motion, training seed {seed}, {spec}")  # fmt: skip
+        reached = scaled["methods"]["adaptive-matched"]["mean"]["usage"]
     m = {**base["methods"], **scaled["methods"]}
 
     def t(name: str) -> float:
