@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -296,6 +297,9 @@ def test_report_numbers_are_consistent(evaluated):
     assert matched["matched_to"]["method"] == "learned"
     p = float(matched["selection"].split(":")[1])
     assert p == pytest.approx(results["methods"]["learned"]["mean"]["usage"] / 100.0, abs=1e-4)
+    # the matched regular baseline is regular at a random phase, over every seed
+    regular = results["methods"]["learned@regular"]
+    assert re.fullmatch(r"regular:\d+:any", regular["selection"]) and len(regular["seeds"]) == 2
 
 
 @pytest.mark.slow  # shares one ~15-25 s end-to-end evaluation

@@ -47,7 +47,7 @@ def stream(vio, frames, imu):
 
 @pytest.mark.parametrize(
     "spec",
-    ["full", "regular:3", "regular:3:2", "random:0.3", "learned:0.5", "learned", "learned:fire",
+    ["full", "regular:3", "regular:3:2", "regular:3:any", "random:0.3", "learned:0.5", "learned", "learned:fire",
      "learned:fire:1.5"],
 )  # fmt: skip
 def test_push_equals_forward(model, spec):

@@ -14,7 +14,7 @@ from vsvio.model.selection import Learned, LearnedFire, Random, Regular, fire
 @pytest.mark.parametrize(
     "spec",
     ["learned", "learned:0.3", "learned:fire", "learned:fire:1.5", "full", "imu-only",
-     "random:0.2", "regular:5", "regular:5:2"],
+     "random:0.2", "regular:5", "regular:5:2", "regular:5:any"],
 )  # fmt: skip
 def test_parse_round_trip(spec):
     assert parse_selection(spec).spec == spec
@@ -24,7 +24,7 @@ def test_parse_round_trip(spec):
 @pytest.mark.parametrize(
     "spec",
     ["", "vision", "regular", "regular:0", "regular:x", "regular:5:5", "regular:5:-1",
-     "regular:5:x", "random:1.5", "full:2", "learned:2"],
+     "regular:5:x", "regular:5:all", "regular:0:any", "random:1.5", "full:2", "learned:2"],
 )  # fmt: skip
 def test_bad_strings_list_the_choices_or_the_problem(spec):
     with pytest.raises(ModelError) as info:
@@ -33,7 +33,7 @@ def test_bad_strings_list_the_choices_or_the_problem(spec):
 
 
 def test_unknown_name_lists_all_choices():
-    choices = r"learned:THRESH, full, imu-only, random:P, regular:N\[:K\]"
+    choices = r"learned:THRESH, full, imu-only, random:P, regular:N\[:K\|:any\]"
     with pytest.raises(ModelError, match=choices):
         parse_selection("sometimes")
 
@@ -54,6 +54,42 @@ def test_schedules_and_first_step():
     assert sched("imu-only", start=4) == [0] * 7
     assert sched("random:0.0") == [1, 0, 0, 0, 0, 0, 0]
     assert sched("random:1.0", start=3) == [1.0] * 7
+
+
+def test_regular_at_any_phase_is_one_regular_phase_per_sequence_drawn_from_the_seed():
+    def sched(seed, start=0, steps=23, batch=400):
+        generator = torch.Generator().manual_seed(seed)
+        return parse_selection("regular:4:any").schedule(start, steps, batch, generator)[0]
+
+    decisions = sched(0)
+    assert decisions[:, 0].eq(1).all()  # the first gap looks, as every strategy's
+    phases = []
+    for row in decisions:
+        used = torch.nonzero(row[1:]).flatten() + 1
+        assert set(torch.diff(used).tolist()) == {4}  # regular spacing
+        phase = int(used[0]) % 4
+        assert torch.equal(row, sched_regular(f"regular:4:{phase}", 23))  # one fixed phase
+        phases.append(phase)
+    counts = torch.bincount(torch.tensor(phases), minlength=4)
+    assert counts.min() > 70  # every phase, about a quarter each (400 sequences)
+    assert torch.equal(sched(0), decisions) and not torch.equal(sched(1), decisions)
+    # a carried state continues the count; a fresh sequence draws again
+    sel = parse_selection("regular:4:any")
+    g = torch.Generator().manual_seed(5)
+    first = sel.schedule(0, 9, 8, g)[0]
+    more = sel.schedule(9, 9, 8, g)[0]
+    assert torch.equal(torch.cat([first, more], 1), sched(5, steps=18, batch=8))
+    assert parse_selection("regular:4:any") == sel != parse_selection("regular:5:any")
+    assert not sel.deterministic and parse_selection("regular:1:any").schedule(0, 5, 3)[0].all()
+
+
+def sched_regular(spec, steps):
+    return parse_selection(spec).schedule(0, steps, 1)[0][0]
+
+
+def test_selections_that_carry_state_compare_by_their_string():
+    assert LearnedFire(1.5) == parse_selection("learned:fire:1.5") != LearnedFire(2.0)
+    assert len({LearnedFire(1.5), parse_selection("learned:fire:1.5")}) == 1
 
 
 def test_random_is_reproducible_and_has_the_right_rate():

@@ -18,7 +18,8 @@ from vsvio.cli._app import (
 )
 
 _SELECTION_HELP = (
-    "learned | learned:fire[:GAIN] | learned:THRESH | full | imu-only | random:P | regular:N[:K]; "
+    "learned | learned:fire[:GAIN] | learned:THRESH | full | imu-only | random:P | "
+    "regular:N[:K|:any]; "
     "default: the checkpoint's own (learned:fire for the taught policy, else learned)"
 )
 _METHOD_HELP = (

@@ -73,8 +73,9 @@ def evaluate_methods(
             ``report.md``, ``plots/`` and ``runs/METHOD/seedK/NN_*``.
         device: torch device string.
         progress: show a progress bar over all frames.
-        matched: for each ``learned`` method also run ``random:P`` and ``regular:N`` at its
-            measured usage (the paper's Table 3), named ``NAME@random`` / ``NAME@regular``.
+        matched: for each ``learned`` method also run ``random:P`` and ``regular:N:any``
+            (regular skipping, a random phase per seed) at its measured usage (the paper's
+            Table 3), named ``NAME@random`` / ``NAME@regular``.
         matched_oracle: also run the privileged ``oracle:U`` at each ``learned`` method's
             usage (``NAME@oracle``; several streaming passes per drive, see
             :mod:`vsvio.evaluate.oracle`).

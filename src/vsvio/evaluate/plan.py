@@ -1,7 +1,8 @@
 """The run plan of an evaluation: every method to stream, with its seeds, decided up front.
 
-The matched baselines of the paper's Table 3 (``random:P`` and ``regular:N`` at an adaptive
-method's measured usage) are planned like the rest. Only their selection waits for the
+The matched baselines of the paper's Table 3 (``random:P`` and ``regular:N:any``, regular
+skipping at a random phase, at an adaptive method's measured usage) are planned like the
+rest. Only their selection waits for the
 measurement: :meth:`PlannedMethod.resolve` reads it from the results of the method they
 match, which the plan puts right before them.
 """
@@ -47,7 +48,13 @@ class PlannedMethod:
         from vsvio.model.selection import matched_selections
 
         usage = results[str(self.target)]["mean"]["usage"]
-        return matched_selections(usage)[self.baseline], {"method": self.target, "usage": usage}
+        selection = matched_selections(usage)[self.baseline]
+        if self.baseline == "regular" and selection != "regular:1":
+            # One phase is one draw of where the visual gaps fall, and the phases of one
+            # model differ by as much as a policy gains (docs/generalization.md E44): over
+            # the seeds, a phase each, the baseline is their mean.
+            selection += ":any"
+        return selection, {"method": self.target, "usage": usage}
 
 
 def seed_list(seeds: int | list[int]) -> list[int]:
@@ -62,10 +69,10 @@ def plan_methods(
     spec: MethodSpec, seeds: list[int], matched: bool, oracle: bool = False
 ) -> list[PlannedMethod]:
     """Every method of ``spec`` in order; with ``matched``, each adaptive method (not itself
-    a baseline) is followed by ``NAME@random`` (every seed) and ``NAME@regular`` (once), and
-    with ``oracle`` by the privileged ``NAME@oracle`` (once)."""
+    a baseline) is followed by ``NAME@random`` and ``NAME@regular`` (every seed), and with
+    ``oracle`` by the privileged ``NAME@oracle`` (once)."""
     plan = []
-    baselines = [("random", seeds), ("regular", seeds[:1])] if matched else []
+    baselines = [("random", seeds), ("regular", seeds)] if matched else []
     baselines += [("oracle", seeds[:1])] if oracle else []
     for name, (checkpoint, selection, matched_to) in spec.items():
         run_seeds = tuple(seeds[:1] if is_deterministic(selection) else seeds)

@@ -15,6 +15,8 @@ string             decision for step ``s`` (``s`` counts frame gaps from the seq
 ``random:P``       vision with probability ``P``
 ``regular:N``      vision at steps 0, N, 2N, …
 ``regular:N:K``    vision at step 0 and at steps K, K+N, K+2N, … (phase K in [0, N))
+``regular:N:any``  the same at a phase drawn per sequence from the seed: over seeds, the
+                   mean of the N phases (``vsvio evaluate``'s matched regular baseline)
 ``oracle:U``       privileged, ``vsvio evaluate`` only: vision where it lowers the gap's
                    error against the ground truth the most, at usage U
                    (:mod:`vsvio.evaluate.oracle`); it cannot decide here
@@ -162,6 +164,61 @@ class Regular(Selection):
         return full, full.clone()
 
 
+@dataclass(frozen=True, eq=False)
+class CarriedState(Selection):
+    """A sampling strategy that carries a draw from one gap of a sequence to the next.
+
+    One object serves one run at a time (as a parsed selection does): step 0 of a new
+    sequence clears the state, and the first decision after it draws again from the run's
+    generator, so a batched forward and a streaming run with the same seed agree. Two
+    objects are equal when they parse from the same string.
+    """
+
+    _state: list = field(default_factory=lambda: [None], repr=False, compare=False, kw_only=True)
+
+    @property
+    def deterministic(self) -> bool:
+        return False
+
+    def __eq__(self, other) -> bool:
+        return type(other) is type(self) and other.spec == self.spec
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.spec))
+
+    def decide(self, step, batch, **kwargs):
+        if step == 0:
+            self._state[0] = None
+        return super().decide(step, batch, **kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class RegularAnyPhase(CarriedState):
+    """:class:`Regular` at a phase drawn uniformly from ``[0, N)`` for each sequence.
+
+    A matched baseline at one phase is scored on one draw of where its visual gaps fall,
+    and on KITTI-sim's drives the phases of ``regular:5`` differ by up to a point of t_rel
+    on one set of weights (docs/generalization.md E44). Over evaluation seeds this one is
+    the mean over phases, sampled as :class:`Random` and the learned policy are. The state
+    it carries is each sequence's phase.
+    """
+
+    every: int
+
+    @property
+    def spec(self) -> str:
+        return f"regular:{self.every}:any"
+
+    def _decide(self, step, batch, logits, training, temperature, generator, device):
+        phase = self._state[0]
+        if phase is None or phase.shape != (batch,):
+            where = generator.device if generator is not None else "cpu"
+            phase = torch.randint(self.every, (batch,), generator=generator, device=where)
+            self._state[0] = phase = phase.to(device)
+        full = ((step - phase) % self.every == 0).float()
+        return full, full.clone()
+
+
 @dataclass(frozen=True)
 class Random(Selection):
     """Vision with probability P, independently per sequence and step."""
@@ -222,43 +279,31 @@ def fire(charge: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Ten
 
 
 @dataclass(frozen=True, eq=False)
-class LearnedFire(Selection):
+class LearnedFire(CarriedState):
     """The policy's p through :func:`fire`; the charge starts at a random phase.
 
     ``gain`` scales p before it is integrated (at most 1 a gap), so a taught policy can be
     run at another usage than it was trained for, with the same timing, and compared with
     a baseline at that baseline's usage. The probabilities it returns are the policy's own.
-
-    It carries each sequence's charge from one gap to the next, so one object serves one
-    run at a time (as a parsed selection does); step 0 of a new sequence resets it.
+    The state it carries is each sequence's charge.
     """
 
     gain: float = 1.0
     uses_policy: ClassVar[bool] = True
-    _charge: list = field(default_factory=lambda: [None], repr=False)
 
     @property
     def spec(self) -> str:
         return "learned:fire" if self.gain == 1.0 else f"learned:fire:{self.gain:g}"
 
-    @property
-    def deterministic(self) -> bool:
-        return False
-
-    def decide(self, step, batch, **kwargs):
-        if step == 0:
-            self._charge[0] = None
-        return super().decide(step, batch, **kwargs)
-
     def _decide(self, step, batch, logits, training, temperature, generator, device):
         if logits is None:
             raise ModelError(f"selection {self.spec!r} needs the policy's logits after step 0")
         probs = vision_probability(logits)
-        charge = self._charge[0]
+        charge = self._state[0]
         if charge is None or charge.shape != probs.shape:
             charge = torch.rand(probs.shape, generator=generator).to(probs.device)
         rate = (self.gain * probs.detach().float()).clamp(max=1.0)
-        decisions, self._charge[0] = fire(charge, rate)
+        decisions, self._state[0] = fire(charge, rate)
         return decisions.to(probs.dtype), probs
 
 
@@ -327,9 +372,11 @@ def _regular(arg: str | None, spec: str) -> Selection:
     n = _number(every, int, spec)
     if n < 1:
         raise ModelError(f"selection {spec!r}: N must be >= 1")
+    if phase == "any":
+        return RegularAnyPhase(int(n))
     k = _number(phase, int, spec) if phase else 0
     if not 0 <= k < n:
-        raise ModelError(f"selection {spec!r}: the phase K must be in [0, N)")
+        raise ModelError(f"selection {spec!r}: the phase K must be in [0, N), or any")
     return Regular(int(n), int(k))
 
 
@@ -357,7 +404,7 @@ SELECTIONS: dict[str, tuple[Callable[[str | None, str], Selection], str]] = {
     "full": (_no_arg(Full), "full"),
     "imu-only": (_no_arg(ImuOnly), "imu-only"),
     "random": (_random, "random:P"),
-    "regular": (_regular, "regular:N[:K]"),
+    "regular": (_regular, "regular:N[:K|:any]"),
     "oracle": (_oracle, "oracle:U (vsvio evaluate only)"),
 }
 

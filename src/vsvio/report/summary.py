@@ -302,7 +302,9 @@ def markdown_report(results: Mapping) -> str:
         lines += [
             "Each adaptive method against random sampling (`random:P`, P = the adaptive "
             "usage) and regular skipping (`regular:N`, vision every N-th frame gap, "
-            "N = round(100 / usage)) at its measured visual usage. The Checkpoint column "
+            "N = round(100 / usage); the matched one at a random phase per seed, "
+            "`regular:N:any`, so that its mean is over where its visual gaps fall) at its "
+            "measured visual usage. The Checkpoint column "
             "says whether a row reuses the adaptive checkpoint with that selection at "
             "inference, or is a model trained with that selection. `oracle` rows "
             "(`--matched-oracle`) are the privileged oracle at the same usage.",
