@@ -47,8 +47,8 @@ def stream(vio, frames, imu):
 
 @pytest.mark.parametrize(
     "spec",
-    ["full", "regular:3", "regular:3:2", "regular:3:any", "random:0.3", "learned:0.5", "learned", "learned:fire",
-     "learned:fire:1.5"],
+    ["full", "regular:3", "regular:3:2", "regular:3:any", "random:0.3", "learned:0.5", "learned",
+     "learned:fire", "learned:fire:1.5"],
 )  # fmt: skip
 def test_push_equals_forward(model, spec):
     frames, imu = sequence(14, seed=1)
