@@ -160,13 +160,15 @@ def test_the_switched_variants_table_is_the_committed_seeds(training_seeds):
             assert "inertial_with_vision: false" in config.read_text(), config
 
 
-def test_the_matched_table_is_the_committed_seeds():
-    """experiments/matched.py (E44): results/matched/README.md is its seeds' files, and each
-    seed's gains come from its own figures, regular's being the mean of its five phases."""
+@pytest.mark.parametrize("where", ["", "new_world"])
+def test_the_matched_table_is_the_committed_seeds(where):
+    """experiments/matched.py (E44; E45 on new worlds): each results/matched README.md is its
+    seeds' files, and each seed's gains come from its own figures, regular's being the mean
+    of its five phases."""
     import statistics
     import sys
 
-    out = REPO / "bench" / "kitti_sim" / "results" / "matched"
+    out = REPO / "bench" / "kitti_sim" / "results" / "matched" / where
     files = sorted(out.glob("seed*.json"))
     if not files:
         pytest.skip("no matched-usage seed is committed")

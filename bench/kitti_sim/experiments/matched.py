@@ -16,6 +16,10 @@ Seed 0 is the committed checkpoints; other seeds are ``training_seeds.py``'s var
 every scored seed to ``results/matched/README.md``::
 
     python bench/kitti_sim/experiments/matched.py --work kitti_sim_work --seeds 0,1,2
+
+``--new-world`` scores the same test routes rendered in worlds that no run trained or chose
+on (the recipe's ``data_new_world``) instead, into ``WORK/matched_new_world`` and
+``results/matched/new_world/`` (E45): a new trial of the ordering, with images no run saw.
 """
 
 from __future__ import annotations
@@ -52,23 +56,26 @@ def checkpoints(work: Path, seed: int) -> dict[str, Path]:
     return found
 
 
-def score_seed(work: Path, seed: int) -> dict:
-    """The policy at its own usage and at the baselines', and regular at every phase."""
+def score_seed(work: Path, seed: int, data: str = "data") -> dict:
+    """The policy at its own usage and at the baselines', and regular at every phase, on
+    the test drives of ``WORK/<data>``."""
     ck = checkpoints(work, seed)
     adaptive = ck["adaptive-u0.2"]
-    root = work / "matched" / f"seed{seed}"
+    drives = work / data
+    root = work / ("matched" if data == "data" else f"matched_{data.removeprefix('data_')}")
+    root = root / f"seed{seed}"
     methods = [("adaptive", adaptive, "learned:fire", None),
                ("random", ck["random"], f"random:{TARGET_USAGE / 100:.4f}", None)]  # fmt: skip
     methods += [(f"regular-k{k}", ck["regular"], f"regular:{PHASES}:{k}", None)
                 for k in range(PHASES)]  # fmt: skip
-    base = evaluate_on_test(root / "base", work / "data", methods, SCALE.seeds,
+    base = evaluate_on_test(root / "base", drives, methods, SCALE.seeds,
                             f"KITTI motion, training seed {seed}")  # fmt: skip
     usage = reached = base["methods"]["adaptive"]["mean"]["usage"]
     gain = 1.0
     for step in (1, 2):  # the usage is not quite linear in the gain: one refinement
         gain *= TARGET_USAGE / reached
         spec = f"learned:fire:{gain:.3f}"
-        scaled = evaluate_on_test(root / f"gain{step}", work / "data",
+        scaled = evaluate_on_test(root / f"gain{step}", drives,
                                   [("adaptive-matched", adaptive, spec, None)], SCALE.seeds,
                                   f"KITTI motion, training seed {seed}, {spec}")  # fmt: skip
         reached = scaled["methods"]["adaptive-matched"]["mean"]["usage"]
@@ -138,6 +145,9 @@ def table(rows: list[dict]) -> str:
 def main(
     work: Path = typer.Option(Path("kitti_sim_work"), "--work", help="The recipe's folder."),
     seeds: str = typer.Option("0", "--seeds", help="Training seeds, e.g. 0,1,2."),
+    new_world: bool = typer.Option(
+        False, "--new-world", help="The test routes in worlds no run saw (E45), not 06/09's."
+    ),
 ) -> None:
     """Score the given training seeds and write the table of every scored one."""
     import torch
@@ -146,16 +156,21 @@ def main(
 
     torch.set_num_threads(1)  # as the recipe
     setup_logging()
-    OUT.mkdir(parents=True, exist_ok=True)
+    data, out = ("data_new_world", OUT / "new_world") if new_world else ("data", OUT)
+    out.mkdir(parents=True, exist_ok=True)
     for seed in parse_seeds(seeds, "0,1,2"):
-        (OUT / f"seed{seed}.json").write_text(json.dumps(score_seed(work, seed), indent=2) + "\n")
-    rows = [json.loads(p.read_text()) for p in sorted(OUT.glob("seed*.json"))]
+        row = score_seed(work, seed, data)
+        (out / f"seed{seed}.json").write_text(json.dumps(row, indent=2) + "\n")
+    rows = [json.loads(p.read_text()) for p in sorted(out.glob("seed*.json"))]
+    where = ("the routes of 06/09 in worlds no run saw (E45)" if new_world
+             else "06/09 (E44)")  # fmt: skip
     text = (
-        "# The skipping models at one usage, regular over its phases (E44)\n\n"
-        "t_rel % on 06/09, 10 evaluation seeds, written by `matched.py`; gains are those "
-        "of the adaptive model at the baselines' usage.\n\n" + table(rows)
+        "# The skipping models at one usage, regular over its phases\n\n"
+        f"t_rel % on {where}, 10 evaluation seeds, written by `matched.py"
+        f"{' --new-world' if new_world else ''}`; gains are those of the adaptive model at "
+        "the baselines' usage.\n\n" + table(rows)
     )
-    (OUT / "README.md").write_text(text)
+    (out / "README.md").write_text(text)
     print(text)
 
 
