@@ -2,9 +2,8 @@
 
 The matched baselines of the paper's Table 3 (``random:P`` and ``regular:N:any``, regular
 skipping at a random phase, at an adaptive method's measured usage) are planned like the
-rest. Only their selection waits for the
-measurement: :meth:`PlannedMethod.resolve` reads it from the results of the method they
-match, which the plan puts right before them.
+rest. Only their selection waits for the measurement: :meth:`PlannedMethod.resolve` reads it
+from the results of the method they match, which the plan puts right before them.
 """
 
 from __future__ import annotations
