@@ -33,6 +33,7 @@ import numpy as np
 import torch
 import typer
 from scipy.optimize import minimize
+from scipy.special import expit
 from scipy.stats import mannwhitneyu
 
 from vsvio.conventions import FRAME_PERIOD_S
@@ -86,7 +87,7 @@ def logistic_score(features: np.ndarray, labels: np.ndarray) -> np.ndarray:
         return float(np.sum(np.logaddexp(0.0, z) - labels * z))
 
     w = minimize(loss, np.zeros(x.shape[1])).x
-    return 1.0 / (1.0 + np.exp(-(x @ w)))
+    return expit(x @ w)  # the logistic, without exp's overflow on a separable fit
 
 
 def motion(sequence) -> dict[str, np.ndarray]:
