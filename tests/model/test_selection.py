@@ -56,6 +56,10 @@ def test_schedules_and_first_step():
     assert sched("random:1.0", start=3) == [1.0] * 7
 
 
+def sched_regular(spec, steps):
+    return parse_selection(spec).schedule(0, steps, 1)[0][0]
+
+
 def test_regular_at_any_phase_is_one_regular_phase_per_sequence_drawn_from_the_seed():
     def sched(seed, start=0, steps=23, batch=400):
         generator = torch.Generator().manual_seed(seed)
@@ -81,10 +85,6 @@ def test_regular_at_any_phase_is_one_regular_phase_per_sequence_drawn_from_the_s
     assert torch.equal(torch.cat([first, more], 1), sched(5, steps=18, batch=8))
     assert parse_selection("regular:4:any") == sel != parse_selection("regular:5:any")
     assert not sel.deterministic and parse_selection("regular:1:any").schedule(0, 5, 3)[0].all()
-
-
-def sched_regular(spec, steps):
-    return parse_selection(spec).schedule(0, steps, 1)[0][0]
 
 
 def test_selections_that_carry_state_compare_by_their_string():
