@@ -85,6 +85,7 @@ def test_regular_at_any_phase_is_one_regular_phase_per_sequence_drawn_from_the_s
     assert torch.equal(torch.cat([first, more], 1), sched(5, steps=18, batch=8))
     assert parse_selection("regular:4:any") == sel != parse_selection("regular:5:any")
     assert not sel.deterministic and parse_selection("regular:1:any").schedule(0, 5, 3)[0].all()
+    assert parse_selection("regular:1:any") == parse_selection("regular:1")  # one phase only
 
 
 def test_selections_that_carry_state_compare_by_their_string():

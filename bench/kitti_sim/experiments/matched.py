@@ -37,6 +37,10 @@ from make_kitti_sim import SCALE, evaluate_on_test  # noqa: E402
 from training_seeds import parse_seeds  # noqa: E402
 
 OUT = HERE / "results" / "matched"
+#: Each trial's drives and evaluations under WORK, and its results: 06/09 (E44), the same
+#: routes in worlds no run saw (``--new-world``, E45).
+TRIALS = {False: ("data", "matched", OUT),
+          True: ("data_new_world", "matched_new_world", OUT / "new_world")}  # fmt: skip
 PHASES = 5  # regular:5, the baselines' 20 %
 TARGET_USAGE = 100.0 / PHASES
 
@@ -56,14 +60,12 @@ def checkpoints(work: Path, seed: int) -> dict[str, Path]:
     return found
 
 
-def score_seed(work: Path, seed: int, data: str = "data") -> dict:
+def score_seed(work: Path, seed: int, drives: Path, evaluations: Path) -> dict:
     """The policy at its own usage and at the baselines', and regular at every phase, on
-    the test drives of ``WORK/<data>``."""
+    the test drives under ``drives``, evaluated into ``evaluations/seed<N>``."""
     ck = checkpoints(work, seed)
     adaptive = ck["adaptive-u0.2"]
-    drives = work / data
-    root = work / ("matched" if data == "data" else f"matched_{data.removeprefix('data_')}")
-    root = root / f"seed{seed}"
+    root = evaluations / f"seed{seed}"
     methods = [("adaptive", adaptive, "learned:fire", None),
                ("random", ck["random"], f"random:{TARGET_USAGE / 100:.4f}", None)]  # fmt: skip
     methods += [(f"regular-k{k}", ck["regular"], f"regular:{PHASES}:{k}", None)
@@ -156,10 +158,10 @@ def main(
 
     torch.set_num_threads(1)  # as the recipe
     setup_logging()
-    data, out = ("data_new_world", OUT / "new_world") if new_world else ("data", OUT)
+    drives, evaluations, out = TRIALS[new_world]
     out.mkdir(parents=True, exist_ok=True)
     for seed in parse_seeds(seeds, "0,1,2"):
-        row = score_seed(work, seed, data)
+        row = score_seed(work, seed, work / drives, work / evaluations)
         (out / f"seed{seed}.json").write_text(json.dumps(row, indent=2) + "\n")
     rows = [json.loads(p.read_text()) for p in sorted(out.glob("seed*.json"))]
     where = ("the routes of 06/09 in worlds no run saw (E45)" if new_world

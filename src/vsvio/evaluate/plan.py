@@ -44,15 +44,15 @@ class PlannedMethod:
         (in ``results``, the method entries evaluated so far)."""
         if self.baseline is None:
             return str(self.selection), self.matched_to
-        from vsvio.model.selection import matched_selections
+        from vsvio.model.selection import matched_selections, parse_selection
 
         usage = results[str(self.target)]["mean"]["usage"]
         selection = matched_selections(usage)[self.baseline]
-        if self.baseline == "regular" and selection != "regular:1":
+        if self.baseline == "regular":
             # One phase is one draw of where the visual gaps fall, and the phases of one
             # model differ by as much as a policy gains (docs/generalization.md E44): over
             # the seeds, a phase each, the baseline is their mean.
-            selection += ":any"
+            selection = parse_selection(f"{selection}:any").spec
         return selection, {"method": self.target, "usage": usage}
 
 

@@ -372,8 +372,8 @@ def _regular(arg: str | None, spec: str) -> Selection:
     n = _number(every, int, spec)
     if n < 1:
         raise ModelError(f"selection {spec!r}: N must be >= 1")
-    if phase == "any":
-        return RegularAnyPhase(int(n))
+    if phase == "any":  # every gap of regular:1 looks: one phase, nothing to draw
+        return RegularAnyPhase(int(n)) if n > 1 else Regular(1)
     k = _number(phase, int, spec) if phase else 0
     if not 0 <= k < n:
         raise ModelError(f"selection {spec!r}: the phase K must be in [0, N), or any")
